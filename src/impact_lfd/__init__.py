@@ -1,0 +1,13 @@
+"""impact-lfd: Impact-Aware Learning from Demonstration with MuJoCo.
+
+Reproduces S.W. de Zwart, *Impact-Aware Learning from Demonstration*
+(MSc thesis, TU Delft): two planar end effectors grab a box at non-zero speed,
+lift it and set it on a shelf; demonstrations are segmented by impacts,
+extended, fit with one ProMP per mode and tracked with reference spreading.
+"""
+
+__version__ = "0.1.0"
+
+from impact_lfd.params import Params  # noqa: E402
+
+__all__ = ["Params", "__version__"]

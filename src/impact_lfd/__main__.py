@@ -1,0 +1,3 @@
+from impact_lfd.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,108 @@
+"""Planar kinematics of the box and the end effectors (section 4-2).
+
+Frames: world A (x right, y up; MuJoCo's x, z) and box frame B at the box's
+CG, rotated by theta_b counter-clockwise. ``R_AB(theta)`` maps B to A; the
+thesis's eq. (4-11) gives its transpose ``B_R_A``.
+
+A point fixed on the box at body coordinates r moves as
+``v = v_b + theta_dot * R_AB [-r_y, r_x]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from impact_lfd.params import ModelParams
+from impact_lfd.state import BOX_POS, EE1, EE2, NQ, THETA
+
+
+def R_AB(theta: float) -> np.ndarray:
+    """Rotation B -> A, shape (2, 2). Its transpose is eq. (4-11)."""
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def corner_body_coords(model: ModelParams) -> np.ndarray:
+    """Box-frame coordinates of the bottom corners p_3 (left), p_4 (right), shape (2, 2)."""
+    w, h = model.w_b, model.h_b
+    return np.array([[-w / 2, -h / 2], [w / 2, -h / 2]])
+
+
+def box_point(q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """World position of the box-fixed point r (B coords), shape (2,) [m]."""
+    return q[BOX_POS] + R_AB(q[THETA]) @ r
+
+
+def box_point_velocity(q: np.ndarray, qd: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """World velocity of the box-fixed point r, shape (2,) [m/s]."""
+    return qd[BOX_POS] + qd[THETA] * (R_AB(q[THETA]) @ np.array([-r[1], r[0]]))
+
+
+def box_point_jacobian(q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Jacobian of the box-fixed point r (world coords) w.r.t. q, shape (2, 7)."""
+    J = np.zeros((2, NQ))
+    J[:, BOX_POS] = np.eye(2)
+    J[:, THETA] = R_AB(q[THETA]) @ np.array([-r[1], r[0]])
+    return J
+
+
+def box_point_jdot_qd(q: np.ndarray, qd: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Jdot @ qd of the box-fixed point r: the centripetal term -theta_dot^2 R r, shape (2,)."""
+    return -qd[THETA] ** 2 * (R_AB(q[THETA]) @ r)
+
+
+def ee_in_box(q: np.ndarray) -> np.ndarray:
+    """End-effector positions in frame B, rows ^B p_1, ^B p_2, shape (2, 2) [m]."""
+    Rt = R_AB(q[THETA]).T
+    o = q[BOX_POS]
+    return np.stack([Rt @ (q[EE1] - o), Rt @ (q[EE2] - o)])
+
+
+def ee_in_box_velocity(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    """Velocities of the end effectors relative to the box, in frame B, shape (2, 2).
+
+    ``d/dt (R^T (p - o)) = R^T (pd - od) - theta_dot * S R^T (p - o)`` with
+    S = [[0, -1], [1, 0]].
+    """
+    Rt = R_AB(q[THETA]).T
+    o, od, w = q[BOX_POS], qd[BOX_POS], qd[THETA]
+    out = np.empty((2, 2))
+    for k, (P, sl) in enumerate(((EE1, EE1), (EE2, EE2))):
+        rb = Rt @ (q[P] - o)
+        out[k] = Rt @ (qd[sl] - od) - w * np.array([-rb[1], rb[0]])
+    return out
+
+
+def corners_world(q: np.ndarray, model: ModelParams) -> np.ndarray:
+    """World positions of the bottom corners p_3, p_4, shape (2, 2) [m]."""
+    R = R_AB(q[THETA])
+    return q[BOX_POS] + corner_body_coords(model) @ R.T
+
+
+def corners_world_velocity(q: np.ndarray, qd: np.ndarray, model: ModelParams) -> np.ndarray:
+    """World velocities of the bottom corners, shape (2, 2) [m/s]."""
+    return np.stack([box_point_velocity(q, qd, r) for r in corner_body_coords(model)])
+
+
+def indentations(q: np.ndarray, qd: np.ndarray, model: ModelParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Indentations delta_1..delta_4 (4-6, 4-7, 4-9, 4-10), their rates, and the shelf switch.
+
+    Returns:
+        delta: shape (4,) [m]; positive means contact.
+        delta_dot: shape (4,) [m/s].
+        on_shelf: shape (4,) bool; for the corners, True where ^A p_x >= x_shelf.
+    """
+    w = model.w_b
+    pb = ee_in_box(q)
+    vb = ee_in_box_velocity(q, qd)
+    pc = corners_world(q, model)
+    vc = corners_world_velocity(q, qd, model)
+    on_shelf = np.array([False, False, pc[0, 0] >= model.x_shelf, pc[1, 0] >= model.x_shelf])
+    delta = np.array([
+        pb[0, 0] + w / 2,                                  # (4-6)
+        w / 2 - pb[1, 0],                                  # (4-7)
+        -pc[0, 1] + (model.y_shelf if on_shelf[2] else 0.0),  # (4-9)
+        -pc[1, 1] + (model.y_shelf if on_shelf[3] else 0.0),  # (4-10)
+    ])
+    delta_dot = np.array([vb[0, 0], -vb[1, 0], -vc[0, 1], -vc[1, 1]])
+    return delta, delta_dot, on_shelf

@@ -1,0 +1,90 @@
+"""The rollout log: one dataclass for demonstrations and executions alike.
+
+Sample n holds the state at ``t[n]``, the contact readout at ``t[n]`` and the
+input ``u[n]`` applied over ``[t[n], t[n] + dt)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+# thesis event names (section 4-3-5); values are times [s], NaN when missing
+EVENTS: tuple[str, ...] = ("first_ee_contact", "grasp_complete", "first_shelf_contact", "placed")
+# (i, k) of each mode; DONE follows the second impact phase
+FREE, IMPACT1, LIFT, IMPACT2, DONE = (0, 0), (0, 1), (1, 0), (1, 1), (2, 0)
+MODES: tuple[tuple[int, int], ...] = (FREE, IMPACT1, LIFT, IMPACT2, DONE)
+
+
+@dataclass
+class RolloutLog:
+    """One rollout (a demonstration or an execution).
+
+    Attributes:
+        t: times, shape (N,) [s].
+        q, qd: state, shape (N, 7), order of :data:`impact_lfd.state.Q_NAMES`.
+        u: input applied from t[n], shape (N, 4) [N].
+        lambda_N, lambda_T: contact forces, shape (N, 4) [N] (see
+            :class:`impact_lfd.state.Contacts` for the conventions).
+        delta: indentations delta_1..delta_4, shape (N, 4) [m].
+        mode: hybrid mode (i, k) at t[n], shape (N, 2) int.
+        events: event name -> time [s] (NaN when it did not happen).
+        first_ee: "left" (end effector 1) or "right" (2), or None.
+        first_corner: "left" (p_3) or "right" (p_4), or None.
+        success: whether the rollout met the success definition.
+        failure: None, or why it failed.
+        meta: free-form JSON-able information (seed, plant, controller, ...).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    u: np.ndarray
+    lambda_N: np.ndarray
+    lambda_T: np.ndarray
+    delta: np.ndarray
+    mode: np.ndarray
+    events: dict[str, float] = field(default_factory=lambda: {e: math.nan for e in EVENTS})
+    first_ee: str | None = None
+    first_corner: str | None = None
+    success: bool = False
+    failure: str | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    ARRAYS = ("t", "q", "qd", "u", "lambda_N", "lambda_T", "delta", "mode")
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0]) if len(self) > 1 else math.nan
+
+    def mode_mask(self, mode: tuple[int, int]) -> np.ndarray:
+        """Boolean mask of the samples in ``mode`` (i, k), shape (N,)."""
+        return (self.mode[:, 0] == mode[0]) & (self.mode[:, 1] == mode[1])
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON-able per-rollout summary (success, failure, events, orders)."""
+        return {"success": bool(self.success), "failure": self.failure,
+                "events": {k: (None if not math.isfinite(v) else float(v)) for k, v in self.events.items()},
+                "first_ee": self.first_ee, "first_corner": self.first_corner}
+
+    def to_arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
+        return {prefix + k: np.asarray(getattr(self, k)) for k in self.ARRAYS}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray], info: dict[str, Any], prefix: str = "") -> "RolloutLog":
+        kw = {k: np.asarray(arrays[prefix + k]) for k in cls.ARRAYS}
+        ev = {k: (math.nan if info["events"].get(k) is None else float(info["events"][k])) for k in EVENTS}
+        return cls(**kw, events=ev, first_ee=info.get("first_ee"), first_corner=info.get("first_corner"),
+                   success=bool(info.get("success", False)), failure=info.get("failure"),
+                   meta=dict(info.get("meta", {})))
+
+    def info(self) -> dict[str, Any]:
+        d = self.summary()
+        d["meta"] = self.meta
+        return d

@@ -1,0 +1,102 @@
+"""Coordinates, state and contact readout shared by every module.
+
+The generalized coordinates follow Table 4-2 of the thesis:
+``q = [x_b, y_b, theta_b, x_1, y_1, x_2, y_2]`` (the thesis's y is MuJoCo's z).
+Use the named slices below everywhere; never index ``q`` with bare numbers.
+
+Contact indices follow the thesis: 0 and 1 are end effectors 1 (left) and 2
+(right) on the box's sides, 2 and 3 are the box's bottom-left corner p_3 and
+bottom-right corner p_4 against the floor or the shelf.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+Q_NAMES: tuple[str, ...] = ("x_b", "y_b", "theta_b", "x_1", "y_1", "x_2", "y_2")
+U_NAMES: tuple[str, ...] = ("u_1x", "u_1y", "u_2x", "u_2y")
+CONTACT_NAMES: tuple[str, ...] = ("ee1", "ee2", "corner_left", "corner_right")
+NQ = 7
+NU = 4
+
+BOX = slice(0, 3)       # q_b = [x_b, y_b, theta_b]
+BOX_POS = slice(0, 2)   # [x_b, y_b]
+THETA = 2               # theta_b
+EE = slice(3, 7)        # q_ee = [x_1, y_1, x_2, y_2]
+EE1 = slice(3, 5)       # p_1 = [x_1, y_1]
+EE2 = slice(5, 7)       # p_2 = [x_2, y_2]
+U1 = slice(0, 2)        # u_1 in u = [u_1x, u_1y, u_2x, u_2y]
+U2 = slice(2, 4)
+C_EE = slice(0, 2)      # end-effector contacts in a (4,) contact array
+C_CORNER = slice(2, 4)  # corner contacts in a (4,) contact array
+
+
+@dataclass
+class State:
+    """Plant state.
+
+    Attributes:
+        q: generalized positions, shape (7,), order of :data:`Q_NAMES` [m, rad].
+        qd: generalized velocities, shape (7,) [m/s, rad/s].
+        t: time [s].
+    """
+
+    q: np.ndarray
+    qd: np.ndarray
+    t: float = 0.0
+
+    def copy(self) -> "State":
+        return State(np.array(self.q, dtype=float), np.array(self.qd, dtype=float), float(self.t))
+
+
+@dataclass
+class Contacts:
+    """Contact readout in the thesis's frames and sign conventions.
+
+    All arrays have shape (4,), indexed as :data:`CONTACT_NAMES`.
+
+    Attributes:
+        delta: indentations delta_1..delta_4 (eqs. 4-6, 4-7, 4-9, 4-10) [m];
+            positive means contact.
+        delta_dot: their time derivatives [m/s].
+        lambda_N: normal force magnitudes (>= 0) [N]. For the end effectors
+            this is lambda_N,z of eq. (4-3), for the corners lambda_N,z of (4-8).
+        lambda_T: tangential forces [N]. End effectors: lambda_T,z of (4-3),
+            the force on the box along the box's +y axis (frame B). Corners:
+            lambda_T,z of (4-8), the force on the box along world x is
+            -lambda_T,z.
+        on_shelf: for the corners, whether the shelf (True) or the floor
+            (False) is the active surface (4-9, 4-10); False for the end effectors.
+    """
+
+    delta: np.ndarray
+    delta_dot: np.ndarray
+    lambda_N: np.ndarray
+    lambda_T: np.ndarray
+    on_shelf: np.ndarray
+
+
+class Plant:
+    """Interface of a plant: MuJoCo (:class:`impact_lfd.plant.MujocoPlant`) or
+    the thesis's ODE model (:class:`impact_lfd.ode.OdePlant`).
+
+    ``step(u)`` advances one control period ``params.sim.dt`` with the input
+    ``u = [u_1x, u_1y, u_2x, u_2y]`` [N] held constant.
+    """
+
+    name: str = "plant"
+
+    def reset(self, state: State) -> None:
+        raise NotImplementedError
+
+    def step(self, u: np.ndarray) -> None:
+        raise NotImplementedError
+
+    @property
+    def state(self) -> State:
+        raise NotImplementedError
+
+    def contacts(self) -> Contacts:
+        raise NotImplementedError
