@@ -152,21 +152,24 @@ class SimParams(_Validated):
         mj_substeps: MuJoCo physics steps per control period.
         mj_integrator: MuJoCo integrator name.
         impratio: MuJoCo frictional-to-normal impedance ratio (elliptic cone).
+        mj_friction_ref_force: normal force [N] at which MuJoCo's viscous
+            friction regularisation matches the slope of (2-36) (model.friction_damping).
         ode_method / ode_rtol / ode_atol: scipy ``solve_ivp`` settings of the
             ODE plant (stiff implicit integrator, analogue of ``ode15s``).
         ode_max_step: largest ODE step [s], so no contact onset is skipped.
     """
 
     dt: float = 1e-3
-    mj_substeps: int = 1
+    mj_substeps: int = 4
     mj_integrator: str = "implicitfast"
     impratio: float = 1e4
+    mj_friction_ref_force: float = 20.0
     ode_method: str = "Radau"
     ode_rtol: float = 1e-6
     ode_atol: float = 1e-9
     ode_max_step: float = 2.5e-4
 
-    _positive = ("dt", "mj_substeps", "impratio", "ode_rtol", "ode_atol", "ode_max_step")
+    _positive = ("dt", "mj_substeps", "impratio", "mj_friction_ref_force", "ode_rtol", "ode_atol", "ode_max_step")
 
     def validate(self) -> None:
         if self.mj_integrator not in ("Euler", "implicitfast", "implicit", "RK4"):
@@ -237,9 +240,153 @@ class ProMPParams(_Validated):
 
 @dataclass(frozen=True)
 class DemoParams(_Validated):
-    """Demonstration references (Appendix C). Filled in by references.py's owner."""
+    """Demonstration references: quintic via points and their noise (sec. 4-4, App. C).
 
-    duration: float = 2.5     # longest rollout [s]
+    The thesis gives the structure (one quintic per end-effector coordinate in
+    mode 0, four sequential quintics for x_b, y_b, theta_b in mode 1, noise on
+    the initial positions, the final end-effector velocities, the 3rd and 5th
+    via points of x_b and y_b and the 4th and 5th of theta_b with a Bernoulli
+    sign) but not the numbers; these are chosen so the task is physically
+    sensible for Table B-1 (1 kg box, w = h = 0.1 m, shelf edge x = 0.7 m,
+    top y = 1.0 m, mu = 0.7, lambda_N^min = 15 N). Units: m, s, rad, N.
+
+    Mode 0 (end effectors in free motion, times from t = 0):
+        The box rests at x_b(0) = 0.40 (its right side 0.25 m left of the shelf
+        edge, so the end effectors never pass under the shelf). The end
+        effectors start 0.15 m from the box sides and 5 cm above the box
+        centre, at rest, and move in ``ee_t_end`` = 0.40 s to a point
+        ``ee_inset`` = 15 mm inside the NOMINAL box sides at mid-height, with a
+        final inward speed of 0.4 m/s (zero acceleration). Contact therefore
+        happens ~35 ms before the reference ends, at t ~ 0.36 s and at
+        ~0.4 m/s. The noise on x_b(0) (5 mm) moves one side towards and the
+        other away from its end effector: +-5 mm is +-12 ms at 0.4 m/s, so the
+        two contacts are ~0-30 ms apart and come in either order. Initial
+        end-effector noise (5 mm) and final-speed noise (0.05 m/s, x only;
+        the vertical final velocity stays 0 so the contact point stays near
+        mid-height) add further spread.
+
+    Mode 1 (lifting, times relative to t_1^0 = grasp_complete ~ 0.38-0.42 s):
+        Via point 1 is the measured box state. Via points 2..5 at
+        tau = 0.45, 0.85, 1.15, 1.40 s:
+
+        ===  =====  ==========  =======  ===================================
+        vp   x_b    y_b (v_y)   theta_b  why
+        ===  =====  ==========  =======  ===================================
+        2    0.43   0.52 (2.1)  0        fast straight climb, x barely moves
+        3    0.58   1.09 (0.3)  0        near the top; right corner at 0.63
+        4    0.82   1.085 (-.05) -+0.02  over the shelf, tilt set by sign
+        5    0.85   1.046(-0.1) -+0.02   4 mm "inside" the shelf, downwards
+        ===  =====  ==========  =======  ===================================
+
+        The bottom is above y = 1.0 + 2 cm before the right bottom corner
+        reaches x = 0.7; the final x_b = 0.85 leaves the box's left side 0.1 m
+        right of the edge. The final y_b = y_shelf + h/2 - 4 mm with a
+        downward 0.1 m/s makes the shelf impact happen at non-zero speed
+        ~40 ms before the reference ends (t ~ 1.8 s), and the first-order
+        hold after the end keeps pushing down if it comes late. The tilt of
+        +-0.02 rad lowers one bottom corner by w sin(0.02) = 2 mm, i.e.
+        ~20 ms at 0.1 m/s: the corners land near-simultaneously, the right
+        one (p_4) first when theta_b < 0 (probability 0.8, fig. C-4). Peak
+        box reference accelerations are ~5 m/s^2 vertically (holding needs
+        lambda_N >= m (g + a) / (2 mu) ~ 11 N < lambda_N^min = 15 N) and
+        ~4 m/s^2 horizontally.
+
+        Noise: x_b via points 3 and 5 (std 1 cm), y_b via points 3 (1 cm) and
+        5 (1 mm: keeps the target below the shelf top), theta_b via points
+        4 and 5 (5 mm... i.e. 0.005 rad, so |theta| stays > 0 and the sign is
+        the Bernoulli draw's).
+
+    Attributes:
+        n_demos: number of demonstrations D (section 4-4: five).
+        duration: longest rollout [s]; the lift ends by ~1.8 s.
+        box_x0, box_x0_std: nominal initial box x_b(0) and its noise std [m].
+        ee_q0, ee_q0_std: nominal initial [x_1, y_1, x_2, y_2] and noise std [m].
+        ee_t_end: end time of the mode-0 quintic [s].
+        ee_inset: depth of the final mode-0 via point inside the nominal box
+            sides [m] (x_1 = x_b - w/2 + inset, x_2 = x_b + w/2 - inset).
+        ee_y_final: height of the final end-effector via point above the box
+            centre h_b/2 [m].
+        ee_vf, ee_vf_std: final velocities of [x_1, y_1, x_2, y_2] and noise
+            std [m/s]; x_1 inwards is +, x_2 inwards is -.
+        lift_tau: mode-1 via-point times relative to grasp_complete, (5,),
+            first 0 (the measured state) [s].
+        lift_x, lift_vx, lift_ax, lift_x_std: via points 2..5 of x_b: value,
+            velocity, acceleration, noise std on the value, (4,) each.
+        lift_y, lift_vy, lift_ay, lift_y_std: the same for y_b.
+        lift_theta, lift_vtheta, lift_atheta, lift_theta_std: the same for
+            theta_b [rad]; the signed ones hold magnitudes.
+        lift_theta_signed: which theta via points 2..5 get the Bernoulli sign.
+        p_theta_negative: probability that the sign is negative (App. C: 0.8).
+        force_ref: constant normal-force reference lambda_N1 = lambda_N2 after
+            the ramp [N], equal between demonstrations (fig. C-5).
+        force_ramp_time: duration of the quintic force ramp from its start
+            value (default 0) to ``force_ref`` [s].
+    """
+
+    n_demos: int = 5
+    duration: float = 2.5
+    # ---- initial state
+    box_x0: float = 0.40
+    box_x0_std: float = 0.005
+    ee_q0: tuple[float, ...] = (0.20, 0.10, 0.60, 0.10)
+    ee_q0_std: tuple[float, ...] = (0.005, 0.005, 0.005, 0.005)
+    # ---- mode 0
+    ee_t_end: float = 0.40
+    ee_inset: float = 0.015
+    ee_y_final: float = 0.0
+    ee_vf: tuple[float, ...] = (0.4, 0.0, -0.4, 0.0)
+    ee_vf_std: tuple[float, ...] = (0.05, 0.0, 0.05, 0.0)
+    # ---- mode 1 (via points 2..5; via point 1 is measured)
+    lift_tau: tuple[float, ...] = (0.0, 0.45, 0.85, 1.15, 1.40)
+    lift_x: tuple[float, ...] = (0.43, 0.58, 0.82, 0.85)
+    lift_vx: tuple[float, ...] = (0.15, 0.65, 0.25, 0.0)
+    lift_ax: tuple[float, ...] = (0.5, 1.5, -3.0, 0.0)
+    lift_x_std: tuple[float, ...] = (0.0, 0.01, 0.0, 0.01)
+    lift_y: tuple[float, ...] = (0.52, 1.09, 1.085, 1.046)
+    lift_vy: tuple[float, ...] = (2.1, 0.3, -0.05, -0.1)
+    lift_ay: tuple[float, ...] = (0.0, -3.0, 0.0, 0.0)
+    lift_y_std: tuple[float, ...] = (0.0, 0.01, 0.0, 0.001)
+    lift_theta: tuple[float, ...] = (0.0, 0.0, 0.02, 0.02)
+    lift_vtheta: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    lift_atheta: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    lift_theta_std: tuple[float, ...] = (0.0, 0.0, 0.005, 0.005)
+    lift_theta_signed: tuple[bool, ...] = (False, False, True, True)
+    p_theta_negative: float = 0.8
+    # ---- normal-force reference (mode 1)
+    force_ref: float = 25.0
+    force_ramp_time: float = 0.1
+
+    _positive = ("n_demos", "duration", "ee_t_end", "force_ramp_time")
+    _nonneg = ("box_x0_std", "ee_q0_std", "ee_vf_std", "lift_x_std", "lift_y_std", "lift_theta_std",
+               "ee_inset", "force_ref", "lift_tau")
+
+    def validate(self) -> None:
+        n = "DemoParams"
+        if int(self.n_demos) != self.n_demos:
+            raise ParameterError(f"{n}.n_demos = {self.n_demos!r} must be an integer")
+        for name in ("ee_q0", "ee_q0_std", "ee_vf", "ee_vf_std"):
+            if len(getattr(self, name)) != 4:
+                raise ParameterError(f"{n}.{name} has {len(getattr(self, name))} entries; give 4 "
+                                     "([x_1, y_1, x_2, y_2])")
+        for name in ("lift_x", "lift_vx", "lift_ax", "lift_x_std", "lift_y", "lift_vy", "lift_ay",
+                     "lift_y_std", "lift_theta", "lift_vtheta", "lift_atheta", "lift_theta_std",
+                     "lift_theta_signed"):
+            if len(getattr(self, name)) != 4:
+                raise ParameterError(f"{n}.{name} has {len(getattr(self, name))} entries; give 4 "
+                                     "(via points 2..5; via point 1 is the measured state)")
+        tau = self.lift_tau
+        if len(tau) != 5 or tau[0] != 0.0 or not all(b > a for a, b in zip(tau, tau[1:], strict=False)):
+            raise ParameterError(f"{n}.lift_tau = {tau!r}: give 5 strictly increasing times starting at 0.0")
+        if not 0.0 <= self.p_theta_negative <= 1.0:
+            raise ParameterError(f"{n}.p_theta_negative = {self.p_theta_negative!r} must be in [0, 1]")
+        if not self.ee_q0[0] < self.box_x0 < self.ee_q0[2]:
+            raise ParameterError(f"{n}: end effector 1 must start left and 2 right of the box: "
+                                 f"x_1(0) = {self.ee_q0[0]}, x_b(0) = {self.box_x0}, x_2(0) = {self.ee_q0[2]}")
+        if not (self.ee_vf[0] > 0 and self.ee_vf[2] < 0):
+            raise ParameterError(f"{n}.ee_vf = {self.ee_vf!r}: the final x velocities must point into the "
+                                 "box (x_1 > 0, x_2 < 0) so that contact happens at non-zero speed")
+        if not self.duration > self.ee_t_end:
+            raise ParameterError(f"{n}.duration = {self.duration} must exceed ee_t_end = {self.ee_t_end}")
 
 
 @dataclass(frozen=True)
