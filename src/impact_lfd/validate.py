@@ -95,6 +95,14 @@ def _first_interval(mask: np.ndarray) -> tuple[int, int] | None:
     return (i0, i0 + int(off[0])) if off.size else (i0, len(mask))
 
 
+def _crossing(t: np.ndarray, x: np.ndarray, i: int) -> float:
+    """Time where x crosses 0 between samples i-1 and i (linear interpolation)."""
+    if i == 0:
+        return float(t[0])
+    x0, x1 = x[i - 1], x[i]
+    return float(t[i - 1] + (t[i] - t[i - 1]) * x0 / (x0 - x1)) if x0 != x1 else float(t[i])
+
+
 def case_drop(make_plant: Callable[[], Plant], params: Params) -> tuple[dict[str, float], dict[str, Trace]]:
     mp = params.model
     q0 = _far_ees(np.array([0.4, mp.h_b / 2, 0.0, 0, 0, 0, 0]))
@@ -110,8 +118,15 @@ def case_drop(make_plant: Callable[[], Plant], params: Params) -> tuple[dict[str
         raise RuntimeError("drop: the box never touched the floor")
     i0, i1 = iv
     out["peak_force_N"] = float(F[i0:i1].max())
-    out["contact_duration_s"] = float(tr.t[i1] - tr.t[i0]) if i1 < len(F) else math.nan
-    out["rebound_velocity_mps"] = float(tr.qd[i1, 1]) if i1 < len(F) else math.nan
+    if i1 < len(F):
+        # touch-down and lift-off instants interpolated where the mean indentation crosses 0;
+        # the rebound velocity is extrapolated back to lift-off under gravity (free flight)
+        t_on = _crossing(tr.t, dmean, i0)
+        t_off = _crossing(tr.t, dmean, i1)
+        out["contact_duration_s"] = float(t_off - t_on)
+        out["rebound_velocity_mps"] = float(tr.qd[i1, 1] + mp.g * (tr.t[i1] - t_off))
+    else:
+        out["contact_duration_s"] = out["rebound_velocity_mps"] = math.nan
     ipk = i0 + int(np.argmax(F[i0:i1]))
     sel = slice(i0, ipk + 1)  # compression phase
     ddot = tr.qd[sel, 1] * -1.0
@@ -236,3 +251,23 @@ def check_tolerances(results: dict[str, Any]) -> dict[str, dict[str, bool]]:
         rel = results[case]["relative_error"]
         out[case] = {k: bool(k in rel and rel[k] <= tol) for k, tol in tols.items()}
     return out
+
+
+def write_validation(out_dir, params: Params | None = None, cases=CASES,
+                     progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run :func:`run_validation`, write ``validate.json`` and comparison PNGs to ``out_dir``."""
+    from pathlib import Path
+
+    from impact_lfd.io import write_json
+    from impact_lfd.plots import plot_validation
+
+    params = params or Params()
+    out_dir = Path(out_dir)
+    results, traces = run_validation(params, cases=cases, progress=progress)
+    results["variant"] = params.departures.name
+    results["tolerances"] = TOLERANCES
+    results["within_tolerance"] = check_tolerances(results)
+    write_json(out_dir / "validate.json", results)
+    results["figures"] = [str(p) for p in plot_validation(traces, out_dir)]
+    write_json(out_dir / "validate.json", results)
+    return results

@@ -1,0 +1,149 @@
+"""Command line: ``impact-lfd <command> ...`` (also ``python -m impact_lfd``).
+
+Commands:
+    validate   cross-validate MuJoCo against the ODE model (eq. 4-2)
+    demos      generate noisy demonstrations (section 4-4, Appendix C)
+    learn      segment, extend and fit one ProMP per mode (chapter 3)
+    execute    run one execution with the RS or the classical controller
+    reproduce  the whole pipeline: demos, learning, executions, report, videos
+
+Bad input prints one line ``impact-lfd: error: ...`` and exits with code 2;
+a numerical failure exits with code 1 after saving what was produced.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from impact_lfd.errors import ImpactLfdError, InputError
+
+EXIT_INPUT = 2
+EXIT_FAILURE = 1
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports bad input as one line (no usage dump)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        raise InputError(f"{message} (see '{self.prog} --help')")
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {v}")
+    return v
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+def _params(variant: str):
+    from impact_lfd.params import Params
+
+    return Params() if variant == "stabilized" else Params.as_written()
+
+
+def _add_variant(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--variant", choices=("stabilized", "as_written"), default="stabilized",
+                   help="physics variant: the thesis model as written, or with the documented "
+                        "departures that make the closed loop settle (default; see README)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="impact-lfd", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("validate", help="cross-validate MuJoCo against the ODE model")
+    p.add_argument("--out", default="validate_out", help="output directory (default: validate_out)")
+    p.add_argument("--cases", nargs="+", default=None, help="subset of cases to run")
+    p.add_argument("--force", action="store_true", help="overwrite a previous validation in --out")
+    _add_variant(p)
+
+    p = sub.add_parser("demos", help="generate noisy demonstrations")
+    p.add_argument("--n", type=_positive_int, default=5, help="number of demonstrations (default 5)")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed, a non-negative integer")
+    p.add_argument("--plant", choices=("mujoco", "ode"), default="mujoco")
+    p.add_argument("--out", default="demos.npz", help="output .npz (a .json summary is written beside it)")
+    _add_variant(p)
+
+    p = sub.add_parser("learn", help="fit the per-mode ProMPs on a demonstrations file")
+    p.add_argument("demos", help="demonstrations .npz written by 'impact-lfd demos'")
+    p.add_argument("--out", default="model.npz", help="output model .npz (a .json beside it)")
+    p.add_argument("--figures", default=None, help="directory for the learning figures (optional)")
+
+    p = sub.add_parser("execute", help="run one execution of a learned model")
+    p.add_argument("model", help="learned model .npz written by 'impact-lfd learn'")
+    p.add_argument("--scenario", default="nominal")
+    p.add_argument("--controller", choices=("rs", "classical"), default="rs")
+    p.add_argument("--plant", choices=("mujoco", "ode"), default="mujoco")
+    p.add_argument("--out", default="run.npz", help="output .npz log (metrics in a .json beside it)")
+
+    p = sub.add_parser("reproduce", help="run the whole pipeline and write a report")
+    p.add_argument("--out", default="reproduce_out", help="output directory (default: reproduce_out)")
+    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--no-video", action="store_true", help="skip rendering the MP4 videos")
+    p.add_argument("--force", action="store_true", help="overwrite a previous run in --out")
+    _add_variant(p)
+    return ap
+
+
+# --------------------------------------------------------------------------
+
+
+def cmd_validate(args) -> int:
+    from impact_lfd.io import check_output_dir
+    from impact_lfd.validate import CASES, check_tolerances, write_validation
+
+    cases = tuple(args.cases) if args.cases else CASES
+    bad = [c for c in cases if c not in CASES]
+    if bad:
+        raise InputError(f"unknown case(s) {bad}; valid cases: {', '.join(CASES)}")
+    out = check_output_dir(args.out, force=args.force, marker="validate.json")
+    params = _params(args.variant)
+    t0 = time.perf_counter()
+    results = write_validation(out, params, cases=cases,
+                               progress=lambda s: print(f"  validate: {s}", file=sys.stderr, flush=True))
+    ok = check_tolerances(results)
+    for case, checks in ok.items():
+        line = ", ".join(f"{k} {'ok' if v else 'OUT OF TOLERANCE'}" for k, v in checks.items())
+        print(f"{case}: {line}")
+    print(f"wrote {out / 'validate.json'} ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+COMMANDS = {"validate": cmd_validate}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return COMMANDS[args.command](args)
+    except InputError as e:
+        print(f"impact-lfd: error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+    except ImpactLfdError as e:
+        print(f"impact-lfd: {type(e).__name__}: {e}", file=sys.stderr)
+        return EXIT_FAILURE
+    except KeyboardInterrupt:
+        print("impact-lfd: interrupted", file=sys.stderr)
+        return 130
+
+
+def _path(p: str) -> Path:
+    return Path(p)
