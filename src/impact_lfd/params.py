@@ -157,6 +157,8 @@ class SimParams(_Validated):
         ode_method / ode_rtol / ode_atol: scipy ``solve_ivp`` settings of the
             ODE plant (stiff implicit integrator, analogue of ``ode15s``).
         ode_max_step: largest ODE step [s], so no contact onset is skipped.
+        settle_time: how long a rollout runs on after ``placed`` [s], holding
+            the impact-phase feedforward, before the success check.
     """
 
     dt: float = 1e-3
@@ -168,8 +170,9 @@ class SimParams(_Validated):
     ode_rtol: float = 1e-6
     ode_atol: float = 1e-9
     ode_max_step: float = 2.5e-4
+    settle_time: float = 0.1
 
-    _positive = ("dt", "mj_substeps", "impratio", "mj_friction_ref_force", "ode_rtol", "ode_atol", "ode_max_step")
+    _positive = ("dt", "mj_substeps", "impratio", "mj_friction_ref_force", "ode_rtol", "ode_atol", "ode_max_step", "settle_time")
 
     def validate(self) -> None:
         if self.mj_integrator not in ("Euler", "implicitfast", "implicit", "RK4"):
@@ -338,14 +341,14 @@ class DemoParams(_Validated):
     ee_vf_std: tuple[float, ...] = (0.05, 0.0, 0.05, 0.0)
     # ---- mode 1 (via points 2..5; via point 1 is measured)
     lift_tau: tuple[float, ...] = (0.0, 0.45, 0.85, 1.15, 1.40)
-    lift_x: tuple[float, ...] = (0.43, 0.58, 0.82, 0.85)
-    lift_vx: tuple[float, ...] = (0.15, 0.65, 0.25, 0.0)
-    lift_ax: tuple[float, ...] = (0.5, 1.5, -3.0, 0.0)
-    lift_x_std: tuple[float, ...] = (0.0, 0.01, 0.0, 0.01)
-    lift_y: tuple[float, ...] = (0.52, 1.09, 1.085, 1.046)
-    lift_vy: tuple[float, ...] = (2.1, 0.3, -0.05, -0.1)
-    lift_ay: tuple[float, ...] = (0.0, -3.0, 0.0, 0.0)
-    lift_y_std: tuple[float, ...] = (0.0, 0.01, 0.0, 0.001)
+    lift_x: tuple[float, ...] = (0.405, 0.54, 0.77, 0.85)
+    lift_vx: tuple[float, ...] = (0.05, 0.55, 0.70, 0.0)
+    lift_ax: tuple[float, ...] = (0.5, -1.4, -3.3, 0.0)
+    lift_x_std: tuple[float, ...] = (0.0, 0.005, 0.0, 0.0075)
+    lift_y: tuple[float, ...] = (0.36, 0.975, 1.095, 1.046)
+    lift_vy: tuple[float, ...] = (1.53, 1.0, -0.2, -0.1)
+    lift_ay: tuple[float, ...] = (4.1, -3.9, -3.6, 0.0)
+    lift_y_std: tuple[float, ...] = (0.0, 0.005, 0.0, 0.001)
     lift_theta: tuple[float, ...] = (0.0, 0.0, 0.02, 0.02)
     lift_vtheta: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
     lift_atheta: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
