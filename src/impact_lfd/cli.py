@@ -126,7 +126,28 @@ def cmd_validate(args) -> int:
     return 0
 
 
-COMMANDS = {"validate": cmd_validate}
+def cmd_demos(args) -> int:
+    from impact_lfd.demos import demo_line, demo_statistics, generate_demos, save_demos
+    from impact_lfd.io import check_output_file
+
+    out = check_output_file(args.out, suffix=".npz")
+    params = _params(args.variant)
+    t0 = time.perf_counter()
+    logs = generate_demos(args.n, args.seed, params, args.plant,
+                          on_demo=lambda d, lg: print(demo_line(d, lg), flush=True))
+    npz, js = save_demos(out, logs, params, args.seed, args.plant)
+    st = demo_statistics(logs)
+    print(f"{st['n_success']}/{st['n']} succeeded; first_ee {st['first_ee']}, first_corner "
+          f"{st['first_corner']}, first_ee_contact spread {st['first_ee_contact_spread_s'] * 1e3:.1f} ms; "
+          f"wrote {npz} and {js} ({time.perf_counter() - t0:.1f} s)")
+    if st["n_success"] < st["n"]:
+        print(f"impact-lfd: {st['n'] - st['n_success']} demonstration(s) failed; they are kept in "
+              f"{npz} and marked failed", file=sys.stderr)
+        return EXIT_FAILURE
+    return 0
+
+
+COMMANDS = {"validate": cmd_validate, "demos": cmd_demos}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

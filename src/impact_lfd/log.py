@@ -88,3 +88,45 @@ class RolloutLog:
         d = self.summary()
         d["meta"] = self.meta
         return d
+
+
+# --------------------------------------------------------------------------
+# sets of rollouts on disk (demonstrations)
+
+DEMOS_KIND = "demonstrations"
+DEMOS_SCHEMA = 1
+
+
+def save_rollouts(path, logs: list[RolloutLog], *, kind: str = DEMOS_KIND, schema_version: int = DEMOS_SCHEMA,
+                  header: dict[str, Any] | None = None):
+    """Save rollouts to one ``.npz``: arrays ``d{n}_{name}``, per-rollout info in the header.
+
+    ``header`` typically holds ``params`` (``Params.to_dict()``) and ``seed``.
+    """
+    from impact_lfd.io import save_npz
+
+    arrays: dict[str, np.ndarray] = {}
+    for n, lg in enumerate(logs):
+        arrays.update(lg.to_arrays(prefix=f"d{n}_"))
+    h = dict(header or {})
+    h["rollouts"] = [lg.info() for lg in logs]
+    return save_npz(path, arrays, kind=kind, schema_version=schema_version, header=h)
+
+
+def load_rollouts(path, *, kind: str = DEMOS_KIND, schema_version: int = DEMOS_SCHEMA
+                  ) -> tuple[list[RolloutLog], dict[str, Any]]:
+    """Load what :func:`save_rollouts` wrote; returns (logs, header)."""
+    from impact_lfd.errors import DataFileError
+    from impact_lfd.io import load_npz
+
+    arrays, header = load_npz(path, kind=kind, schema_version=schema_version)
+    infos = header.get("rollouts")
+    if not isinstance(infos, list):
+        raise DataFileError(path, "header has no 'rollouts' list")
+    logs = []
+    for n, info in enumerate(infos):
+        try:
+            logs.append(RolloutLog.from_arrays(arrays, info, prefix=f"d{n}_"))
+        except KeyError as e:
+            raise DataFileError(path, f"rollout {n} is missing array {e}") from None
+    return logs, header

@@ -94,9 +94,9 @@ class ModelParams(_Validated):
     d_b: float = 0.1          # depth of the box along MuJoCo's y [m] (MuJoCo only)
     ee_radius: float = 0.01   # radius of the end-effector sphere geom [m] (MuJoCo only)
 
-    _positive = ("m_1", "m_2", "m_b", "h_b", "w_b", "k_ccm", "n_ccm", "mu_w", "k_w",
+    _positive = ("m_1", "m_2", "m_b", "h_b", "w_b", "k_ccm", "n_ccm", "k_w",
                  "y_shelf", "g", "d_b", "ee_radius")
-    _nonneg = ("c_ccm",)
+    _nonneg = ("c_ccm", "mu_w")
 
     @property
     def I_b(self) -> float:
@@ -194,7 +194,8 @@ class ControllerParams(_Validated):
         delta_st: duration of the smooth step f_N^step (4-23) [s].
         delta_im: delay Delta_im closing an impact phase (4-26, 4-28) [s].
         w_reg: tiny Tikhonov weight on all QP variables, so each QP is strictly
-            convex (not in the thesis; it changes the optimum by < 1e-6 relative).
+            convex (not in the thesis; measured: accelerations change by < 1e-6
+            relative, u and lambda by about w_reg / w_force = 1e-5 relative).
         qp_solver: qpsolvers backend.
     """
 
@@ -255,49 +256,65 @@ class DemoParams(_Validated):
 
     Mode 0 (end effectors in free motion, times from t = 0):
         The box rests at x_b(0) = 0.40 (its right side 0.25 m left of the shelf
-        edge, so the end effectors never pass under the shelf). The end
+        edge, so end effector 2 never passes under the shelf). The end
         effectors start 0.15 m from the box sides and 5 cm above the box
         centre, at rest, and move in ``ee_t_end`` = 0.40 s to a point
         ``ee_inset`` = 15 mm inside the NOMINAL box sides at mid-height, with a
-        final inward speed of 0.4 m/s (zero acceleration). Contact therefore
-        happens ~35 ms before the reference ends, at t ~ 0.36 s and at
-        ~0.4 m/s. The noise on x_b(0) (5 mm) moves one side towards and the
-        other away from its end effector: +-5 mm is +-12 ms at 0.4 m/s, so the
-        two contacts are ~0-30 ms apart and come in either order. Initial
-        end-effector noise (5 mm) and final-speed noise (0.05 m/s, x only;
-        the vertical final velocity stays 0 so the contact point stays near
-        mid-height) add further spread.
+        final inward speed of 0.4 m/s (zero acceleration; peak reference
+        acceleration ~4 m/s^2). Contact therefore happens ~35 ms before the
+        reference ends, at t ~ 0.36 s and ~0.43 m/s. The noise on x_b(0)
+        (std 5 mm) moves one side towards and the other away from its end
+        effector (5 mm is ~12 ms at 0.4 m/s), so the two contacts come in
+        either order (~50/50), on average ~20 ms apart. Initial end-effector
+        noise (5 mm) and final-speed noise (0.05 m/s, x only: the vertical
+        final velocity stays 0 so the contact point stays at mid-height) add
+        spread: over 2000 draws the reference reaches the box sides between
+        0.32 and 0.42 s at 0.25-0.6 m/s.
 
-    Mode 1 (lifting, times relative to t_1^0 = grasp_complete ~ 0.38-0.42 s):
-        Via point 1 is the measured box state. Via points 2..5 at
-        tau = 0.45, 0.85, 1.15, 1.40 s:
+    Mode 1 (lifting, times tau relative to t_1^0 = grasp_complete ~ 0.4 s):
+        Via point 1 is the measured box state (p, v, a). Via points 2..5
+        (values, with velocity and acceleration in brackets):
 
-        ===  =====  ==========  =======  ===================================
-        vp   x_b    y_b (v_y)   theta_b  why
-        ===  =====  ==========  =======  ===================================
-        2    0.43   0.52 (2.1)  0        fast straight climb, x barely moves
-        3    0.58   1.09 (0.3)  0        near the top; right corner at 0.63
-        4    0.82   1.085 (-.05) -+0.02  over the shelf, tilt set by sign
-        5    0.85   1.046(-0.1) -+0.02   4 mm "inside" the shelf, downwards
-        ===  =====  ==========  =======  ===================================
+        ==  ====  ==================  ===================  ========  =====================
+        vp  tau   x_b (v, a)          y_b (v, a)           theta_b   why
+        ==  ====  ==================  ===================  ========  =====================
+        2   0.45  0.40  (0.04, 0.6)   0.355 (1.5, 4.0)     0         climb, x nearly still
+        3   0.85  0.525 (0.61, 1.0)   0.975 (1.0, -4.0)    0         braking the climb
+        4   1.15  0.77  (0.69, -3.3)  1.095 (-0.19, -3.9)  -+0.02    over the shelf, tilt
+        5   1.40  0.85  (0, 0)        1.046 (-0.1, 0)      -+0.02    4 mm into the shelf
+        ==  ====  ==================  ===================  ========  =====================
 
-        The bottom is above y = 1.0 + 2 cm before the right bottom corner
-        reaches x = 0.7; the final x_b = 0.85 leaves the box's left side 0.1 m
-        right of the edge. The final y_b = y_shelf + h/2 - 4 mm with a
-        downward 0.1 m/s makes the shelf impact happen at non-zero speed
-        ~40 ms before the reference ends (t ~ 1.8 s), and the first-order
-        hold after the end keeps pushing down if it comes late. The tilt of
-        +-0.02 rad lowers one bottom corner by w sin(0.02) = 2 mm, i.e.
-        ~20 ms at 0.1 m/s: the corners land near-simultaneously, the right
-        one (p_4) first when theta_b < 0 (probability 0.8, fig. C-4). Peak
-        box reference accelerations are ~5 m/s^2 vertically (holding needs
-        lambda_N >= m (g + a) / (2 mu) ~ 11 N < lambda_N^min = 15 N) and
-        ~4 m/s^2 horizontally.
+        The numbers come from minimising the peak box accelerations (plus a
+        little jerk) under a shelf-edge clearance constraint, then rounding:
+        the climb is as fast as |a_y| ~ 4 m/s^2 allows (quintics cannot do
+        better than ~5.8 D / T^2 rest to rest; the accelerations prescribed
+        at via points 2-4 give a near trapezoidal profile), x_b is held back
+        until y_b is high and crosses with v_x ~ 0.7 m/s. Nominally the right
+        bottom corner passes x = 0.7 at tau ~ 1.0 s with the bottom 33 mm above
+        the shelf top (>= 24 mm over 1000 noisy draws). The final x_b = 0.85
+        leaves the box's left side 0.1 m right of the edge. The final
+        y_b = y_shelf + h/2 - 4 mm, reached going down at 0.1 m/s, makes the
+        shelf impact happen at non-zero speed ~40 ms before the reference ends
+        (t ~ 1.75 s for a grasp at 0.4 s; the lift is over before 2 s), and the
+        first-order hold after the end keeps pushing down if it comes late.
+        The tilt of -+0.02 rad lowers one bottom corner by w sin(0.02) = 2 mm,
+        i.e. ~20 ms at 0.1 m/s: the corners land near-simultaneously (<= 31 ms
+        apart), the right one (p_4) first when theta_b < 0 (probability 0.8,
+        fig. C-4). Peak box reference accelerations: |a_x| 3.4, |a_y| 4.2 m/s^2,
+        |a_theta| 1.3 rad/s^2 nominally; <= 5.2, 5.2 m/s^2 and 2.3 rad/s^2 with
+        noise. Holding the box then needs lambda_N >= m (g + a) / (2 mu)
+        <= 10.7 N < lambda_N^min = 15 N < force_ref = 25 N.
 
-        Noise: x_b via points 3 and 5 (std 1 cm), y_b via points 3 (1 cm) and
-        5 (1 mm: keeps the target below the shelf top), theta_b via points
-        4 and 5 (5 mm... i.e. 0.005 rad, so |theta| stays > 0 and the sign is
-        the Bernoulli draw's).
+        Noise (std): x_b via point 3: 5 mm, via point 5: 7.5 mm (final place);
+        y_b via point 3: 5 mm (height of the climb), via point 5: 1 mm (keeps
+        the target below the shelf top); theta_b via points 4 and 5: 0.005 rad
+        (four standard deviations below 0.02, so the sign is the Bernoulli
+        draw's). Larger noise on via point 3 eats the edge clearance and
+        pushes the peak accelerations above ~6 m/s^2.
+
+        Force reference: a quintic ramp (zero slope at both ends) from the
+        start value to 25 N in 0.1 s, then constant; 25 N > lambda_N^min = 15 N
+        leaves margin for the friction cone at the peak accelerations.
 
     Attributes:
         n_demos: number of demonstrations D (section 4-4: five).
@@ -341,13 +358,13 @@ class DemoParams(_Validated):
     ee_vf_std: tuple[float, ...] = (0.05, 0.0, 0.05, 0.0)
     # ---- mode 1 (via points 2..5; via point 1 is measured)
     lift_tau: tuple[float, ...] = (0.0, 0.45, 0.85, 1.15, 1.40)
-    lift_x: tuple[float, ...] = (0.405, 0.54, 0.77, 0.85)
-    lift_vx: tuple[float, ...] = (0.05, 0.55, 0.70, 0.0)
-    lift_ax: tuple[float, ...] = (0.5, -1.4, -3.3, 0.0)
+    lift_x: tuple[float, ...] = (0.40, 0.525, 0.77, 0.85)
+    lift_vx: tuple[float, ...] = (0.04, 0.61, 0.69, 0.0)
+    lift_ax: tuple[float, ...] = (0.6, 1.0, -3.3, 0.0)
     lift_x_std: tuple[float, ...] = (0.0, 0.005, 0.0, 0.0075)
-    lift_y: tuple[float, ...] = (0.36, 0.975, 1.095, 1.046)
-    lift_vy: tuple[float, ...] = (1.53, 1.0, -0.2, -0.1)
-    lift_ay: tuple[float, ...] = (4.1, -3.9, -3.6, 0.0)
+    lift_y: tuple[float, ...] = (0.355, 0.975, 1.095, 1.046)
+    lift_vy: tuple[float, ...] = (1.5, 1.0, -0.19, -0.1)
+    lift_ay: tuple[float, ...] = (4.0, -4.0, -3.9, 0.0)
     lift_y_std: tuple[float, ...] = (0.0, 0.005, 0.0, 0.001)
     lift_theta: tuple[float, ...] = (0.0, 0.0, 0.02, 0.02)
     lift_vtheta: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
@@ -384,7 +401,8 @@ class DemoParams(_Validated):
             raise ParameterError(f"{n}.p_theta_negative = {self.p_theta_negative!r} must be in [0, 1]")
         if not self.ee_q0[0] < self.box_x0 < self.ee_q0[2]:
             raise ParameterError(f"{n}: end effector 1 must start left and 2 right of the box: "
-                                 f"x_1(0) = {self.ee_q0[0]}, x_b(0) = {self.box_x0}, x_2(0) = {self.ee_q0[2]}")
+                                 f"x_1(0) = {self.ee_q0[0]}, x_b(0) = {self.box_x0}, "
+                                 f"x_2(0) = {self.ee_q0[2]}")
         if not (self.ee_vf[0] > 0 and self.ee_vf[2] < 0):
             raise ParameterError(f"{n}.ee_vf = {self.ee_vf!r}: the final x velocities must point into the "
                                  "box (x_1 > 0, x_2 < 0) so that contact happens at non-zero speed")

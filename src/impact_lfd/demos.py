@@ -1,0 +1,100 @@
+"""Demonstrations: noisy quintic references tracked by the mode-wise QPs (section 4-4).
+
+Demonstration d of seed S draws its references from
+``np.random.default_rng(np.random.SeedSequence(S).spawn(n)[d])``, so it is the
+same whatever else runs, and the same seed gives the same log bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from impact_lfd.log import EVENTS, RolloutLog, save_rollouts
+from impact_lfd.params import Params
+from impact_lfd.rollout import DemoController, rollout
+
+
+def make_plant(name: str, params: Params):
+    """A plant by name: ``"mujoco"`` or ``"ode"``."""
+    if name == "mujoco":
+        from impact_lfd.plant import MujocoPlant
+
+        return MujocoPlant(params)
+    if name == "ode":
+        from impact_lfd.ode import OdePlant
+
+        return OdePlant(params)
+    from impact_lfd.errors import InputError
+
+    raise InputError(f"unknown plant {name!r}; use 'mujoco' or 'ode'")
+
+
+def demo_rngs(seed: int, n: int) -> list[np.random.Generator]:
+    """One independent generator per demonstration (see module docstring)."""
+    return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(n)]
+
+
+def run_demo(params: Params, rng: np.random.Generator, plant_name: str = "mujoco", plant=None,
+             meta: dict[str, Any] | None = None) -> RolloutLog:
+    """One demonstration with references drawn from ``rng``."""
+    from impact_lfd.references import sample_demo_reference
+
+    ref = sample_demo_reference(params, rng)
+    plant = plant or make_plant(plant_name, params)
+    log = rollout(plant, DemoController(params, ref), params, ref.q0, ref.qd0, meta=meta)
+    log.meta["reference"] = ref.to_dict()
+    return log
+
+
+def generate_demos(n: int, seed: int, params: Params | None = None, plant_name: str = "mujoco",
+                   progress: bool = True, on_demo=None) -> list[RolloutLog]:
+    """Run ``n`` demonstrations of ``seed``; ``on_demo(d, log)`` is called after each."""
+    from tqdm import tqdm
+
+    params = params or Params()
+    logs = []
+    plant = make_plant(plant_name, params)
+    it = tqdm(list(enumerate(demo_rngs(seed, n))), desc=f"demos ({plant_name})", unit="demo",
+              disable=not progress, leave=False)
+    for d, rng in it:
+        log = run_demo(params, rng, plant_name, plant=plant, meta={"seed": seed, "index": d})
+        logs.append(log)
+        if on_demo:
+            on_demo(d, log)
+    return logs
+
+
+def demo_line(d: int, log: RolloutLog) -> str:
+    """The one-line summary printed per demonstration."""
+    ev = " ".join(f"{k}={v:.3f}" if math.isfinite(v) else f"{k}=--" for k, v in log.events.items())
+    status = "ok  " if log.success else "FAIL"
+    line = f"demo {d}: {status} {ev} first_ee={log.first_ee} first_corner={log.first_corner}"
+    if not log.success:
+        line += f" ({log.failure})"
+    return line
+
+
+def save_demos(path, logs: list[RolloutLog], params: Params, seed: int, plant_name: str) -> tuple[Path, Path]:
+    """Write the set to ``path`` (.npz) and the summary ``{"demos": [...]}`` beside it (.json)."""
+    from impact_lfd.io import write_json
+
+    path = Path(path)
+    save_rollouts(path, logs, header={"params": params.to_dict(), "seed": seed, "plant": plant_name})
+    js = path.with_suffix(".json")
+    write_json(js, {"seed": seed, "plant": plant_name, "demos": [lg.summary() for lg in logs]})
+    return path, js
+
+
+def demo_statistics(logs: list[RolloutLog]) -> dict[str, Any]:
+    """Orders and spreads of a demonstration set."""
+    ev = {k: [lg.events[k] for lg in logs] for k in EVENTS}
+    fc = [lg.events["first_ee_contact"] for lg in logs if math.isfinite(lg.events["first_ee_contact"])]
+    return {"n": len(logs), "n_success": int(sum(lg.success for lg in logs)),
+            "first_ee": {s: sum(lg.first_ee == s for lg in logs) for s in ("left", "right")},
+            "first_corner": {s: sum(lg.first_corner == s for lg in logs) for s in ("left", "right")},
+            "first_ee_contact_spread_s": float(max(fc) - min(fc)) if fc else math.nan,
+            "events": ev}

@@ -1,0 +1,547 @@
+"""The thesis's own planar model as an ODE plant (section 4-2).
+
+Seven degrees of freedom ``q = [x_b, y_b, theta_b, x_1, y_1, x_2, y_2]``
+(Table 4-2), state ``x = [q, qd]`` of shape (14,), input
+``u = [u_1x, u_1y, u_2x, u_2y]`` [N] held constant over each control period.
+
+Equations of motion, thesis eq. (4-2)::
+
+    M_b qdd_b = [sum_z R_AB ^B lambda_z + sum_c ^A lambda_c + m_b g ;
+                 sum_z ^B p_z x ^B lambda_z + sum_c (^B p_c x ^B R_A ^A lambda_c)]
+    m_z pdd_z = u_z - R_AB ^B lambda_z + m_z g - b pd_z          (z = 1, 2)
+
+with ``M_b = diag(m_b, m_b, I_b)``, ``g = [0, -g]``, the 2-D cross product
+``a x b = a_1 b_2 - a_2 b_1`` (4-1) and ``b = departures.ee_joint_damping``.
+
+Contacts (indices as :data:`impact_lfd.state.CONTACT_NAMES`):
+
+* end effectors on the box's sides, eq. (4-3):
+  ``^B lambda_1 = [lambda_N1, lambda_T1]`` (left side), ``^B lambda_2 =
+  [-lambda_N2, lambda_T2]`` (right side), indentations (4-6), (4-7). The
+  thesis lets the end effectors touch the box only on its sides, so the
+  force is zero unless ``|^B p_z,y| <= h_b / 2``.
+* bottom corners p_3, p_4 on the floor or shelf, eqs. (4-8)-(4-10):
+  ``^A lambda_c = [-lambda_T,c, lambda_N,c]``.
+
+Normal forces follow the exponential contact model (2-35),
+``lambda_N = k exp((c/k) delta_dot) delta^n`` for ``delta >= 0``; the
+corners add the departure ``D = departures.ground_damping``:
+``lambda_N = max(0, f_ccm + D delta_dot)``. The exponent is clipped at
+:data:`EXP_CLIP` so that an absurd indentation rate cannot overflow.
+Friction is (2-36), ``lambda_T = lambda_N mu_w min(k_w |v_T|, 1) sign(v_T)``
+= ``lambda_N mu_w clip(k_w v_T, -1, 1)``, with ``v_T = ^B pd_z,y`` the
+end effector's velocity relative to the box along the box's y axis (4-5)
+and, for the corners, ``v_T`` = the corner's world x velocity.
+
+Integration and tolerances
+--------------------------
+The thesis integrates with MATLAB's ``ode15s``; here scipy's implicit
+``Radau`` (default, ``params.sim.ode_method``; ``BDF`` and ``LSODA`` work
+too) with the analytic Jacobian :func:`jacobian`. The contact is stiff:
+``k = 1e5 N/m`` on 1 kg gives ``omega = sqrt(k/m) ~ 316 rad/s`` (period
+~20 ms; ~14 ms for the box on both corners), and the indentations are small:
+``m_b g / (2k) ~ 5e-5 m`` at rest, ``~2e-4 m`` for a 20 N squeeze, ~1 mm for
+a 0.5 m/s drop. Hence
+
+* ``atol = 1e-9`` (``SimParams.ode_atol``) on the positions: 1e-5 of the
+  smallest indentation, i.e. ~1e-4 N of contact force at k = 1e5 N/m;
+* velocities get ``atol * omega_c`` with ``omega_c = sqrt(k_ccm / m_min)``
+  (~3e-7 m/s), which weighs the position and velocity errors of the contact
+  oscillator equally (its energy norm) instead of demanding a 300 times
+  tighter velocity error than position error;
+* ``rtol = 1e-6`` (``ode_rtol``): well below the 1e-3 -- 1e-2 level at which
+  the controller and the comparisons with MuJoCo look;
+* ``max_step = 2.5e-4 s`` (``ode_max_step``): 1/50 -- 1/80 of a contact
+  period and, at the ~0.5 m/s approach speeds of the task, ~0.1 mm of
+  travel, i.e. of the order of an indentation, so no contact onset is
+  stepped over.
+
+With these settings Radau is within ~5e-8 (m, rad) of a 1e-10-tolerance
+reference through a tilted impact; BDF and LSODA (lower order) within ~6e-5.
+
+By default there is one ``solve_ivp`` call per control period (the input
+jumps at the period boundaries, so each period is a fresh smooth problem;
+the previous period's largest step is passed as ``first_step``). With
+``persistent=True`` one scipy ``Radau`` object lives across periods
+instead: its Jacobian (independent of ``u``) is reused, and at each period
+boundary the new ``u`` is set and the solver's cached ``f`` recomputed, so
+the input is still exactly piecewise constant. It relies on scipy's solver
+internals and measured only ~5-10 % faster (about 1.1 ms vs 1.0 ms per 1 ms
+control period on a 2-core machine), hence not the default.
+
+Failures -- NaN/Inf anywhere in the state, input or right-hand side, or a
+solver failure -- raise :class:`impact_lfd.errors.SimulationDiverged` with
+the time and last finite state; the plant never returns NaN.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.integrate import Radau, solve_ivp
+
+from impact_lfd import kinematics
+from impact_lfd.errors import SimulationDiverged
+from impact_lfd.params import Params
+from impact_lfd.state import NQ, NU, Contacts, Plant, State
+
+__all__ = ["EXP_CLIP", "OdePlant", "rhs", "jacobian", "ode_forces", "energy"]
+
+#: Upper clip of the exponent (c/k) delta_dot of (2-35) (e^50 ~ 5e21).
+EXP_CLIP = 50.0
+
+NX = 2 * NQ
+
+
+class _NonFinite(Exception):
+    """Internal: the right-hand side saw or produced NaN/Inf."""
+
+
+class _Consts:
+    """Floats of :class:`Params` that the right-hand side needs (pre-extracted for speed)."""
+
+    __slots__ = ("m_b", "I_b", "m_1", "m_2", "hw", "hh", "k", "a", "n", "mu", "kw",
+                 "x_shelf", "y_shelf", "g", "D", "b")
+
+    def __init__(self, params: Params):
+        m, d = params.model, params.departures
+        self.m_b, self.I_b, self.m_1, self.m_2 = float(m.m_b), float(m.I_b), float(m.m_1), float(m.m_2)
+        self.hw, self.hh = 0.5 * float(m.w_b), 0.5 * float(m.h_b)
+        self.k = float(m.k_ccm)
+        self.a = float(m.c_ccm) / float(m.k_ccm)      # c/k of (2-35) [s/m]
+        self.n = float(m.n_ccm)
+        self.mu, self.kw = float(m.mu_w), float(m.k_w)
+        self.x_shelf, self.y_shelf, self.g = float(m.x_shelf), float(m.y_shelf), float(m.g)
+        self.D = float(d.ground_damping)              # corner contacts only [N s/m]
+        self.b = float(d.ee_joint_damping)            # end-effector slides [N s/m]
+
+
+# --------------------------------------------------------------------------
+# the model
+
+
+def _eval(x: np.ndarray, u: np.ndarray | None, C: _Consts, want_jac: bool):
+    """Core of the model: accelerations, contact forces and (optionally) the Jacobian.
+
+    Args:
+        x: state [q, qd], shape (14,).
+        u: input, shape (4,) [N], or None for zero input.
+        C: pre-extracted parameters.
+        want_jac: also return d(qdd)/dx, shape (7, 14).
+
+    Returns:
+        (qdd (7,) as a list, lam_N (4,) list, lam_T (4,) list, aux, dqdd or None)
+        where aux = (delta (4,), delta_dot (4,), on_shelf (4,)).
+    """
+    xb, yb, th, x1, y1, x2, y2, vxb, vyb, w, vx1, vy1, vx2, vy2 = x.tolist()
+    c, s = math.cos(th), math.sin(th)
+    k, a, n, mu, kw, hw, hh = C.k, C.a, C.n, C.mu, C.kw, C.hw, C.hh
+
+    Fx = Fy = tau = 0.0                       # resultant on the box (world force, torque)
+    F_ee = [0.0, 0.0, 0.0, 0.0]               # -R_AB ^B lambda_z on each end effector
+    lam_N = [0.0] * 4
+    lam_T = [0.0] * 4
+    delta = [0.0] * 4
+    ddelta = [0.0] * 4
+    on_shelf = [False, False, False, False]
+    if want_jac:
+        dF = np.zeros((3, NX))                # d[Fx, Fy, tau]/dx of the box
+        dFee = np.zeros((4, NX))
+
+    # ---- end effectors on the box's sides: (4-3), (4-5), (4-6), (4-7)
+    for z, (sig, px, py, pvx, pvy, iz) in enumerate(((1.0, x1, y1, vx1, vy1, 3),
+                                                      (-1.0, x2, y2, vx2, vy2, 5))):
+        dx, dy = px - xb, py - yb
+        rbx, rby = c * dx + s * dy, -s * dx + c * dy            # ^B p_z = ^B R_A (p_z - o_B), (4-11)
+        ddx, ddy = pvx - vxb, pvy - vyb
+        ex, ey = c * ddx + s * ddy, -s * ddx + c * ddy
+        vbx, vby = ex + w * rby, ey - w * rbx                   # ^B pd_z (relative to the box)
+        dl = sig * rbx + hw                                     # (4-6): rbx + w/2; (4-7): w/2 - rbx
+        dld = sig * vbx
+        delta[z], ddelta[z] = dl, dld
+        if not (dl > 0.0 and -hh <= rby <= hh):                 # side contact only (section 4-2)
+            continue
+        arg = a * dld
+        clipped = arg > EXP_CLIP
+        E = math.exp(EXP_CLIP if clipped else arg)
+        dn = dl ** n
+        lN = k * E * dn                                         # (2-35), (4-4)
+        phi_raw = kw * vby
+        phi = 1.0 if phi_raw > 1.0 else (-1.0 if phi_raw < -1.0 else phi_raw)
+        lT = lN * mu * phi                                      # (2-36), (4-5)
+        lam_N[z], lam_T[z] = lN, lT
+        Blx, Bly = sig * lN, lT                                 # (4-3)
+        fx, fy = c * Blx - s * Bly, s * Blx + c * Bly           # R_AB ^B lambda_z
+        Fx += fx
+        Fy += fy
+        tau += rbx * Bly - rby * Blx                            # ^B p_z x ^B lambda_z, (4-1)
+        F_ee[2 * z] -= fx                                       # (4-2), end effector rows
+        F_ee[2 * z + 1] -= fy
+        if want_jac:
+            ix, iy = iz, iz + 1
+            g_rbx = np.zeros(NX)
+            g_rby = np.zeros(NX)
+            g_rbx[[ix, iy, 0, 1, 2]] = (c, s, -c, -s, rby)
+            g_rby[[ix, iy, 0, 1, 2]] = (-s, c, s, -c, -rbx)
+            g_ex = np.zeros(NX)
+            g_ey = np.zeros(NX)
+            g_ex[[ix + 7, iy + 7, 7, 8, 2]] = (c, s, -c, -s, ey)
+            g_ey[[ix + 7, iy + 7, 7, 8, 2]] = (-s, c, s, -c, -ex)
+            g_vbx = g_ex + w * g_rby
+            g_vbx[9] += rby
+            g_vby = g_ey - w * g_rbx
+            g_vby[9] -= rbx
+            g_dl = sig * g_rbx
+            g_dld = sig * g_vbx
+            g_lN = (k * E * n * dl ** (n - 1.0)) * g_dl
+            if not clipped:
+                g_lN += (lN * a) * g_dld
+            g_lT = (mu * phi) * g_lN
+            if -1.0 < phi_raw < 1.0:
+                g_lT += (lN * mu * kw) * g_vby
+            g_Blx = sig * g_lN
+            g_fx = c * g_Blx - s * g_lT
+            g_fx[2] -= fy
+            g_fy = s * g_Blx + c * g_lT
+            g_fy[2] += fx
+            dF[0] += g_fx
+            dF[1] += g_fy
+            dF[2] += Bly * g_rbx + rbx * g_lT - Blx * g_rby - rby * g_Blx
+            dFee[2 * z] -= g_fx
+            dFee[2 * z + 1] -= g_fy
+
+    # ---- bottom corners p_3, p_4 on the floor or shelf: (4-8), (4-9), (4-10)
+    for j, rx in ((2, -hw), (3, hw)):
+        ry = -hh
+        Rrx, Rry = c * rx - s * ry, s * rx + c * ry               # R_AB ^B p_c
+        pcx, pcy = xb + Rrx, yb + Rry
+        vcx, vcy = vxb - w * Rry, vyb + w * Rrx
+        shelf = pcx >= C.x_shelf
+        on_shelf[j] = shelf
+        dl = -pcy + (C.y_shelf if shelf else 0.0)               # (4-9), (4-10)
+        dld = -vcy
+        delta[j], ddelta[j] = dl, dld
+        if not dl > 0.0:
+            continue
+        arg = a * dld
+        clipped = arg > EXP_CLIP
+        E = math.exp(EXP_CLIP if clipped else arg)
+        fccm = k * E * dl ** n                                  # (2-35)
+        lN = fccm + C.D * dld                                   # departure: ground damping D
+        if lN <= 0.0:
+            continue
+        phi_raw = kw * vcx
+        phi = 1.0 if phi_raw > 1.0 else (-1.0 if phi_raw < -1.0 else phi_raw)
+        lT = lN * mu * phi                                      # (2-36)
+        lam_N[j], lam_T[j] = lN, lT
+        Fx -= lT                                                # ^A lambda_c = [-lambda_T, lambda_N], (4-8)
+        Fy += lN
+        tau += Rrx * lN + Rry * lT                              # (R p_c) x ^A lambda_c
+        if want_jac:
+            g_dl = np.zeros(NX)
+            g_dl[[1, 2]] = (-1.0, -Rrx)
+            g_dld = np.zeros(NX)
+            g_dld[[8, 9, 2]] = (-1.0, -Rrx, w * Rry)
+            g_vcx = np.zeros(NX)
+            g_vcx[[7, 9, 2]] = (1.0, -Rry, -w * Rrx)
+            g_lN = (k * E * n * dl ** (n - 1.0)) * g_dl + C.D * g_dld
+            if not clipped:
+                g_lN += (fccm * a) * g_dld
+            g_lT = (mu * phi) * g_lN
+            if -1.0 < phi_raw < 1.0:
+                g_lT += (lN * mu * kw) * g_vcx
+            dF[0] -= g_lT
+            dF[1] += g_lN
+            dF[2] += Rrx * g_lN + Rry * g_lT
+            dF[2, 2] += -Rry * lN + Rrx * lT
+
+    # ---- accelerations, (4-2)
+    if u is None:
+        u1x = u1y = u2x = u2y = 0.0
+    else:
+        u1x, u1y, u2x, u2y = u
+    b, g = C.b, C.g
+    qdd = [
+        Fx / C.m_b,
+        Fy / C.m_b - g,
+        tau / C.I_b,
+        (u1x + F_ee[0] - b * vx1) / C.m_1,
+        (u1y + F_ee[1] - b * vy1) / C.m_1 - g,
+        (u2x + F_ee[2] - b * vx2) / C.m_2,
+        (u2y + F_ee[3] - b * vy2) / C.m_2 - g,
+    ]
+    dqdd = None
+    if want_jac:
+        dqdd = np.zeros((NQ, NX))
+        dqdd[0] = dF[0] / C.m_b
+        dqdd[1] = dF[1] / C.m_b
+        dqdd[2] = dF[2] / C.I_b
+        for r, m, iv in ((0, C.m_1, 10), (1, C.m_1, 11), (2, C.m_2, 12), (3, C.m_2, 13)):
+            row = dFee[r].copy()
+            row[iv] -= b
+            dqdd[3 + r] = row / m
+    return qdd, lam_N, lam_T, (delta, ddelta, on_shelf), dqdd
+
+
+def _rhs_fast(x: np.ndarray, u, C: _Consts) -> np.ndarray:
+    """xdot = [qd, qdd], shape (14,). Raises _NonFinite on NaN/Inf."""
+    try:
+        qdd = _eval(x, u, C, False)[0]
+    except (ValueError, OverflowError) as e:    # math.cos(inf), float overflow
+        raise _NonFinite(str(e)) from e
+    if not math.isfinite(math.fsum(qdd)) or not math.isfinite(math.fsum(x.tolist())):
+        raise _NonFinite("non-finite state or acceleration")
+    out = np.empty(NX)
+    out[:NQ] = x[NQ:]
+    out[NQ:] = qdd
+    return out
+
+
+def _jac_fast(x: np.ndarray, C: _Consts) -> np.ndarray:
+    """d xdot / d x, shape (14, 14); independent of t and u."""
+    try:
+        dqdd = _eval(x, None, C, True)[4]
+    except (ValueError, OverflowError) as e:
+        raise _NonFinite(str(e)) from e
+    J = np.zeros((NX, NX))
+    J[:NQ, NQ:] = np.eye(NQ)
+    J[NQ:] = dqdd
+    if not np.isfinite(J).all():
+        raise _NonFinite("non-finite Jacobian")
+    return J
+
+
+def _as_x(x) -> np.ndarray:
+    x = np.asarray(x, dtype=float).reshape(-1)
+    if x.shape != (NX,):
+        raise ValueError(f"state x must have shape ({NX},), got {x.shape}")
+    return x
+
+
+def rhs(t: float, x: np.ndarray, u: np.ndarray, params: Params) -> np.ndarray:
+    """Right-hand side of (4-2): ``xdot = [qd, qdd]``.
+
+    Args:
+        t: time [s] (unused; the model is autonomous).
+        x: state ``[q, qd]``, shape (14,) [m, rad, m/s, rad/s].
+        u: input ``[u_1x, u_1y, u_2x, u_2y]``, shape (4,) [N].
+        params: model and departure parameters.
+
+    Returns:
+        xdot, shape (14,). This pure function raises nothing on NaN/Inf: a
+        non-finite x or u gives a non-finite xdot.
+    """
+    x = _as_x(x)
+    u = [float(v) for v in np.asarray(u, dtype=float).reshape(NU)]
+    try:
+        qdd = _eval(x, u, _Consts(params), False)[0]
+    except (ValueError, OverflowError):      # math.cos(inf)
+        qdd = [math.nan] * NQ
+    return np.concatenate([x[NQ:], np.asarray(qdd, dtype=float)])
+
+
+def jacobian(t: float, x: np.ndarray, params: Params) -> np.ndarray:
+    """Analytic Jacobian ``d xdot / d x`` of :func:`rhs`, shape (14, 14).
+
+    Exact away from the model's switching surfaces (contact onset, the edge of
+    the friction law's linear zone, the shelf edge). Independent of t and u.
+    """
+    return _jac_fast(_as_x(x), _Consts(params))
+
+
+def ode_forces(q: np.ndarray, qd: np.ndarray, params: Params) -> tuple[np.ndarray, np.ndarray]:
+    """Contact forces of the model at (q, qd).
+
+    Args:
+        q, qd: shape (7,) each.
+        params: parameters.
+
+    Returns:
+        lambda_N, lambda_T: shape (4,) each [N], indexed as
+        :data:`impact_lfd.state.CONTACT_NAMES`, conventions of
+        :class:`impact_lfd.state.Contacts` ((4-3), (4-8)).
+    """
+    x = np.concatenate([np.asarray(q, dtype=float).reshape(NQ), np.asarray(qd, dtype=float).reshape(NQ)])
+    _, lN, lT, _, _ = _eval(x, None, _Consts(params), False)
+    return np.array(lN), np.array(lT)
+
+
+def energy(q: np.ndarray, qd: np.ndarray, params: Params) -> float:
+    """Mechanical energy [J]: kinetic + gravitational + contact-spring energy.
+
+    The spring energy of (2-35) with c_ccm = 0 is ``k delta^(n+1) / (n+1)`` per
+    active contact (``k delta^2 / 2`` for n = 1). The work of u is not included.
+    """
+    m = params.model
+    q = np.asarray(q, dtype=float)
+    qd = np.asarray(qd, dtype=float)
+    kin = 0.5 * (m.m_b * (qd[0] ** 2 + qd[1] ** 2) + m.I_b * qd[2] ** 2
+                 + m.m_1 * (qd[3] ** 2 + qd[4] ** 2) + m.m_2 * (qd[5] ** 2 + qd[6] ** 2))
+    pot = m.g * (m.m_b * q[1] + m.m_1 * q[4] + m.m_2 * q[6])
+    x = np.concatenate([q, qd])
+    delta = np.array(_eval(x, None, _Consts(params), False)[3][0])
+    pb = kinematics.ee_in_box(q)
+    active = delta > 0
+    active[:2] &= np.abs(pb[:, 1]) <= m.h_b / 2
+    spring = float(np.sum(m.k_ccm * delta[active] ** (m.n_ccm + 1) / (m.n_ccm + 1)))
+    return float(kin + pot + spring)
+
+
+# --------------------------------------------------------------------------
+# the plant
+
+
+class OdePlant(Plant):
+    """The thesis's ODE model (4-2) as a :class:`impact_lfd.state.Plant`.
+
+    Args:
+        params: parameters (default ``Params()``, i.e. stabilized departures).
+        persistent: keep one Radau solver across control periods (~5-10 %
+            faster, relies on scipy internals); False (default): one
+            ``solve_ivp`` call per period. Only Radau supports
+            persistence; BDF/LSODA always use ``solve_ivp``.
+
+    Attributes:
+        params: the parameters; name: ``"ode"``; stats: counters of rhs and
+        Jacobian evaluations and solver steps.
+    """
+
+    name = "ode"
+
+    def __init__(self, params: Params | None = None, *, persistent: bool = False):
+        self.params = params if params is not None else Params()
+        self._C = _Consts(self.params)
+        sim = self.params.sim
+        self.persistent = bool(persistent) and sim.ode_method == "Radau"
+        # tolerances, see module docstring
+        omega_c = math.sqrt(self.params.model.k_ccm / min(self.params.model.m_b, self.params.model.m_1,
+                                                           self.params.model.m_2))
+        self._atol = np.concatenate([np.full(NQ, sim.ode_atol), np.full(NQ, sim.ode_atol * omega_c)])
+        self._x: np.ndarray | None = None
+        self._t = 0.0
+        self._u = [0.0, 0.0, 0.0, 0.0]
+        self._solver: Radau | None = None
+        self._h_last: float | None = None
+        self.stats = {"nfev": 0, "njev": 0, "nsteps": 0}
+
+    # ---- Plant interface
+    def reset(self, state: State) -> None:
+        """Set the state (q, qd shape (7,), t [s]); drops the integrator's history."""
+        q = np.asarray(state.q, dtype=float).reshape(NQ)
+        qd = np.asarray(state.qd, dtype=float).reshape(NQ)
+        x = np.concatenate([q, qd])
+        t = float(state.t)
+        if not (np.isfinite(x).all() and math.isfinite(t)):
+            raise SimulationDiverged("OdePlant.reset: state has NaN/Inf; give a finite q, qd, t",
+                                     t=t, q=q, qd=qd)
+        self._x = x
+        self._t = t
+        self._solver = None
+        self._h_last = None
+
+    @property
+    def state(self) -> State:
+        x = self._require()
+        return State(x[:NQ].copy(), x[NQ:].copy(), self._t)
+
+    def step(self, u: np.ndarray) -> None:
+        """Advance ``params.sim.dt`` with ``u = [u_1x, u_1y, u_2x, u_2y]`` [N] held constant."""
+        x = self._require()
+        u_arr = np.asarray(u, dtype=float).reshape(-1)
+        if u_arr.shape != (NU,):
+            raise ValueError(f"u must have shape ({NU},), got {u_arr.shape}")
+        if not np.isfinite(u_arr).all():
+            raise SimulationDiverged(f"OdePlant.step: input u = {u_arr} has NaN/Inf",
+                                     t=self._t, q=x[:NQ].copy(), qd=x[NQ:].copy())
+        self._u = u_arr.tolist()
+        t1 = self._t + self.params.sim.dt
+        try:
+            with np.errstate(all="ignore"):   # overflow is reported as SimulationDiverged below
+                if self.persistent:
+                    y = self._step_persistent(t1)
+                else:
+                    y = self._step_ivp(t1)
+        except _NonFinite as e:
+            self._solver = None
+            raise SimulationDiverged(f"OdePlant: NaN/Inf in the model ({e})",
+                                     t=self._t, q=x[:NQ].copy(), qd=x[NQ:].copy()) from None
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
+            # e.g. scipy's lu_factor refusing an overflowed iteration matrix
+            self._solver = None
+            raise SimulationDiverged(f"OdePlant: the integrator broke down ({type(e).__name__}: {e})",
+                                     t=self._t, q=x[:NQ].copy(), qd=x[NQ:].copy()) from e
+        if not np.isfinite(y).all():
+            self._solver = None
+            raise SimulationDiverged("OdePlant: the state became NaN/Inf",
+                                     t=self._t, q=x[:NQ].copy(), qd=x[NQ:].copy())
+        self._x = y
+        self._t = t1
+
+    def contacts(self) -> Contacts:
+        """Contact readout at the current state (thesis frames and signs, see Contacts)."""
+        x = self._require()
+        q, qd = x[:NQ], x[NQ:]
+        delta, delta_dot, on_shelf = kinematics.indentations(q, qd, self.params.model)
+        lN, lT = self.forces(q, qd)
+        return Contacts(delta=delta, delta_dot=delta_dot, lambda_N=lN, lambda_T=lT, on_shelf=on_shelf)
+
+    def forces(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Contact forces lambda_N (4,), lambda_T (4,) [N] at (q, qd); see :func:`ode_forces`."""
+        x = np.concatenate([np.asarray(q, dtype=float).reshape(NQ), np.asarray(qd, dtype=float).reshape(NQ)])
+        _, lN, lT, _, _ = _eval(x, None, self._C, False)
+        return np.array(lN), np.array(lT)
+
+    # ---- internals
+    def _require(self) -> np.ndarray:
+        if self._x is None:
+            raise RuntimeError("OdePlant: call reset(state) before using the plant")
+        return self._x
+
+    def _fun(self, t: float, y: np.ndarray) -> np.ndarray:
+        self.stats["nfev"] += 1
+        return _rhs_fast(y, self._u, self._C)
+
+    def _jac(self, t: float, y: np.ndarray) -> np.ndarray:
+        self.stats["njev"] += 1
+        return _jac_fast(y, self._C)
+
+    def _step_ivp(self, t1: float) -> np.ndarray:
+        sim = self.params.sim
+        first = None if self._h_last is None else min(self._h_last, sim.dt, sim.ode_max_step)
+        sol = solve_ivp(self._fun, (self._t, t1), self._x, method=sim.ode_method, rtol=sim.ode_rtol,
+                        atol=self._atol, max_step=sim.ode_max_step, first_step=first, jac=self._jac)
+        if sol.status != 0:
+            raise SimulationDiverged(f"OdePlant: {sim.ode_method} failed: {sol.message}", t=self._t,
+                                     q=self._x[:NQ].copy(), qd=self._x[NQ:].copy())
+        self.stats["nsteps"] += sol.t.size - 1
+        if sol.t.size >= 2:
+            self._h_last = float(np.max(np.diff(sol.t)))
+        return np.array(sol.y[:, -1])
+
+    def _step_persistent(self, t1: float) -> np.ndarray:
+        sim = self.params.sim
+        S = self._solver
+        if S is None:
+            S = Radau(self._fun, self._t, self._x, t1, max_step=sim.ode_max_step, rtol=sim.ode_rtol,
+                      atol=self._atol, jac=self._jac)
+            self._solver = S
+        else:
+            # New control period: u changed, so refresh the cached f(t, y) that Radau's error
+            # estimate uses; Jacobian and LU factors stay valid (J does not depend on u).
+            S.t_bound = t1
+            S.status = "running"
+            S.f = S.fun(S.t, S.y)
+            S.sol = None                      # no extrapolation across the input jump
+        while S.status == "running":
+            h_try = S.h_abs
+            msg = S.step()
+            self.stats["nsteps"] += 1
+            if S.status == "finished" and S.h_abs < h_try:
+                # the last step was cut short to land on t1; do not let that shrink the next one
+                S.h_abs = h_try
+            if S.status == "failed":
+                self._solver = None
+                raise SimulationDiverged(f"OdePlant: Radau failed: {msg}", t=float(S.t),
+                                         q=self._x[:NQ].copy(), qd=self._x[NQ:].copy())
+        return np.array(S.y)
