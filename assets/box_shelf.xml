@@ -27,6 +27,8 @@
   </visual>
 
   <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.95 0.97 1" rgb2="0.75 0.82 0.9"
+             width="64" height="384"/>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.92 0.92 0.92" rgb2="0.82 0.82 0.82"
              width="256" height="256" mark="edge" markrgb="0.7 0.7 0.7"/>
     <material name="floor" texture="grid" texrepeat="20 4" reflectance="0"/>
@@ -58,7 +60,8 @@
 
   <worldbody>
     <light name="key" pos="0.5 -2 3" dir="0 0.6 -1" directional="true" diffuse="0.8 0.8 0.8"/>
-    <camera name="side" mode="fixed" pos="0.5 -2.6 0.6" xyaxes="1 0 0 0 0 1" fovy="45"/>
+    <camera name="side" mode="fixed" projection="orthographic" pos="0.75 -3 1.0016"
+            xyaxes="1 0 0 0 0.1392 0.9903" fovy="1.32"/>
 
     <geom name="floor" class="scene" type="plane" size="3 0.5 0.05" material="floor"/>
     <!-- shelf: left edge at x_shelf, top at y_shelf (set by build_model) -->

@@ -6,6 +6,11 @@ lift it and set it on a shelf; demonstrations are segmented by impacts,
 extended, fit with one ProMP per mode and tracked with reference spreading.
 """
 
+import os as _os
+
+# headless rendering by default; mujoco reads MUJOCO_GL when it is first imported
+_os.environ.setdefault("MUJOCO_GL", "egl")
+
 __version__ = "0.1.0"
 
 from impact_lfd.params import Params  # noqa: E402

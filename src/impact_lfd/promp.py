@@ -1,0 +1,506 @@
+"""Probabilistic Movement Primitives (thesis section 2-2, eqs. 2-5 .. 2-16).
+
+A Q-dimensional trajectory is approximated with Z normalized Gaussian radial
+basis functions (2-7) whose centres are spread evenly over ``[t_bw, t_fw]``::
+
+    xi(t) = psi(t) w,   psi(t) = [phi_1(t) I  ...  phi_Z(t) I]        (2-5, 2-6)
+
+Because of that block structure the flat weight vector ``w`` (length Z Q)
+is stored as a matrix ``W`` of shape (Z, Q) with ``w = W.reshape(-1)``
+(``w[z * Q + q] = W[z, q]``), and ``psi(t) w = Phi(t) @ W`` where ``Phi`` is the
+(n_t, Z) basis matrix. Every dimension is fit with the same ``Phi``.
+
+Numerics:
+
+* The basis is normalized after subtracting, per time point, the largest
+  exponent; with ``h = 1e-4`` a point a few tenths of a second away from every
+  centre would otherwise make all ``b_v`` underflow to 0 (0/0).
+* The derivative (2-16) is evaluated as
+  ``phi_v * (-(t - c_v)/h + sum_z phi_z (t - c_z)/h)``, algebraically equal to
+  (2-16) and free of underflow.
+* The per-demonstration fit (2-8) is a (ridge-)least-squares solve with
+  :func:`numpy.linalg.lstsq` on ``[Phi; sqrt(lambda_reg) I]``, never an explicit
+  inverse; a :class:`LearningWarning` is issued when the normal matrix
+  ``Phi^T Phi + lambda_reg I`` has a condition number above
+  :data:`COND_WARN`.
+* Evaluation outside ``[t_bw, t_fw]`` raises :class:`DomainError`; nothing is
+  extrapolated.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+
+from impact_lfd.errors import DomainError, LearningError
+
+#: condition number of ``Phi^T Phi + lambda_reg I`` above which a fit warns
+COND_WARN = 1e10
+#: relative tolerance on the domain ends (a few ulps of float round-off)
+_DOMAIN_RTOL = 1e-12
+
+
+class LearningWarning(UserWarning):
+    """A fit is ill-conditioned, or the weight covariance is degenerate (D = 1)."""
+
+
+# --------------------------------------------------------------------------
+# basis functions
+
+
+def rbf_centres(Z: int, t_bw: float, t_fw: float) -> np.ndarray:
+    """Z centres evenly spread over ``[t_bw, t_fw]`` (both ends included).
+
+    With ``Z = 1`` the single centre is the midpoint (the normalized basis is
+    then the constant 1 anyway).
+    """
+    _check_hyper(Z, 1.0, t_bw, t_fw)
+    if int(Z) == 1:
+        return np.array([0.5 * (t_bw + t_fw)])
+    return np.linspace(float(t_bw), float(t_fw), int(Z))
+
+
+def rbf_basis(t, centres: np.ndarray, h: float, *, derivative: bool = False):
+    """Normalized Gaussian basis (2-7) and optionally its time derivative (2-16).
+
+    Args:
+        t: time(s) [s], scalar or shape (n_t,).
+        centres: RBF centres c_v, shape (Z,).
+        h: width parameter [s^2] (> 0).
+        derivative: also return dPhi.
+
+    Returns:
+        ``Phi`` of shape (n_t, Z) (rows sum to 1), and ``dPhi`` of shape
+        (n_t, Z) [1/s] when ``derivative``. No domain check is made here.
+    """
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    c = np.asarray(centres, dtype=float)
+    d = t[:, None] - c[None, :]                       # t - c_v
+    e = -(d * d) / (2.0 * h)
+    e -= e.max(axis=1, keepdims=True)                 # no underflow to 0/0
+    b = np.exp(e)
+    phi = b / b.sum(axis=1, keepdims=True)
+    if not derivative:
+        return phi
+    g = d / h                                         # -b'_v / b_v
+    dphi = phi * (np.sum(phi * g, axis=1, keepdims=True) - g)
+    return phi, dphi
+
+
+def _check_hyper(Z, h, t_bw, t_fw) -> None:
+    if isinstance(Z, bool) or not isinstance(Z, (int, np.integer)) or int(Z) < 1:
+        raise LearningError(f"number of basis functions Z = {Z!r} must be an integer >= 1")
+    if not (isinstance(h, (int, float, np.floating)) and math.isfinite(h) and h > 0):
+        raise LearningError(f"RBF width h = {h!r} must be a finite number > 0 [s^2]")
+    for name, v in (("t_bw", t_bw), ("t_fw", t_fw)):
+        if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v)):
+            raise LearningError(f"{name} = {v!r} must be a finite time [s]")
+    if not t_bw < t_fw:
+        raise LearningError(f"t_bw = {t_bw} must be < t_fw = {t_fw}: the ProMP's time domain is empty")
+
+
+# --------------------------------------------------------------------------
+# fitting (2-8, 2-10, 2-11)
+
+
+def fit_weights(t: np.ndarray, xi: np.ndarray, centres: np.ndarray, h: float,
+                lambda_reg: float = 0.0, *, what: str = "fit") -> np.ndarray:
+    """Least-squares weights (2-8) of one demonstration.
+
+    Solves ``min ||Phi W - xi||^2 + lambda_reg ||W||^2`` column by column
+    (one column per dimension, the same ``Phi`` for all) with
+    :func:`numpy.linalg.lstsq`; equal to ``(Psi^T Psi + lambda I)^-1 Psi^T gamma``.
+
+    Args:
+        t: sample times s_a, shape (L,).
+        xi: samples, shape (L, Q) (or (L,) for Q = 1).
+        centres, h: the basis.
+        lambda_reg: ridge parameter (>= 0).
+        what: name used in warnings and errors.
+
+    Returns:
+        W, shape (Z, Q).
+
+    Warns:
+        LearningWarning: if ``cond(Phi^T Phi + lambda I) > COND_WARN``.
+    """
+    t = np.asarray(t, dtype=float)
+    xi = np.asarray(xi, dtype=float)
+    if xi.ndim == 1:
+        xi = xi[:, None]
+    if t.ndim != 1 or xi.shape[0] != t.shape[0]:
+        raise LearningError(f"{what}: {t.shape[0]} time values but data of shape {xi.shape}")
+    if t.shape[0] == 0:
+        raise LearningError(f"{what}: no data points")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(xi))):
+        raise LearningError(f"{what}: data contains NaN or Inf")
+    if not (math.isfinite(lambda_reg) and lambda_reg >= 0):
+        raise LearningError(f"{what}: lambda_reg = {lambda_reg!r} must be >= 0")
+    Z = len(centres)
+    A = rbf_basis(t, centres, h)
+    B = xi
+    if lambda_reg > 0:
+        A = np.vstack([A, math.sqrt(lambda_reg) * np.eye(Z)])
+        B = np.vstack([xi, np.zeros((Z, xi.shape[1]))])
+    W, _, rank, sv = np.linalg.lstsq(A, B, rcond=None)
+    # singular values of A over all Z columns (lstsq returns min(L, Z) of them)
+    if rank < Z or sv.size < Z:
+        cond = math.inf
+    else:
+        cond = float(sv[0] / sv[-1]) ** 2
+    if not cond <= COND_WARN:
+        warnings.warn(f"{what}: ill-conditioned least-squares fit, cond(Psi^T Psi + lambda I) = {cond:.3g} "
+                      f"(rank {rank} of Z = {Z}, {t.shape[0]} points); use fewer basis functions, "
+                      "a larger h or lambda_reg > 0", LearningWarning, stacklevel=2)
+    return W
+
+
+def weight_distribution(weights: np.ndarray, *, what: str = "ProMP",
+                        warn: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Mean (2-10) and covariance (2-11, 1/D normalization) of per-demo weights.
+
+    Args:
+        weights: shape (D, Z, Q).
+
+    Returns:
+        ``mean_w`` (Z, Q) and ``cov_w`` (Z Q, Z Q) over the flat ``w``.
+
+    Warns:
+        LearningWarning: when D = 1 (the covariance is zero) and ``warn``.
+    """
+    Wd = _check_weights(weights, what)
+    D = Wd.shape[0]
+    mean_w = Wd.mean(axis=0)
+    dev = (Wd - mean_w).reshape(D, -1)
+    cov_w = dev.T @ dev
+    cov_w += cov_w.T                                  # exactly symmetric
+    cov_w *= 0.5 / D
+    if D == 1 and warn:
+        warnings.warn(f"{what}: only one demonstration (D = 1); the weight covariance is zero",
+                      LearningWarning, stacklevel=2)
+    return mean_w, cov_w
+
+
+def _check_weights(weights, what: str) -> np.ndarray:
+    Wd = np.asarray(weights, dtype=float)
+    if Wd.ndim != 3 or Wd.shape[0] < 1:
+        raise LearningError(f"{what}: weights must have shape (D >= 1, Z, Q), got {Wd.shape}")
+    return Wd
+
+
+# --------------------------------------------------------------------------
+# the ProMP
+
+
+class ProMP:
+    """A trajectory distribution N(mu_xi(t), Sigma_xi(t)) (2-12 .. 2-15).
+
+    Args / attributes:
+        mean_w: weight mean mu_w as (Z, Q) (flat ``w = mean_w.reshape(-1)``).
+        cov_w: weight covariance Sigma_w, (Z Q, Z Q), flat index ``z * Q + q``;
+            pass None to use (2-11) of ``weights`` (computed when first read;
+            ``var``/``std``/``cov``/``sample`` then use the exact low-rank
+            factor ``(w^d - mu_w) / sqrt(D)`` and never build the matrix).
+        centres: RBF centres, (Z,) [s].
+        h: RBF width [s^2].
+        t_bw, t_fw: the time domain [s]; evaluation outside it raises DomainError.
+        names: signal names, length Q.
+        weights: per-demonstration weights w^d as (D, Z, Q), or None.
+    """
+
+    def __init__(self, mean_w, cov_w, centres, h: float, t_bw: float, t_fw: float,
+                 names: Sequence[str], weights=None):
+        self.mean_w = np.asarray(mean_w, dtype=float)
+        self.centres = np.asarray(centres, dtype=float)
+        self.h = float(h)
+        self.t_bw = float(t_bw)
+        self.t_fw = float(t_fw)
+        self.names = tuple(names)
+        _check_hyper(self.Z, self.h, self.t_bw, self.t_fw)
+        Z, Q = self.Z, self.Q
+        if self.centres.ndim != 1 or self.mean_w.shape != (Z, Q):
+            raise LearningError(f"ProMP: mean_w {self.mean_w.shape}, centres {self.centres.shape} and "
+                                f"{Q} names are inconsistent")
+        if len(set(self.names)) != Q:
+            raise LearningError(f"ProMP: signal names {self.names} are not unique")
+        self.weights = None if weights is None else _check_weights(weights, "ProMP")
+        if self.weights is not None and self.weights.shape[1:] != (Z, Q):
+            raise LearningError(f"ProMP: weights have shape {self.weights.shape}, expected (D, {Z}, {Q})")
+        if cov_w is None:
+            if self.weights is None:
+                raise LearningError("ProMP: give cov_w or the per-demonstration weights")
+            self._cov_w = None
+            self.cov_from_weights = True
+        else:
+            self._cov_w = np.asarray(cov_w, dtype=float)
+            if self._cov_w.shape != (Z * Q, Z * Q):
+                raise LearningError(f"ProMP: cov_w has shape {self._cov_w.shape}, expected {(Z * Q, Z * Q)}")
+            self.cov_from_weights = False
+        self._factor: np.ndarray | None = None
+
+    def __repr__(self) -> str:
+        return (f"ProMP(Z={self.Z}, Q={self.Q}, D={self.D}, h={self.h:g}, domain=[{self.t_bw:g}, "
+                f"{self.t_fw:g}], names={self.names})")
+
+    @property
+    def cov_w(self) -> np.ndarray:
+        """Sigma_w (2-11), (Z Q, Z Q)."""
+        if self._cov_w is None:
+            _, self._cov_w = weight_distribution(self.weights, warn=False)
+        return self._cov_w
+
+    # -- construction ------------------------------------------------------
+
+    @classmethod
+    def fit(cls, ts: Sequence[np.ndarray], xis: Sequence[np.ndarray], *, Z: int, h: float,
+            t_bw: float, t_fw: float, names: Sequence[str], lambda_reg: float = 0.0,
+            what: str = "ProMP") -> ProMP:
+        """Fit one weight vector per demonstration (2-8) and their Gaussian (2-10, 2-11).
+
+        Args:
+            ts: per demonstration, the sample times, shape (L_d,), inside [t_bw, t_fw].
+            xis: per demonstration, the samples, shape (L_d, Q).
+
+        Warns:
+            LearningWarning: ill-conditioned fits; D = 1 (zero covariance).
+        """
+        _check_hyper(Z, h, t_bw, t_fw)
+        if len(ts) == 0 or len(ts) != len(xis):
+            raise LearningError(f"{what}: need one time array per data array and at least one "
+                                f"demonstration (got {len(ts)} and {len(xis)})")
+        centres = rbf_centres(int(Z), t_bw, t_fw)
+        Ws = []
+        for d, (t, xi) in enumerate(zip(ts, xis, strict=True)):
+            t = np.asarray(t, dtype=float)
+            lo, hi = _domain_tol(t_bw, t_fw)
+            if t.size and (t.min() < lo or t.max() > hi):
+                raise LearningError(f"{what}: demonstration {d} has samples over [{t.min():.6g}, "
+                                    f"{t.max():.6g}] s, outside the domain [{t_bw}, {t_fw}] s")
+            W = fit_weights(t, xi, centres, h, lambda_reg, what=f"{what}, demonstration {d}")
+            if W.shape[1] != len(names):
+                raise LearningError(f"{what}: demonstration {d} has {W.shape[1]} signals, "
+                                    f"{len(names)} names given")
+            Ws.append(W)
+        weights = np.stack(Ws)
+        if weights.shape[0] == 1:
+            warnings.warn(f"{what}: only one demonstration (D = 1); the weight covariance is zero",
+                          LearningWarning, stacklevel=2)
+        return cls(weights.mean(axis=0), None, centres, h, t_bw, t_fw, tuple(names), weights)
+
+    def with_mean(self, mean_w: np.ndarray) -> ProMP:
+        """The same basis with another weight mean and zero covariance (e.g. a sample).
+
+        The result holds ``mean_w`` as its single "demonstration" (D = 1).
+        """
+        m = np.array(mean_w, dtype=float).reshape(self.Z, self.Q)
+        return ProMP(m, None, self.centres.copy(), self.h, self.t_bw, self.t_fw, self.names, m[None].copy())
+
+    # -- shape ---------------------------------------------------------------
+
+    @property
+    def Z(self) -> int:
+        return int(self.centres.shape[0])
+
+    @property
+    def Q(self) -> int:
+        return len(self.names)
+
+    @property
+    def D(self) -> int:
+        return 0 if self.weights is None else int(self.weights.shape[0])
+
+    @property
+    def domain(self) -> tuple[float, float]:
+        return (self.t_bw, self.t_fw)
+
+    def index(self, name: str) -> int:
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise LearningError(f"no signal {name!r}; this ProMP has {', '.join(self.names)}") from None
+
+    # -- evaluation ----------------------------------------------------------
+
+    def check_domain(self, t) -> np.ndarray:
+        """``t`` as a float array; DomainError if any value is outside [t_bw, t_fw] or NaN."""
+        ta = np.asarray(t, dtype=float)
+        lo, hi = _domain_tol(self.t_bw, self.t_fw)
+        bad = ~((ta >= lo) & (ta <= hi))
+        if np.any(bad):
+            first = float(np.atleast_1d(ta[bad] if ta.ndim else ta)[0])
+            raise DomainError(f"t = {first!r} s is outside this ProMP's domain [{self.t_bw}, {self.t_fw}] s "
+                              f"(signals {', '.join(self.names)}); the reference is not extrapolated: "
+                              "extend the data further (ProMPParams.t_bw / t_fw)")
+        return ta
+
+    def basis(self, t, *, derivative: bool = False):
+        """``Phi(t)`` (n_t, Z) and, with ``derivative``, ``dPhi(t)``; domain checked."""
+        ta = self.check_domain(t)
+        return rbf_basis(ta, self.centres, self.h, derivative=derivative)
+
+    @staticmethod
+    def _out(t, arr):
+        return arr[0] if np.ndim(t) == 0 else arr
+
+    def mean(self, t) -> np.ndarray:
+        """mu_xi(t) (2-13): (Q,) for scalar t, (n_t, Q) otherwise."""
+        return self._out(t, self.basis(t) @ self.mean_w)
+
+    def velocity(self, t) -> np.ndarray:
+        """d mu_xi / dt (2-15) [unit/s]: (Q,) or (n_t, Q)."""
+        _, dphi = self.basis(t, derivative=True)
+        return self._out(t, dphi @ self.mean_w)
+
+    def _projected_factor(self, B: np.ndarray) -> np.ndarray:
+        """psi(t) F for each t: (n_t, Q, r), with F F^T = Sigma_w."""
+        F = self._weight_factor().reshape(self.Z, self.Q, -1)
+        return np.einsum("tz,zqr->tqr", B, F, optimize=True)
+
+    def _cov_from(self, B: np.ndarray) -> np.ndarray:
+        if self.cov_from_weights:
+            G = self._projected_factor(B)
+            out = np.einsum("tqr,tsr->tqs", G, G, optimize=True)
+        else:
+            S = self.cov_w.reshape(self.Z, self.Q, self.Z, self.Q)
+            out = np.stack([np.einsum("z,zqyr,y->qr", b, S, b, optimize=True) for b in B])
+        return 0.5 * (out + out.transpose(0, 2, 1))
+
+    def _var_from(self, B: np.ndarray) -> np.ndarray:
+        if self.cov_from_weights:
+            G = self._projected_factor(B)
+            return np.einsum("tqr,tqr->tq", G, G)
+        S = self.cov_w.reshape(self.Z, self.Q, self.Z, self.Q)
+        var = np.empty((B.shape[0], self.Q))
+        for q in range(self.Q):
+            var[:, q] = np.einsum("tz,zy,ty->t", B, S[:, q, :, q], B, optimize=True)
+        return np.maximum(var, 0.0)
+
+    def cov(self, t) -> np.ndarray:
+        """Sigma_xi(t) = psi Sigma_w psi^T (2-14): (Q, Q) or (n_t, Q, Q)."""
+        return self._out(t, self._cov_from(self.basis(t)))
+
+    def var(self, t) -> np.ndarray:
+        """Diagonal of Sigma_xi(t): (Q,) or (n_t, Q)."""
+        return self._out(t, self._var_from(self.basis(t)))
+
+    def std(self, t) -> np.ndarray:
+        """Standard deviation of each signal: (Q,) or (n_t, Q)."""
+        return np.sqrt(self.var(t))
+
+    def velocity_std(self, t) -> np.ndarray:
+        """Standard deviation of each signal's time derivative, from dPsi Sigma_w dPsi^T: (Q,) or (n_t, Q)."""
+        _, dphi = self.basis(t, derivative=True)
+        return self._out(t, np.sqrt(self._var_from(dphi)))
+
+    # -- sampling ------------------------------------------------------------
+
+    def _weight_factor(self) -> np.ndarray:
+        """A (Z Q, r) matrix F with F F^T = Sigma_w.
+
+        When Sigma_w is (2-11) of the stored weights, F = (w^d - mu_w)^T / sqrt(D)
+        (rank <= D - 1, exact); otherwise from an eigendecomposition.
+        """
+        if self._factor is None:
+            if self.cov_from_weights:
+                dev = (self.weights - self.weights.mean(axis=0)).reshape(self.D, -1)
+                F = dev.T / math.sqrt(self.D)
+            else:
+                lam, V = np.linalg.eigh(self.cov_w)
+                keep = lam > lam.max(initial=0.0) * 1e-12
+                F = V[:, keep] * np.sqrt(lam[keep])
+            self._factor = F
+        return self._factor
+
+    def sample_weights(self, rng: np.random.Generator, n: int = 1) -> np.ndarray:
+        """n weight draws from N(mu_w, Sigma_w), shape (n, Z, Q)."""
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError("rng must be a numpy.random.Generator (np.random.default_rng(seed))")
+        F = self._weight_factor()
+        z = rng.standard_normal((n, F.shape[1]))
+        return (self.mean_w.reshape(-1)[None, :] + z @ F.T).reshape(n, self.Z, self.Q)
+
+    def sample(self, t, rng: np.random.Generator, n: int = 1) -> np.ndarray:
+        """n trajectories drawn from the distribution, evaluated at t.
+
+        Returns:
+            (n, Q) for scalar t, (n, n_t, Q) otherwise.
+        """
+        B = self.basis(t)
+        Ws = self.sample_weights(rng, n)
+        out = np.einsum("tz,nzq->ntq", B, Ws)
+        return out[:, 0, :] if np.ndim(t) == 0 else out
+
+    def evaluator(self) -> ScalarEvaluator:
+        """A fast, allocation-light evaluator of (mean, velocity) at scalar t."""
+        return ScalarEvaluator(self)
+
+    # -- (de)serialization ---------------------------------------------------
+
+    def to_arrays(self, prefix: str) -> tuple[dict[str, np.ndarray], dict]:
+        """Arrays and a JSON-able header describing this ProMP (exact round trip).
+
+        ``cov_w`` is stored only if it was given explicitly; otherwise it is
+        (2-11) of the stored weights and recomputed, bit for bit, on load.
+        """
+        arrays = {prefix + "mean_w": self.mean_w, prefix + "centres": self.centres}
+        if self.weights is not None:
+            arrays[prefix + "weights"] = self.weights
+        if not self.cov_from_weights:
+            arrays[prefix + "cov_w"] = self.cov_w
+        info = {"h": self.h, "t_bw": self.t_bw, "t_fw": self.t_fw, "names": list(self.names),
+                "has_weights": self.weights is not None, "cov_from_weights": self.cov_from_weights}
+        return arrays, info
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray], info: dict, prefix: str) -> ProMP:
+        weights = arrays[prefix + "weights"] if info.get("has_weights") else None
+        cov_w = None if info.get("cov_from_weights") else arrays[prefix + "cov_w"]
+        return cls(arrays[prefix + "mean_w"], cov_w, arrays[prefix + "centres"], float(info["h"]),
+                   float(info["t_bw"]), float(info["t_fw"]), tuple(info["names"]), weights)
+
+
+def _domain_tol(t_bw: float, t_fw: float) -> tuple[float, float]:
+    tol = _DOMAIN_RTOL * max(1.0, abs(t_bw), abs(t_fw))
+    return t_bw - tol, t_fw + tol
+
+
+class ScalarEvaluator:
+    """Mean and velocity of a :class:`ProMP` at one scalar t, with reused buffers.
+
+    ``evaluate(t)`` returns ``(mean, velocity)``, two (Q,) arrays that are
+    overwritten by the next call (copy them to keep them).
+    """
+
+    def __init__(self, promp: ProMP):
+        self.promp = promp
+        self._c = promp.centres.copy()
+        self._W = np.ascontiguousarray(promp.mean_w)
+        self._inv2h = 1.0 / (2.0 * promp.h)
+        self._invh = 1.0 / promp.h
+        self._lo, self._hi = _domain_tol(promp.t_bw, promp.t_fw)
+        Z, Q = promp.Z, promp.Q
+        self._d = np.empty(Z)
+        self._e = np.empty(Z)
+        self.mean = np.empty(Q)
+        self.vel = np.empty(Q)
+
+    def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        if not (self._lo <= t <= self._hi):
+            self.promp.check_domain(t)              # raises with the full message
+        d, e = self._d, self._e
+        np.subtract(t, self._c, out=d)              # t - c
+        np.multiply(d, d, out=e)
+        np.subtract(e, e.min(), out=e)              # shift by the largest exponent
+        np.multiply(e, -self._inv2h, out=e)
+        np.exp(e, out=e)
+        e *= 1.0 / e.sum()                          # phi
+        np.dot(e, self._W, out=self.mean)
+        g = float(np.dot(e, d))                     # sum_z phi_z (t - c_z)
+        np.subtract(g, d, out=d)
+        d *= e
+        d *= self._invh                             # dphi
+        np.dot(d, self._W, out=self.vel)
+        return self.mean, self.vel

@@ -1,0 +1,550 @@
+"""Offscreen videos of rollouts: the "side" camera, contacts, slow motion at impacts.
+
+Each frame sets MuJoCo's ``qpos`` (and ``qvel``/``ctrl`` where the log has
+them) from a :class:`~impact_lfd.log.RolloutLog`, runs ``mj_forward`` so that
+the contacts and their forces exist, and renders from the ``side`` camera with
+MuJoCo's contact-point and contact-force visualisation on. The forces shown
+are MuJoCo's contact model evaluated at the logged state (also for logs of the
+ODE plant).
+
+The ``side`` camera is made orthographic and re-posed, and the contact
+markers are scaled to this scene, on the compiled model (:func:`configure_model`).
+Playback is real time except within ``+-slow_window`` of each event of
+``log.events``, where it is ``slow_factor`` times slower (:func:`frame_times`).
+
+OpenGL
+------
+Rendering needs an offscreen OpenGL context. MuJoCo picks its backend from
+``MUJOCO_GL`` when ``mujoco`` is *imported*; this module sets
+``MUJOCO_GL=egl`` unless the user set it, and, because ``mujoco`` may have
+been imported earlier (with the default GLFW backend, which needs a display),
+creates its renderers with the GL context class of the backend that
+``MUJOCO_GL`` names at render time. Headless EGL through Mesa (llvmpipe,
+CPU) needs, on Debian/Ubuntu, ``libegl1 libopengl0 libegl-mesa0
+libgl1-mesa-dri``; on an NVIDIA machine the driver's EGL is used.
+:func:`check_gl` raises :class:`~impact_lfd.errors.RenderUnavailable` with
+those instructions when no context can be created.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import sys
+import warnings
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (if it is not yet)
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from impact_lfd.errors import ParameterError, RenderUnavailable  # noqa: E402
+from impact_lfd.log import MODES, RolloutLog  # noqa: E402
+from impact_lfd.model import ACTUATOR_NAMES, build_model, dof_adr, qpos_adr  # noqa: E402
+from impact_lfd.params import Params  # noqa: E402
+
+__all__ = [
+    "CAMERA", "check_gl", "configure_model", "frame_times", "render_frames", "render_rollout",
+    "read_video", "render_side_by_side", "write_video",
+]
+
+# --------------------------------------------------------------------------
+# camera and visual scales (applied to the compiled model at render time)
+
+#: the "side" camera: orthographic (true x-z positions, no perspective), looking
+#: along +y, pitched down a little so the floor and the shelf top show; with an
+#: orthographic camera fovy is the height of the view [m].
+#: MJCF: <camera name="side" mode="fixed" projection="orthographic" pos=... xyaxes=... fovy=...>
+_PITCH = math.radians(8.0)
+CAMERA = {
+    "pos": (0.75, -3.0, 0.58 + 3.0 * math.tan(_PITCH)),
+    "xyaxes": (1.0, 0.0, 0.0, 0.0, round(math.sin(_PITCH), 4), round(math.cos(_PITCH), 4)),
+    "fovy": 1.32,
+    "orthographic": True,
+}
+#: contact visualisation sizes in metres (MuJoCo scales them by model.stat.meansize)
+CONTACT_RADIUS = 0.015   # radius of the contact-point disc [m]
+CONTACT_HEIGHT = 0.005   # thickness of the contact-point disc [m]
+FORCE_WIDTH = 0.008      # radius of the contact-force arrows [m]
+FORCE_LENGTH = 0.004     # arrow length per newton [m/N] (20 N -> 8 cm, a 100 N impact -> 0.4 m)
+BOX_ALPHA = 0.55         # the box is drawn translucent so the arrows inside it show
+
+MODE_NAMES = {MODES[0]: "free motion", MODES[1]: "impact 1", MODES[2]: "lift",
+              MODES[3]: "impact 2", MODES[4]: "done"}
+DEFAULT_FPS = 30
+DEFAULT_SLOW_FACTOR = 10.0
+DEFAULT_SLOW_WINDOW = 0.04  # [s]
+
+_GL_OK: set[str] = set()  # backends for which check_gl succeeded
+
+# --------------------------------------------------------------------------
+# OpenGL context
+
+
+def _backend() -> str:
+    return os.environ.get("MUJOCO_GL", "egl").strip().lower()
+
+
+def _how_to(backend: str, err: object) -> str:
+    return (f"cannot create an OpenGL context for offscreen rendering (MUJOCO_GL={backend!r}: {err}); "
+            "to render headless install EGL (Debian/Ubuntu: apt-get install libegl1 libopengl0 "
+            "libegl-mesa0 libgl1-mesa-dri, or the NVIDIA driver) and set MUJOCO_GL=egl, or install "
+            "libosmesa6 and set MUJOCO_GL=osmesa, or use MUJOCO_GL=glfw with a display; "
+            "or pass --no-video to skip the videos")
+
+
+def _context_class(backend: str):
+    """The GLContext class of ``backend`` (imported on demand)."""
+    try:
+        if backend == "egl":
+            from mujoco.egl import GLContext
+        elif backend == "osmesa":
+            from mujoco.osmesa import GLContext
+        elif backend in ("", "glfw", "glx", "enable", "enabled", "on", "true", "1"):
+            from mujoco.glfw import GLContext
+        elif backend in ("disable", "disabled", "off", "false", "0"):
+            raise RenderUnavailable(_how_to(backend, "rendering is disabled"))
+        else:
+            raise RenderUnavailable(_how_to(backend, "not a valid MUJOCO_GL value (use egl, osmesa or glfw)"))
+    except RenderUnavailable:
+        raise
+    except Exception as e:  # ImportError, AttributeError (PyOpenGL without a library), RuntimeError
+        raise RenderUnavailable(_how_to(backend, f"{type(e).__name__}: {e}")) from e
+    return GLContext
+
+
+@contextlib.contextmanager
+def _context_class_installed(cls) -> Iterator[None]:
+    """Make mujoco.Renderer create its context with ``cls``.
+
+    mujoco binds its GL backend when it is imported; if that happened before
+    ``MUJOCO_GL`` was set, the Renderer would use GLFW. The Renderer reads
+    ``gl_context.GLContext`` in its constructor, so it is swapped meanwhile.
+    """
+    gl_context = getattr(sys.modules.get(mujoco.Renderer.__module__), "gl_context", None)
+    if gl_context is None:  # another mujoco layout: leave it alone
+        yield
+        return
+    missing = object()
+    old = getattr(gl_context, "GLContext", missing)
+    gl_context.GLContext = cls
+    try:
+        yield
+    finally:
+        if old is missing:
+            del gl_context.GLContext
+        else:
+            gl_context.GLContext = old
+
+
+def _new_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
+    """A mujoco.Renderer on the backend named by MUJOCO_GL; RenderUnavailable if impossible."""
+    backend = _backend()
+    cls = _context_class(backend)
+    try:
+        with warnings.catch_warnings(), _context_class_installed(cls):
+            warnings.simplefilter("ignore")  # GLFW reports a missing display as warnings
+            return mujoco.Renderer(model, height=height, width=width)
+    except Exception as e:  # mujoco.FatalError, ImportError, RuntimeError from the context
+        raise RenderUnavailable(_how_to(backend, f"{type(e).__name__}: {e}")) from e
+
+
+def check_gl() -> None:
+    """Raise :class:`RenderUnavailable` (with how to fix it) if no GL context can be created."""
+    backend = _backend()
+    if backend in _GL_OK:
+        return
+    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='0.1'/></worldbody></mujoco>")
+    r = _new_renderer(model, 16, 16)
+    try:
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        r.update_scene(data)
+        r.render()
+    except Exception as e:
+        raise RenderUnavailable(_how_to(backend, f"{type(e).__name__}: {e}")) from e
+    finally:
+        r.close()
+    _GL_OK.add(backend)
+
+
+# --------------------------------------------------------------------------
+# frame times
+
+
+def _windows(events: Sequence[float], t0: float, t1: float, half: float) -> list[tuple[float, float]]:
+    """Union of [e - half, e + half] over the finite events, clipped to [t0, t1]."""
+    iv = sorted((max(t0, e - half), min(t1, e + half)) for e in events
+                if math.isfinite(e) and e + half >= t0 and e - half <= t1)
+    merged: list[tuple[float, float]] = []
+    for a, b in iv:
+        if b <= a:
+            continue
+        if merged and a <= merged[-1][1]:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], b))
+        else:
+            merged.append((a, b))
+    return merged
+
+
+def _check_timing(fps: float, slow_factor: float, slow_window: float) -> None:
+    if not (math.isfinite(fps) and fps > 0):
+        raise ParameterError(f"fps = {fps!r} must be > 0")
+    if not (math.isfinite(slow_factor) and slow_factor > 0):
+        raise ParameterError(f"slow_factor = {slow_factor!r} must be > 0 (1 = no slow motion)")
+    if not (math.isfinite(slow_window) and slow_window >= 0):
+        raise ParameterError(f"slow_window = {slow_window!r} [s] must be >= 0")
+
+
+def _times(t0: float, t1: float, events: Sequence[float], fps: float, slow_factor: float,
+           slow_window: float) -> tuple[np.ndarray, np.ndarray]:
+    """(simulation time of each frame, whether it lies in a slow window)."""
+    _check_timing(fps, slow_factor, slow_window)
+    win = _windows(events, t0, t1, slow_window) if slow_window > 0 else []
+    # breakpoints of the piecewise-linear map simulation time -> playback time
+    ts, slow = [t0], []
+    for a, b in win:
+        if a > ts[-1]:
+            ts.append(a)
+            slow.append(False)
+        ts.append(b)
+        slow.append(True)
+    if t1 > ts[-1]:
+        ts.append(t1)
+        slow.append(False)
+    ts_a = np.asarray(ts)
+    rate = np.where(np.asarray(slow, dtype=bool), slow_factor, 1.0)
+    tau = np.concatenate([[0.0], np.cumsum(np.diff(ts_a) * rate)])
+    n = int(math.floor(tau[-1] * fps + 1e-9)) + 1
+    tau_k = np.arange(n) / fps
+    t_k = np.interp(tau_k, tau, ts_a) if len(ts_a) > 1 else np.full(n, t0)
+    in_slow = np.zeros(n, dtype=bool)
+    for a, b in win:
+        in_slow |= (t_k >= a) & (t_k <= b)
+    return t_k, in_slow
+
+
+def frame_times(log: RolloutLog, fps: float = DEFAULT_FPS, slow_factor: float = DEFAULT_SLOW_FACTOR,
+                slow_window: float = DEFAULT_SLOW_WINDOW) -> np.ndarray:
+    """Simulation times [s] of the video frames of ``log``.
+
+    Frame k is shown at playback time k / fps. Playback runs at real time,
+    except within +-slow_window of each (finite) event in ``log.events``,
+    where it is slow_factor times slower; overlapping windows merge. With
+    W the total length of the windows inside [t_0, t_end], the number of
+    frames is ``floor(fps * ((t_end - t_0 - W) + slow_factor * W)) + 1``.
+    """
+    t = np.asarray(log.t, dtype=float)
+    if t.size == 0:
+        raise ParameterError("the log is empty: nothing to render")
+    return _times(float(t[0]), float(t[-1]), list(log.events.values()), fps, slow_factor, slow_window)[0]
+
+
+# --------------------------------------------------------------------------
+# model set-up and per-frame state
+
+
+def configure_model(model: mujoco.MjModel, width: int = 640, height: int = 360) -> None:
+    """Put the recommended camera pose and contact-visualisation scales into ``model`` (in place)."""
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "side")
+    if cam < 0:
+        raise ParameterError("the model has no camera named 'side'")
+    x = np.asarray(CAMERA["xyaxes"][:3], dtype=float)
+    y = np.asarray(CAMERA["xyaxes"][3:], dtype=float)
+    x /= np.linalg.norm(x)
+    y -= x * (x @ y)
+    y /= np.linalg.norm(y)
+    mat = np.column_stack([x, y, np.cross(x, y)])
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, mat.ravel())
+    model.cam_mode[cam] = mujoco.mjtCamLight.mjCAMLIGHT_FIXED
+    model.cam_pos[cam] = CAMERA["pos"]
+    model.cam_quat[cam] = quat
+    model.cam_fovy[cam] = CAMERA["fovy"]
+    ortho = bool(CAMERA.get("orthographic", False))
+    if hasattr(model, "cam_projection"):  # mujoco >= 3.3
+        model.cam_projection[cam] = (mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC if ortho
+                                     else mujoco.mjtProjection.mjPROJ_PERSPECTIVE)
+    elif hasattr(model, "cam_orthographic"):
+        model.cam_orthographic[cam] = ortho
+
+    scl = float(model.stat.meansize)
+    model.vis.scale.contactwidth = CONTACT_RADIUS / scl
+    model.vis.scale.contactheight = CONTACT_HEIGHT / scl
+    model.vis.scale.forcewidth = FORCE_WIDTH / scl
+    model.vis.map.force = FORCE_LENGTH * float(model.stat.meanmass)
+    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), int(width))
+    model.vis.global_.offheight = max(int(model.vis.global_.offheight), int(height))
+    box = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "box")
+    if box >= 0:
+        mat_id = model.geom_matid[box]
+        if mat_id >= 0:
+            model.mat_rgba[mat_id, 3] = BOX_ALPHA
+        else:
+            model.geom_rgba[box, 3] = BOX_ALPHA
+
+
+def _scene_option() -> mujoco.MjvOption:
+    opt = mujoco.MjvOption()
+    opt.flags[mujoco.mjtVisFlag.mjVIS_CONTACTPOINT] = True
+    opt.flags[mujoco.mjtVisFlag.mjVIS_CONTACTFORCE] = True
+    opt.flags[mujoco.mjtVisFlag.mjVIS_TRANSPARENT] = False
+    return opt
+
+
+class _LogPlayer:
+    """Sets an MjData to the state of a log at arbitrary times (linear interpolation)."""
+
+    def __init__(self, log: RolloutLog, model: mujoco.MjModel):
+        self.log = log
+        self.t = np.asarray(log.t, dtype=float)
+        if self.t.size == 0:
+            raise ParameterError("the log is empty: nothing to render")
+        n = self.t.size
+        self.q = np.asarray(log.q, dtype=float)
+        if self.q.shape != (n, 7):
+            raise ParameterError(f"log.q has shape {self.q.shape}, expected ({n}, 7)")
+        qd = np.asarray(getattr(log, "qd", np.empty(0)), dtype=float)
+        u = np.asarray(getattr(log, "u", np.empty(0)), dtype=float)
+        self.qd = np.nan_to_num(qd) if qd.shape == (n, 7) else None
+        self.u = np.nan_to_num(u) if u.shape == (n, 4) else None
+        mode = np.asarray(getattr(log, "mode", np.empty(0)))
+        self.mode = mode if mode.shape == (n, 2) else None
+        self.qadr, self.dadr = qpos_adr(model), dof_adr(model)
+        self.act = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
+                             for a in ACTUATOR_NAMES])
+        self.last_q = None
+
+    def index(self, t: float) -> tuple[int, float]:
+        n = self.t.size
+        if n == 1 or t <= self.t[0]:
+            return 0, 0.0
+        if t >= self.t[-1]:
+            return n - 1, 0.0
+        i = int(np.searchsorted(self.t, t, side="right")) - 1
+        dt = self.t[i + 1] - self.t[i]
+        return i, float((t - self.t[i]) / dt) if dt > 0 else 0.0
+
+    def apply(self, t: float, data: mujoco.MjData) -> tuple[int, int] | None:
+        """Set data's state to time t; returns the mode at t (or None)."""
+        i, w = self.index(t)
+        j = min(i + 1, self.t.size - 1)
+        q = (1 - w) * self.q[i] + w * self.q[j]
+        if not np.all(np.isfinite(q)):
+            q = self.last_q if self.last_q is not None else np.nan_to_num(q)
+        self.last_q = q
+        data.qpos[self.qadr] = q
+        data.qvel[:] = 0.0
+        if self.qd is not None:
+            data.qvel[self.dadr] = (1 - w) * self.qd[i] + w * self.qd[j]
+        data.ctrl[:] = 0.0
+        if self.u is not None and np.all(self.act >= 0):
+            data.ctrl[self.act] = self.u[i]
+        return None if self.mode is None else (int(self.mode[i, 0]), int(self.mode[i, 1]))
+
+
+# --------------------------------------------------------------------------
+# text overlay (PIL, which mediapy depends on; skipped if unavailable)
+
+_FONT_CACHE: dict[int, object] = {}
+
+
+def _font(size: int):
+    if size not in _FONT_CACHE:
+        from PIL import ImageFont
+
+        try:
+            _FONT_CACHE[size] = ImageFont.load_default(size=size)
+        except TypeError:  # Pillow < 10.1
+            _FONT_CACHE[size] = ImageFont.load_default()
+    return _FONT_CACHE[size]
+
+
+def _overlay(img: np.ndarray, lines: Sequence[str], height: int) -> np.ndarray:
+    """Draw ``lines`` of text, one under the other, at the top left of ``img``."""
+    try:
+        from PIL import Image, ImageDraw
+    except ImportError:
+        return img
+    size = max(10, height // 24)
+    font = _font(size)
+    im = Image.fromarray(img)
+    draw = ImageDraw.Draw(im)
+    pad = size // 2
+    y = pad
+    for text in lines:
+        bbox = draw.textbbox((pad, y), text, font=font)
+        draw.rectangle((bbox[0] - 3, bbox[1] - 2, bbox[2] + 3, bbox[3] + 2), fill=(255, 255, 255))
+        draw.text((pad, y), text, fill=(0, 0, 0), font=font)
+        y = bbox[3] + pad
+    return np.asarray(im)
+
+
+def _status(t: float, mode: tuple[int, int] | None, slow: bool, slow_factor: float) -> str:
+    s = f"t = {t:6.3f} s"
+    if mode is not None:
+        s += f"   mode ({mode[0]},{mode[1]}) {MODE_NAMES.get(mode, '')}".rstrip()
+    if slow and slow_factor != 1:
+        s += f"   x{slow_factor:g} slower"
+    return s
+
+
+# --------------------------------------------------------------------------
+# rendering
+
+
+def _check_size(width: int, height: int) -> None:
+    for name, v in (("width", width), ("height", height)):
+        if int(v) != v or v < 16 or v % 2:
+            raise ParameterError(f"{name} = {v!r} must be an even integer >= 16 (H.264 needs even sizes)")
+
+
+def _iter_panels(logs: Sequence[RolloutLog], params: Params | None, labels: Sequence[str] | None, *,
+                 width: int, height: int, fps: float, slow_factor: float, slow_window: float,
+                 overlay: bool, shadows: bool) -> Iterator[np.ndarray]:
+    """Frames (H, n*W, 3) of the logs side by side on a common time axis."""
+    _check_size(width, height)
+    if not logs:
+        raise ParameterError("no logs to render")
+    for lg in logs:
+        if np.asarray(lg.t).size == 0:
+            raise ParameterError("a log is empty: nothing to render")
+    t0 = min(float(lg.t[0]) for lg in logs)
+    t1 = max(float(lg.t[-1]) for lg in logs)
+    events = [e for lg in logs for e in lg.events.values()]
+    t_k, slow_k = _times(t0, t1, events, fps, slow_factor, slow_window)
+
+    model = build_model(params)
+    configure_model(model, width, height)
+    data = mujoco.MjData(model)
+    players = [_LogPlayer(lg, model) for lg in logs]
+    opt = _scene_option()
+    renderer = _new_renderer(model, width, height)
+    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(shadows)  # shadows: ~4x slower on llvmpipe
+    try:
+        for t, slow in zip(t_k, slow_k, strict=True):
+            panels = []
+            for p, player in enumerate(players):
+                mode = player.apply(float(t), data)
+                mujoco.mj_forward(model, data)
+                renderer.update_scene(data, camera="side", scene_option=opt)
+                img = renderer.render()
+                if overlay:
+                    t_shown = min(float(t), float(player.t[-1]))
+                    lines = [] if labels is None else [str(labels[p])]
+                    lines.append(_status(t_shown, mode, bool(slow), slow_factor))
+                    img = _overlay(img, lines, height)
+                panels.append(img)
+            yield panels[0] if len(panels) == 1 else np.concatenate(panels, axis=1)
+    finally:
+        renderer.close()
+
+
+def render_frames(log: RolloutLog, params: Params | None = None, *, width: int = 640, height: int = 360,
+                  fps: float = DEFAULT_FPS, slow_factor: float = DEFAULT_SLOW_FACTOR,
+                  slow_window: float = DEFAULT_SLOW_WINDOW, overlay: bool = True,
+                  label: str | None = None, shadows: bool = False) -> np.ndarray:
+    """Render ``log`` to frames, shape (F, height, width, 3) uint8, F = len(frame_times(...)).
+
+    ``overlay`` draws the time, the mode and the slow-motion factor (and
+    ``label``) at the top left; ``shadows`` turns MuJoCo's shadows on (about
+    4x slower with software OpenGL).
+
+    Raises:
+        RenderUnavailable: no OpenGL context (see :func:`check_gl`).
+    """
+    it = _iter_panels([log], params, None if label is None else [label], width=width, height=height,
+                      fps=fps, slow_factor=slow_factor, slow_window=slow_window, overlay=overlay,
+                      shadows=shadows)
+    return np.stack(list(it)).astype(np.uint8, copy=False)
+
+
+def _set_ffmpeg() -> None:
+    import imageio_ffmpeg
+    import mediapy
+
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+
+
+def _prepare_path(path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def read_video(path) -> np.ndarray:
+    """Decode an MP4 to frames (F, H, W, 3) uint8 with imageio-ffmpeg's ffmpeg.
+
+    (``mediapy.read_video`` 1.2.7 passes ``-vsync``, which ffmpeg >= 9 -- the
+    one imageio-ffmpeg 0.8 ships -- rejects; google/mediapy PR #88.)
+    """
+    import imageio_ffmpeg
+
+    gen = imageio_ffmpeg.read_frames(str(path))
+    meta = next(gen)
+    w, h = meta["size"]
+    frames = [np.frombuffer(f, dtype=np.uint8).reshape(h, w, 3) for f in gen]
+    return np.stack(frames) if frames else np.zeros((0, h, w, 3), np.uint8)
+
+
+def write_video(path, frames, fps: float = DEFAULT_FPS) -> Path:
+    """Write frames (F, H, W, 3) uint8 (or an iterable of (H, W, 3)) to an H.264 MP4 with mediapy."""
+    import mediapy
+
+    _set_ffmpeg()
+    if isinstance(frames, np.ndarray):
+        if frames.ndim != 4 or frames.shape[-1] != 3 or frames.shape[0] == 0:
+            raise ParameterError(f"frames has shape {frames.shape}, expected (F > 0, H, W, 3)")
+        path = _prepare_path(path)
+        mediapy.write_video(path, frames, fps=fps)
+        return path
+    it = iter(frames)
+    first = next(it, None)  # renders the first frame (raises RenderUnavailable before any file is made)
+    if first is None:
+        raise ParameterError("no frames to write")
+    path = _prepare_path(path)
+    with mediapy.VideoWriter(path, shape=first.shape[:2], fps=fps) as w:
+        w.add_image(first)
+        for f in it:
+            w.add_image(f)
+    return path
+
+
+_RENDER_KW = {"width": 640, "height": 360, "slow_factor": DEFAULT_SLOW_FACTOR,
+              "slow_window": DEFAULT_SLOW_WINDOW, "overlay": True, "shadows": False}
+
+
+def _defaults(kw: dict) -> dict:
+    bad = sorted(set(kw) - set(_RENDER_KW))
+    if bad:
+        raise ParameterError(f"unknown rendering option(s) {bad}; valid: {sorted(_RENDER_KW)}")
+    return {**_RENDER_KW, **kw}
+
+
+def render_rollout(log: RolloutLog, params: Params | None, path, *, fps: float = DEFAULT_FPS,
+                   **kw) -> Path:
+    """Render ``log`` and write it to the MP4 ``path`` (frames are streamed); returns the path.
+
+    ``kw``: width, height, slow_factor, slow_window, overlay, label, shadows
+    (see :func:`render_frames`).
+    """
+    label = kw.pop("label", None)
+    frames = _iter_panels([log], params, None if label is None else [label], fps=fps, **_defaults(kw))
+    return write_video(path, frames, fps)
+
+
+def render_side_by_side(logs: Sequence[RolloutLog], labels: Sequence[str], params: Params | None, path, *,
+                        fps: float = DEFAULT_FPS, **kw) -> Path:
+    """Render several rollouts side by side (one panel each) on a common time axis into ``path``.
+
+    The time axis spans all logs; slow motion applies around the events of
+    any log; a log that ends earlier holds its last frame. Each panel is
+    width x height (default 640 x 360) and carries its label.
+    """
+    if len(labels) != len(logs):
+        raise ParameterError(f"{len(logs)} logs but {len(labels)} labels")
+    frames = _iter_panels(list(logs), params, list(labels), fps=fps, **_defaults(kw))
+    return write_video(path, frames, fps)

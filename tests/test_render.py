@@ -1,0 +1,189 @@
+"""Tests of the offscreen videos (impact_lfd.render)."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from impact_lfd import render
+from impact_lfd.errors import ParameterError, RenderUnavailable
+from impact_lfd.log import EVENTS, RolloutLog
+
+
+def make_log(T: float = 0.3, dt: float = 0.002, events: dict | None = None, pen: float = 2e-4) -> RolloutLog:
+    """The box carried from (0.4, 0.05) to (0.85, 1.05), gripped by both end effectors.
+
+    The end effectors press ``pen`` into the box's sides and the box presses
+    5e-5 m into the floor at the start and into the shelf at the end, so that
+    MuJoCo finds contacts with non-zero forces.
+    """
+    t = np.arange(0.0, T + 1e-12, dt)
+    n = t.size
+    s = t / T if T > 0 else np.zeros(n)
+    xb = 0.4 + 0.45 * np.clip((s - 0.3) / 0.5, 0, 1)
+    yb = 0.05 + 1.05 * np.clip(s / 0.6, 0, 1) - 0.05 * np.clip((s - 0.8) / 0.1, 0, 1)
+    yb[(s < 0.02) | (s > 0.95)] -= 5e-5
+    q = np.zeros((n, 7))
+    q[:, 0], q[:, 1] = xb, yb
+    q[:, 3], q[:, 4] = xb - 0.05 + pen, yb
+    q[:, 5], q[:, 6] = xb + 0.05 - pen, yb
+    mode = np.zeros((n, 2), dtype=int)
+    mode[s > 0.1] = (1, 0)
+    z4 = np.zeros((n, 4))
+    ev = {e: math.nan for e in EVENTS}
+    ev.update(events or {})
+    return RolloutLog(t=t, q=q, qd=np.zeros((n, 7)), u=z4, lambda_N=z4, lambda_T=z4, delta=z4,
+                      mode=mode, events=ev)
+
+
+@pytest.fixture(scope="module")
+def gl():
+    try:
+        render.check_gl()
+    except RenderUnavailable as e:
+        pytest.skip(f"no OpenGL context for offscreen rendering: {e}")
+
+
+# --------------------------------------------------------------------------
+# frame times (no GL needed)
+
+
+def test_frame_times_real_time_without_events():
+    lg = make_log(T=1.0)
+    ft = render.frame_times(lg, fps=30, slow_factor=10, slow_window=0.04)
+    assert len(ft) == 31
+    np.testing.assert_allclose(np.diff(ft), 1 / 30)
+    assert ft[0] == 0.0 and ft[-1] == pytest.approx(1.0)
+
+
+def test_frame_times_slow_motion_window():
+    lg = make_log(T=1.0, events={"first_ee_contact": 0.5})
+    ft = render.frame_times(lg, fps=30, slow_factor=10, slow_window=0.04)
+    # playback: 0.92 s real time + 0.08 s x 10 = 1.72 s -> 51.6 -> 52 frames
+    assert len(ft) == math.floor(30 * (0.92 + 10 * 0.08)) + 1 == 52
+    d = np.diff(ft)
+    inside = (ft[1:] > 0.47) & (ft[:-1] < 0.53)
+    np.testing.assert_allclose(d[inside], 1 / 300, atol=1e-12)
+    outside = (ft[1:] < 0.45) | (ft[:-1] > 0.55)
+    np.testing.assert_allclose(d[outside], 1 / 30, atol=1e-12)
+    assert np.all(d > 0)
+
+
+def test_frame_times_merge_clip_and_ignore_nan():
+    # windows [0.46, 0.54] and [0.47, 0.55] merge to 0.09 s; the one at t = 0 is clipped to [0, 0.04]
+    ev = {"first_ee_contact": 0.5, "grasp_complete": 0.51, "first_shelf_contact": 0.0, "placed": math.nan}
+    lg = make_log(T=1.0, events=ev)
+    ft = render.frame_times(lg, fps=30, slow_factor=10, slow_window=0.04)
+    slow = 0.09 + 0.04
+    assert len(ft) == math.floor(30 * ((1.0 - slow) + 10 * slow) + 1e-9) + 1
+    assert len(render.frame_times(lg, fps=30, slow_factor=1, slow_window=0.04)) == 31
+
+
+def test_frame_times_bad_arguments():
+    lg = make_log()
+    for kw in ({"fps": 0}, {"slow_factor": -1}, {"slow_window": math.nan}):
+        with pytest.raises(ParameterError):
+            render.frame_times(lg, **kw)
+
+
+# --------------------------------------------------------------------------
+# GL availability
+
+
+def test_check_gl_raises_when_renderer_cannot_be_made(monkeypatch):
+    import mujoco
+
+    def broken(*args, **kwargs):
+        raise mujoco.FatalError("an OpenGL platform library has not been loaded into this process")
+
+    monkeypatch.setattr(render, "_GL_OK", set())
+    monkeypatch.setattr(mujoco, "Renderer", broken)
+    with pytest.raises(RenderUnavailable, match="--no-video") as info:
+        render.check_gl()
+    assert "MUJOCO_GL" in str(info.value) and "\n" not in str(info.value)
+    with pytest.raises(RenderUnavailable):
+        render.render_frames(make_log(T=0.0))
+
+
+def test_check_gl_disabled_backend_in_subprocess():
+    code = textwrap.dedent("""
+        from impact_lfd import render
+        from impact_lfd.errors import RenderUnavailable
+        try:
+            render.check_gl()
+        except RenderUnavailable as e:
+            print("UNAVAILABLE", e)
+        else:
+            print("AVAILABLE")
+    """)
+    env = dict(os.environ, MUJOCO_GL="disable")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("UNAVAILABLE") and "--no-video" in out.stdout
+
+
+def test_backend_from_env_even_if_mujoco_was_imported_first(gl):
+    # mujoco imported with MUJOCO_GL unset binds GLFW (needs a display); render must still use EGL
+    code = textwrap.dedent("""
+        import mujoco
+        from impact_lfd import render
+        render.check_gl()
+        print("OK", __import__("os").environ["MUJOCO_GL"])
+    """)
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "PYOPENGL_PLATFORM")}
+    if os.environ.get("MUJOCO_GL", "egl") != "egl":
+        pytest.skip("this machine renders with MUJOCO_GL=" + os.environ["MUJOCO_GL"])
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "OK egl"
+
+
+# --------------------------------------------------------------------------
+# rendering
+
+
+def test_ten_frame_video_round_trip(gl, tmp_path):
+    lg = make_log(T=0.3)
+    assert len(render.frame_times(lg, fps=30)) == 10
+    path = render.render_rollout(lg, None, tmp_path / "sub" / "v.mp4", fps=30, width=320, height=180)
+    assert path.exists() and path.stat().st_size > 0
+    video = render.read_video(path)
+    assert video.shape == (10, 180, 320, 3) and video.dtype == np.uint8
+    assert video.max() > 50 and video.mean() > 10  # not all black
+
+
+def test_render_frames_shape_and_contacts_visible(gl):
+    frames = render.render_frames(make_log(T=0.0), None, width=640, height=360, overlay=False)
+    assert frames.shape == (1, 360, 640, 3) and frames.dtype == np.uint8
+    f = frames[0].astype(int)
+    r, g, b = f[..., 0], f[..., 1], f[..., 2]
+    magenta = (r > 140) & (g < 100) & (b > 140)  # contact-force arrows (rgba contactforce)
+    assert magenta.sum() >= 5
+    # no contacts -> no arrows
+    far = make_log(T=0.0)
+    far.q[:, [1, 4, 6]] += 0.3
+    far.q[:, 3] -= 0.3
+    far.q[:, 5] += 0.3
+    f = render.render_frames(far, None, width=640, height=360, overlay=False)[0].astype(int)
+    assert ((f[..., 0] > 140) & (f[..., 1] < 100) & (f[..., 2] > 140)).sum() == 0
+
+
+def test_side_by_side_holds_last_frame(gl, tmp_path):
+    long, short = make_log(T=0.2), make_log(T=0.1)
+    panels = list(render._iter_panels([long, short], None, ["long", "short"], width=160, height=90,
+                                      fps=30, slow_factor=10, slow_window=0.04, overlay=True, shadows=False))
+    assert len(panels) == len(render.frame_times(long, fps=30)) == 7
+    assert panels[0].shape == (90, 320, 3)
+    np.testing.assert_array_equal(panels[-1][:, 160:], panels[-2][:, 160:])  # the short log is held
+    assert not np.array_equal(panels[-1][:, :160], panels[-2][:, :160])      # the long one moves
+    path = render.render_side_by_side([long, short], ["long", "short"], None, tmp_path / "sbs.mp4",
+                                      fps=30, width=160, height=90)
+    assert render.read_video(path).shape == (7, 90, 320, 3)
+    with pytest.raises(ParameterError):
+        render.render_side_by_side([long], ["a", "b"], None, tmp_path / "x.mp4")
