@@ -147,7 +147,23 @@ def cmd_demos(args) -> int:
     return 0
 
 
-COMMANDS = {"validate": cmd_validate, "demos": cmd_demos}
+def cmd_learn(args) -> int:
+    from impact_lfd.learning import learn_command
+
+    learn_command(args.demos, args.out)
+    if args.figures:
+        from impact_lfd.learning import load_model
+        from impact_lfd.log import load_rollouts
+        from impact_lfd.plots_learning import plot_all
+
+        out = Path(args.figures)
+        out.mkdir(parents=True, exist_ok=True)
+        paths = plot_all(load_model(args.out), load_rollouts(args.demos)[0], out)
+        print(f"wrote {len(paths)} figures to {out}")
+    return 0
+
+
+COMMANDS = {"validate": cmd_validate, "demos": cmd_demos, "learn": cmd_learn}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

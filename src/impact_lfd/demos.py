@@ -98,3 +98,22 @@ def demo_statistics(logs: list[RolloutLog]) -> dict[str, Any]:
             "first_corner": {s: sum(lg.first_corner == s for lg in logs) for s in ("left", "right")},
             "first_ee_contact_spread_s": float(max(fc) - min(fc)) if fc else math.nan,
             "events": ev}
+
+
+def task_statistics(logs: list[RolloutLog]) -> dict[str, Any]:
+    """What executions need from the demonstrations: mean initial state, mean final
+    box pose, per-end-effector contact times and the majority corner order."""
+    from impact_lfd.state import C_EE
+
+    q0 = np.mean([lg.q[0] for lg in logs], axis=0)
+    qf = np.mean([lg.q[-1] for lg in logs], axis=0)
+    contact = []
+    for lg in logs:
+        on = lg.delta[:, C_EE] > 0
+        contact.append([float(lg.t[np.argmax(on[:, j])]) if on[:, j].any() else math.nan for j in range(2)])
+    corners = [lg.first_corner for lg in logs if lg.first_corner]
+    majority = max(("left", "right"), key=corners.count) if corners else None
+    ev = {k: float(np.nanmean([lg.events[k] for lg in logs])) for k in EVENTS}
+    return {"q0_mean": q0.tolist(), "final_box_pose_mean": qf[:3].tolist(),
+            "ee_contact_time_mean": np.nanmean(np.array(contact), axis=0).tolist(),
+            "first_corner_majority": majority, "events_mean": ev}

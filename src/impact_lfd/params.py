@@ -228,7 +228,7 @@ class ProMPParams(_Validated):
     h: float = 1e-4
     lambda_reg: float = 0.0
     t_bw: tuple[float, float] = (-0.2, 0.0)
-    t_fw: tuple[float, float] = (0.5, 2.0)
+    t_fw: tuple[float, float] = (0.8, 2.6)
 
     _positive = ("h",)
     _nonneg = ("lambda_reg",)
@@ -281,7 +281,7 @@ class DemoParams(_Validated):
         2   0.45  0.40  (0.04, 0.6)   0.355 (1.5, 4.0)     0         climb, x nearly still
         3   0.85  0.525 (0.61, 1.0)   0.975 (1.0, -4.0)    0         braking the climb
         4   1.15  0.77  (0.69, -3.3)  1.095 (-0.19, -3.9)  -+0.02    over the shelf, tilt
-        5   1.40  0.85  (0, 0)        1.046 (-0.1, 0)      -+0.02    4 mm into the shelf
+        5   1.40  0.85  (0, 0)        1.035 (-0.2, 0)      -+0.02    15 mm into the shelf
         ==  ====  ==================  ===================  ========  =====================
 
         The numbers come from minimising the peak box accelerations (plus a
@@ -297,6 +297,10 @@ class DemoParams(_Validated):
         shelf impact happen at non-zero speed ~40 ms before the reference ends
         (t ~ 1.75 s for a grasp at 0.4 s; the lift is over before 2 s), and the
         first-order hold after the end keeps pushing down if it comes late.
+        (Measured: with 4 mm / 0.1 m/s the input held after the shelf contact
+        (C-4) pressed the box down with only ~5 N, the corners chattered and
+        ``placed`` never came in 2 of 2 demonstrations; with 15 mm / 0.2 m/s,
+        20 of 20 demonstrations of seeds 0-3 were placed.)
         The tilt of -+0.02 rad lowers one bottom corner by w sin(0.02) = 2 mm,
         i.e. ~20 ms at 0.1 m/s: the corners land near-simultaneously (<= 31 ms
         apart), the right one (p_4) first when theta_b < 0 (probability 0.8,
@@ -362,8 +366,8 @@ class DemoParams(_Validated):
     lift_vx: tuple[float, ...] = (0.04, 0.61, 0.69, 0.0)
     lift_ax: tuple[float, ...] = (0.6, 1.0, -3.3, 0.0)
     lift_x_std: tuple[float, ...] = (0.0, 0.005, 0.0, 0.0075)
-    lift_y: tuple[float, ...] = (0.355, 0.975, 1.095, 1.046)
-    lift_vy: tuple[float, ...] = (1.5, 1.0, -0.19, -0.1)
+    lift_y: tuple[float, ...] = (0.355, 0.975, 1.095, 1.035)
+    lift_vy: tuple[float, ...] = (1.5, 1.0, -0.19, -0.2)
     lift_ay: tuple[float, ...] = (4.0, -4.0, -3.9, 0.0)
     lift_y_std: tuple[float, ...] = (0.0, 0.005, 0.0, 0.001)
     lift_theta: tuple[float, ...] = (0.0, 0.0, 0.02, 0.02)

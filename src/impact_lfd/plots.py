@@ -52,6 +52,14 @@ def plot_validation(traces, out_dir) -> list[Path]:
                 axes[1].set(xlabel="t [s]", ylabel="normal forces λN1, λN2 [N]")
                 axes[2].plot(tr.t, (tr.q[:, 1] - tr.q[0, 1]) * 1e3, **st)
                 axes[2].set(xlabel="t [s]", ylabel="box slip y_b - y_b(0) [mm]")
+            elif case == "task":
+                axes[0].plot(tr.t, tr.q[:, 0], **{**st, "label": None})
+                axes[0].plot(tr.t, tr.q[:, 1], **{**st, "label": None})
+                axes[0].set(xlabel="t [s]", ylabel="box x_b, y_b [m]")
+                axes[1].plot(tr.t, tr.lambda_N[:, C_EE], **{**st, "label": None})
+                axes[1].set(xlabel="t [s]", ylabel="normal forces λN1, λN2 [N]", ylim=(-5, 80))
+                axes[2].plot(tr.t, tr.delta[:, C_CORNER] * 1e3, **st)
+                axes[2].set(xlabel="t [s]", ylabel="corner indentation δ3, δ4 [mm]", ylim=(-3, 1))
             elif case == "push":
                 axes[0].plot(tr.t, tr.q[:, 0] - tr.q[0, 0], **st)
                 axes[0].set(xlabel="t [s]", ylabel="box displacement x_b [m]")

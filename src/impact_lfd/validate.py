@@ -18,6 +18,8 @@ Cases (all with the end effectors held against gravity unless they take part):
 * ``corner_drop``: the box tilted by 3 degrees, landing on one corner first.
 * ``squeeze``: the box held in the air by both end effectors at 20 N each.
 * ``push``: end effector 1 pushes the box along the floor with 15 N.
+* ``task``: the closed loop, one demonstration with the same reference and
+  seed on both plants (event times, orders, final pose, min lifting force).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import numpy as np
 from impact_lfd.params import Params
 from impact_lfd.state import C_CORNER, C_EE, EE1, EE2, Plant, State
 
-CASES = ("drop", "corner_drop", "squeeze", "push")
+CASES = ("drop", "corner_drop", "squeeze", "push", "task")
 DROP_SPEED = 0.5          # [m/s]
 CORNER_TILT_DEG = 3.0     # [deg]
 SQUEEZE_FORCE = 20.0      # [N]
@@ -197,8 +199,42 @@ def case_push(make_plant, params):
     return out, {"push": tr}
 
 
+TASK_SEED = 0
+
+
+def case_task(make_plant, params):
+    """The closed loop: demonstration 0 of seed :data:`TASK_SEED` (same reference on both plants)."""
+    import math as _m
+
+    from impact_lfd.demos import demo_rngs, run_demo
+    from impact_lfd.log import LIFT
+
+    log = run_demo(params, demo_rngs(TASK_SEED, 1)[0], plant=make_plant())
+    lift = log.mode_mask(LIFT)
+    out = {"success": bool(log.success), "failure": log.failure,
+           "events": {k: (v if _m.isfinite(v) else None) for k, v in log.events.items()},
+           "first_ee": log.first_ee, "first_corner": log.first_corner,
+           "final_box_pose": log.q[-1, :3].tolist(),
+           "min_normal_force_N_mode1": float(log.lambda_N[lift][:, C_EE].min()) if lift.any() else None,
+           "timing_median_s": log.meta.get("timing_median_s")}
+    return out, {"task": Trace(log.t, log.q, log.qd, log.delta, log.lambda_N, log.lambda_T)}
+
+
+def task_agreement(res: dict[str, Any]) -> dict[str, Any]:
+    """ODE vs MuJoCo on the task case: event-time and final-pose differences."""
+    o, m = res["ode"], res["mujoco"]
+    dev = {k: (abs(m["events"][k] - o["events"][k]) if m["events"][k] is not None and o["events"][k] is not None
+               else None) for k in o["events"]}
+    po, pm = np.array(o["final_box_pose"]), np.array(m["final_box_pose"])
+    return {"event_time_difference_s": dev,
+            "max_event_time_difference_s": max((v for v in dev.values() if v is not None), default=None),
+            "final_position_difference_m": float(np.linalg.norm(po[:2] - pm[:2])),
+            "final_angle_difference_deg": float(abs(math.degrees(po[2] - pm[2]))),
+            "same_orders": o["first_ee"] == m["first_ee"] and o["first_corner"] == m["first_corner"]}
+
+
 CASE_FUNCS = {"drop": case_drop, "corner_drop": case_corner_drop, "squeeze": case_squeeze,
-              "push": case_push}
+              "push": case_push, "task": case_task}
 
 
 def relative_errors(mj: dict[str, Any], ode: dict[str, Any]) -> dict[str, float]:
@@ -229,7 +265,10 @@ def run_validation(params: Params | None = None, cases=CASES, plants=("ode", "mu
                 progress(f"{case} on {pl}")
             results[case][pl], traces[case][pl] = CASE_FUNCS[case](makers[pl], params)
         if "ode" in results[case] and "mujoco" in results[case]:
-            results[case]["relative_error"] = relative_errors(results[case]["mujoco"], results[case]["ode"])
+            if case == "task":
+                results[case]["agreement"] = task_agreement(results[case])
+            else:
+                results[case]["relative_error"] = relative_errors(results[case]["mujoco"], results[case]["ode"])
     return results, traces
 
 

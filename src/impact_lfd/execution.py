@@ -1,0 +1,297 @@
+"""Execution of a learned model: reference spreading vs the classical baseline (sec. 4-6).
+
+Controllers
+-----------
+* :class:`RSController` -- IA-LfD. In each non-impact mode i the QPs of section
+  4-3 track the mean of that mode's extended ProMP, q_ref(t, i) and its
+  analytic derivative, with zero reference acceleration (4-30): the
+  reference-spreading error e_rs(t, i) = q_ref(t, i) - q(t) (3-19) compares the
+  state with the reference *of the detected mode*, evaluated at the current
+  time. Lifting also tracks lambda_ref(t, 1). In an impact phase the input is
+  the learned feedforward of the mode before it, u_ff(t, i) (3-16, 4-14, 4-24).
+* :class:`ClassicalController` -- the baseline. One ProMP fit on the whole,
+  unsegmented and unextended demonstrations gives alpha(t); the error is the
+  classical time-indexed e(t) = alpha(t) - x(t). The QP's task set still
+  switches on detected contact (end-effector tasks in free motion, box and
+  force tasks in lifting), and during impact phases the input is the plain
+  ProMP's u(t). Past the end of its domain (the shortest demonstration) the
+  classical reference holds its last value.
+
+Scenarios (:data:`SCENARIOS`) perturb the mean demonstrated initial state or
+add an external force (:func:`scenario_setup`); :func:`metrics` defines every
+number reported per run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from impact_lfd.errors import InputError
+from impact_lfd.log import EVENTS, FREE, IMPACT1, LIFT, RolloutLog
+from impact_lfd.params import Params
+from impact_lfd.rollout import Controller, rollout
+from impact_lfd.state import BOX, C_EE, EE, NU
+
+SCENARIOS = ("nominal", "offset", "disturbed", "reversed", "impact_timing_late", "impact_timing_early")
+CONTROLLERS = ("rs", "classical")
+#: window around each event for the "near impacts" metrics [s]
+NEAR_IMPACT_WINDOW = 0.05
+
+
+class RSController(Controller):
+    """Reference spreading with the learned extended references (see module docstring)."""
+
+    name = "rs"
+
+    def __init__(self, params: Params, reference):
+        super().__init__(params)
+        self.ref = reference
+
+    def tracking_reference(self, t: float, mode) -> tuple[np.ndarray, np.ndarray] | None:
+        """(q_ref, qd_ref) of the task coordinates of ``mode`` at t, or None in impact phases."""
+        if mode == FREE:
+            return self.ref.q_ref(t, 0), self.ref.qd_ref(t, 0)
+        if mode == LIFT:
+            return self.ref.q_ref(t, 1), self.ref.qd_ref(t, 1)
+        return None
+
+    def __call__(self, t, s, c, tracker):
+        mode = tracker.mode
+        zero4, zero3 = np.zeros(4), np.zeros(3)
+        if mode == FREE:
+            self.last_u = self._solve_free(t, s, self.ref.q_ref(t, 0), self.ref.qd_ref(t, 0), zero4)
+        elif mode == IMPACT1:
+            self.last_u = self.ref.u_ff(t, 0)                      # (3-16), (4-14)
+        elif mode == LIFT:
+            self.last_u = self._solve_lift(t, s, self.ref.q_ref(t, 1), self.ref.qd_ref(t, 1), zero3,
+                                           self.ref.lambda_ref(t, 1), tracker.events["grasp_complete"])
+        else:  # IMPACT2 and the settling after ``placed``
+            self.last_u = self.ref.u_ff(t, 1)                      # (3-16), (4-24)
+        return self.last_u
+
+
+class ClassicalController(Controller):
+    """Classical time-indexed baseline (see module docstring)."""
+
+    name = "classical"
+
+    def __init__(self, params: Params, reference):
+        super().__init__(params)
+        self.ref = reference
+        self.t_end = reference.domain[1]
+
+    def _t(self, t: float) -> float:
+        lo, hi = self.ref.domain
+        return min(max(t, lo), hi)
+
+    def tracking_reference(self, t: float, mode):
+        tt = self._t(t)
+        if mode == FREE:
+            return self.ref.q_ref(tt)[EE], self.ref.qd_ref(tt)[EE]
+        if mode == LIFT:
+            return self.ref.q_ref(tt)[BOX], self.ref.qd_ref(tt)[BOX]
+        return None
+
+    def __call__(self, t, s, c, tracker):
+        mode = tracker.mode
+        tt = self._t(t)
+        if mode == FREE:
+            self.last_u = self._solve_free(t, s, self.ref.q_ref(tt)[EE], self.ref.qd_ref(tt)[EE], np.zeros(4))
+        elif mode == LIFT:
+            self.last_u = self._solve_lift(t, s, self.ref.q_ref(tt)[BOX], self.ref.qd_ref(tt)[BOX], np.zeros(3),
+                                           self.ref.lambda_ref(tt), tracker.events["grasp_complete"])
+        else:
+            self.last_u = self.ref.u_ff(tt)
+        return self.last_u
+
+
+# --------------------------------------------------------------------------
+# scenarios
+
+
+@dataclass
+class ScenarioSetup:
+    """Initial state and optional external input of one scenario."""
+
+    q0: np.ndarray
+    disturbance: Any = None
+    description: str = ""
+
+
+def _pulse(t0: float, duration: float, force: np.ndarray):
+    force = np.asarray(force, float)
+    zero = np.zeros(NU)
+
+    def disturbance(t: float) -> np.ndarray:
+        return force if t0 <= t < t0 + duration else zero
+
+    return disturbance
+
+
+#: scenario constants [m, s, N]
+OFFSET_EE = (-0.02, 0.02, 0.015, -0.015)    # initial offsets of x_1, y_1, x_2, y_2 (figs. 4-11, 4-13)
+DISTURB_LEAD = 0.08                         # disturbance starts this long before the mean first contact
+DISTURB_DURATION = 0.03
+DISTURB_FORCE = (12.0, 0.0, 12.0, 0.0)      # pushes both end effectors to the right
+TIMING_SHIFT_S = 0.03                       # impact_timing_*: 30 ms
+REVERSE_LEAD = 0.35                         # reversed: torque pulse starts this long before the shelf contact
+REVERSE_DURATION = 0.2
+REVERSE_FORCE = 12.0                        # +- vertical forces on the two end effectors
+
+
+def scenario_setup(name: str, task: dict[str, Any], model_ref=None) -> ScenarioSetup:
+    """Initial state and disturbance of scenario ``name``.
+
+    Args:
+        task: ``demos.task_statistics`` of the demonstrations (mean initial state,
+            mean event and contact times, majority corner order).
+    """
+    if name not in SCENARIOS:
+        raise InputError(f"unknown scenario {name!r}; valid scenarios: {', '.join(SCENARIOS)}")
+    q0 = np.array(task["q0_mean"], dtype=float)
+    t_contact = float(task["events_mean"]["first_ee_contact"])
+    if name == "nominal":
+        return ScenarioSetup(q0, None, "the mean demonstrated initial state")
+    if name == "offset":
+        q0[EE] += np.array(OFFSET_EE)
+        return ScenarioSetup(q0, None, f"end effectors start offset by {OFFSET_EE} m (x_1, y_1, x_2, y_2)")
+    if name == "disturbed":
+        d = _pulse(t_contact - DISTURB_LEAD, DISTURB_DURATION, DISTURB_FORCE)
+        return ScenarioSetup(q0, d, f"{DISTURB_FORCE[0]:.0f} N push to the right on both end effectors "
+                                    f"for {DISTURB_DURATION * 1e3:.0f} ms, {DISTURB_LEAD * 1e3:.0f} ms before "
+                                    "the mean first contact: the left contact comes later, the right earlier")
+    if name == "reversed":
+        t_shelf = float(task["events_mean"]["first_shelf_contact"])
+        # tilt the box against the demonstrated majority: raise the side that landed first
+        sign = 1.0 if task.get("first_corner_majority") == "right" else -1.0
+        f = REVERSE_FORCE * np.array([0.0, -sign, 0.0, sign])
+        d = _pulse(t_shelf - REVERSE_LEAD, REVERSE_DURATION, f)
+        return ScenarioSetup(q0, d, f"vertical forces {f.tolist()} N on the end effectors for "
+                                    f"{REVERSE_DURATION * 1e3:.0f} ms before the shelf: tilts the box so that "
+                                    "the corners land in the opposite order from the demonstrated majority")
+    # impact timing: move the box so end effector 1's contact comes 30 ms later/earlier
+    v = _approach_speed(model_ref, t_contact)
+    sign = 1.0 if name == "impact_timing_late" else -1.0
+    q0[0] += sign * v * TIMING_SHIFT_S
+    q0[1:3] = q0[1:3]
+    return ScenarioSetup(q0, None, f"box moved by {sign * v * TIMING_SHIFT_S * 1e3:+.1f} mm: end effector 1's "
+                                   f"contact comes {TIMING_SHIFT_S * 1e3:.0f} ms "
+                                   f"{'later' if sign > 0 else 'earlier'} (end effector 2's the opposite)")
+
+
+def _approach_speed(model_ref, t_contact: float) -> float:
+    """End effector 1's learned approach speed at the mean contact time [m/s]."""
+    if model_ref is None:
+        return 0.4
+    return abs(float(model_ref.qd_ref(t_contact, 0)[0]))
+
+
+# --------------------------------------------------------------------------
+# metrics
+
+
+def tracking_error(log: RolloutLog, controller) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The controller's own tracking error per sample.
+
+    Returns:
+        t (N,), e_pos (N,), e_vel (N,): norms of the position and velocity
+        error of the current mode's task coordinates (end effectors in free
+        motion, box pose in lifting) against the reference the controller
+        tracks (RS: the current mode's extended reference; classical: alpha(t));
+        NaN in impact phases, where no error is fed back.
+    """
+    n = len(log)
+    ep, ev = np.full(n, np.nan), np.full(n, np.nan)
+    for k in range(n):
+        mode = tuple(int(x) for x in log.mode[k])
+        ref = controller.tracking_reference(float(log.t[k]), mode)
+        if ref is None:
+            continue
+        sl = EE if mode == FREE else BOX
+        ep[k] = np.linalg.norm(ref[0] - log.q[k, sl])
+        ev[k] = np.linalg.norm(ref[1] - log.qd[k, sl])
+    return log.t, ep, ev
+
+
+def metrics(log: RolloutLog, controller, task: dict[str, Any], params: Params) -> dict[str, Any]:
+    """Every number reported per execution (documented in the README)."""
+    t, ep, ev = tracking_error(log, controller)
+    near = np.zeros(len(log), dtype=bool)
+    for e in EVENTS:
+        te = log.events[e]
+        if math.isfinite(te):
+            near |= np.abs(t - te) <= NEAR_IMPACT_WINDOW
+    pose = log.q[-1, BOX]
+    target = np.array(task["final_box_pose_mean"])
+    lift = log.mode_mask(LIFT)
+    ramp_end = log.events["grasp_complete"] + params.controller.delta_st
+    steady = lift & (t > ramp_end)
+    on = log.delta[:, C_EE] > 0
+    contact = [float(t[np.argmax(on[:, j])]) if on[:, j].any() else None for j in range(2)]
+    rms = {}
+    for name, mode in (("mode0", FREE), ("mode1", LIFT)):
+        m = log.mode_mask(mode) & np.isfinite(ep)
+        rms[name] = {"position": float(np.sqrt(np.mean(ep[m] ** 2))) if m.any() else None,
+                     "velocity": float(np.sqrt(np.mean(ev[m] ** 2))) if m.any() else None}
+
+    def _max(x, mask):
+        x = x[mask & np.isfinite(x)]
+        return float(x.max()) if x.size else None
+
+    return {
+        "success": bool(log.success), "failure": log.failure,
+        "events": {k: (v if math.isfinite(v) else None) for k, v in log.events.items()},
+        "first_ee": log.first_ee, "first_corner": log.first_corner,
+        "ee_contact_times": contact,
+        "final_box_pose": pose.tolist(),
+        "placement_error_m": float(np.linalg.norm(pose[:2] - target[:2])),
+        "min_normal_force_N_mode1": _max(-log.lambda_N[:, C_EE].min(axis=1), lift) and
+        -_max(-log.lambda_N[:, C_EE].min(axis=1), lift),
+        "min_normal_force_N_mode1_after_ramp": (-_max(-log.lambda_N[:, C_EE].min(axis=1), steady)
+                                                if steady.any() else None),
+        "peak_error_near_impacts": {"position": _max(ep, near), "velocity": _max(ev, near)},
+        "peak_input_near_impacts_N": _max(np.abs(log.u).max(axis=1), near),
+        "rms_tracking_error": rms,
+    }
+
+
+# --------------------------------------------------------------------------
+# one execution
+
+
+def make_controller(kind: str, model, params: Params):
+    """``"rs"`` (mean extended references) or ``"classical"`` (model.classical)."""
+    if kind == "rs":
+        return RSController(params, model.reference())
+    if kind == "classical":
+        if model.classical is None:
+            raise InputError("this model file holds no classical baseline; re-run 'impact-lfd learn'")
+        return ClassicalController(params, model.classical)
+    raise InputError(f"unknown controller {kind!r}; use one of {', '.join(CONTROLLERS)}")
+
+
+def run_execution(model, scenario: str, controller: str = "rs", plant: str = "mujoco",
+                  params: Params | None = None) -> tuple[RolloutLog, dict[str, Any]]:
+    """One execution of ``model`` in ``scenario``; returns (log, metrics)."""
+    from impact_lfd.demos import make_plant
+
+    params = params or (Params.from_dict(model.params) if model.params else Params())
+    task = model.provenance.get("task")
+    if task is None:
+        raise InputError("this model file holds no task statistics; re-run 'impact-lfd learn'")
+    ctrl = make_controller(controller, model, params)
+    setup = scenario_setup(scenario, task, model.reference())
+    log = rollout(make_plant(plant, params), ctrl, params, setup.q0, disturbance=setup.disturbance,
+                  meta={"scenario": scenario, "description": setup.description})
+    m = metrics(log, ctrl, task, params)
+    m["scenario"], m["controller"], m["plant"] = scenario, controller, plant
+    m["description"] = setup.description
+    log.meta["metrics"] = m
+    return log, m
+
+
+

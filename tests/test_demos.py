@@ -1,0 +1,85 @@
+"""Closed-loop demonstrations, the rollout log and the demos/validate commands."""
+
+import json
+
+import numpy as np
+import pytest
+
+from impact_lfd.cli import main
+from impact_lfd.demos import demo_rngs, run_demo
+from impact_lfd.log import EVENTS, load_rollouts
+from impact_lfd.params import Params
+
+
+@pytest.fixture(scope="module")
+def demo():
+    return run_demo(Params(), demo_rngs(0, 1)[0], "mujoco")
+
+
+def test_one_demonstration_succeeds_on_mujoco(demo):
+    assert demo.success, demo.failure
+    ev = demo.events
+    assert all(np.isfinite(ev[e]) for e in EVENTS)
+    assert ev["first_ee_contact"] < ev["grasp_complete"] < ev["first_shelf_contact"] < ev["placed"]
+    assert 0.25 < ev["first_ee_contact"] < 0.45  # issue 3: first contact at ~0.3-0.4 s
+    assert demo.first_ee in ("left", "right") and demo.first_corner in ("left", "right")
+    # modes appear in order and the log is finite
+    modes = [tuple(m) for m in demo.mode]
+    firsts = [modes.index(m) for m in ((0, 0), (0, 1), (1, 0), (1, 1), (2, 0))]
+    assert firsts == sorted(firsts)
+    assert np.all(np.isfinite(demo.q)) and np.all(np.isfinite(demo.u))
+
+
+def test_lifting_normal_force_stays_above_the_bound_after_the_ramp(demo):
+    p = Params()
+    lift = demo.mode_mask((1, 0)) & (demo.t > demo.events["grasp_complete"] + p.controller.delta_st)
+    assert demo.lambda_N[lift][:, :2].min() > 0.8 * p.controller.lambda_N_min
+
+
+def test_same_seed_gives_the_same_log_bit_for_bit(demo):
+    again = run_demo(Params(), demo_rngs(0, 1)[0], "mujoco")
+    for k in ("t", "q", "qd", "u", "lambda_N", "delta", "mode"):
+        assert np.array_equal(getattr(demo, k), getattr(again, k)), k
+
+
+def test_demos_command_writes_npz_and_json(tmp_path, capsys):
+    out = tmp_path / "d.npz"
+    rc = main(["demos", "--n", "1", "--seed", "3", "--out", str(out)])
+    assert rc == 0
+    logs, header = load_rollouts(out)
+    assert header["seed"] == 3 and "params" in header and header["schema_version"] == 1
+    js = json.loads(out.with_suffix(".json").read_text())
+    assert set(js["demos"][0]) >= {"success", "failure", "events", "first_ee", "first_corner"}
+    assert js["demos"][0]["success"] is True
+    assert "demo 0: ok" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, what", [
+    (["demos", "--seed", "-1"], "seed"),
+    (["demos", "--seed", "abc"], "seed"),
+    (["demos", "--n", "0"], "positive"),
+    (["demos", "--plant", "bullet"], "plant"),
+    (["demos", "--out", "/nonexistent_dir/x.npz"], "does not exist"),
+])
+def test_demos_bad_input_is_one_line_exit_2(argv, what, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and what in err[0] and err[0].startswith("impact-lfd: error:")
+
+
+def test_validate_refuses_existing_file_and_unwritable_path(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["validate", "--out", str(f)]) == 2
+    assert "is a file" in capsys.readouterr().err
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    import os
+
+    if os.geteuid() != 0:  # root can write anywhere
+        assert main(["validate", "--out", str(ro / "sub")]) == 2
+    assert main(["validate", "--out", "/proc/impact_lfd_cannot_write_here"]) == 2
+    assert "cannot create" in capsys.readouterr().err
+    assert main(["validate", "--out", str(tmp_path / "v"), "--cases", "nope"]) == 2
+    assert "unknown case" in capsys.readouterr().err

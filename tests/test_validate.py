@@ -1,0 +1,55 @@
+"""Cross-validation of MuJoCo against the ODE model (issue: physics, "Numbers to reach")."""
+
+import json
+
+import pytest
+
+from impact_lfd.cli import main
+from impact_lfd.params import Params
+from impact_lfd.validate import TOLERANCES, check_tolerances, run_validation
+
+
+@pytest.fixture(scope="module")
+def results():
+    return run_validation(Params(), cases=("drop", "squeeze", "push"))[0]
+
+
+@pytest.mark.parametrize("case", ["drop", "squeeze", "push"])
+def test_plants_agree_within_the_stated_tolerances(results, case):
+    ok = check_tolerances(results)[case]
+    rel = results[case]["relative_error"]
+    assert all(ok.values()), {k: (rel.get(k), TOLERANCES[case][k]) for k in ok}
+
+
+def test_drop_stiffness_is_2k_and_static_penetration_mg_over_2k(results):
+    p = Params().model
+    for plant in ("ode", "mujoco"):
+        r = results["drop"][plant]
+        assert r["fitted_stiffness_Npm"] == pytest.approx(2 * p.k_ccm, rel=0.02)
+        assert r["static_penetration_m"] == pytest.approx(p.m_b * p.g / (2 * p.k_ccm), rel=0.05)
+
+
+def test_squeeze_is_mirror_symmetric_on_both_plants(results):
+    for plant in ("ode", "mujoco"):
+        assert results["squeeze"][plant]["normal_force_asymmetry_N"] < 1e-6
+        assert results["squeeze"][plant]["normal_force_N"] == pytest.approx(20.0, rel=0.01)
+
+
+def test_as_written_drop_is_nearly_elastic():
+    r = run_validation(Params.as_written(), cases=("drop",), plants=("ode",))[0]["drop"]["ode"]
+    assert r["rebound_velocity_mps"] / 0.5 > 0.99
+
+
+@pytest.mark.slow
+def test_validate_command_writes_json_and_plots(tmp_path):
+    out = tmp_path / "v"
+    assert main(["validate", "--out", str(out)]) == 0
+    js = json.loads((out / "validate.json").read_text())
+    assert set(js) >= {"drop", "corner_drop", "squeeze", "push"}
+    assert set(js["drop"]["ode"]) >= {"static_penetration_m", "peak_force_N", "contact_duration_s",
+                                      "rebound_velocity_mps", "fitted_stiffness_Npm"}
+    assert set(js["corner_drop"]["mujoco"]) >= {"first_contact_corner", "time_between_corner_contacts_s"}
+    assert js["corner_drop"]["mujoco"]["first_contact_corner"] == js["corner_drop"]["ode"]["first_contact_corner"]
+    assert all((out / f"validate_{c}.png").stat().st_size > 10_000 for c in ("drop", "squeeze", "push"))
+    # an existing run is not overwritten without --force
+    assert main(["validate", "--out", str(out)]) == 2
