@@ -286,7 +286,7 @@ def test_lift_reference_is_physically_sensible():
             # ends wholly on the shelf, slightly below its top, going down
             pe, ve, _ = ref.box_ref(ref.lift.t_end)
             assert pe[0] - w / 2 > mp.x_shelf + 0.05
-            assert mp.y_shelf + h / 2 - 0.01 < pe[1] < mp.y_shelf + h / 2
+            assert mp.y_shelf + h / 2 - 0.02 < pe[1] < mp.y_shelf + h / 2  # 15 mm below (DemoParams)
             assert ve[1] < 0
             assert 0.005 < abs(pe[2]) < 0.04
             # both corners reach the shelf top, near-simultaneously, before ~2 s
