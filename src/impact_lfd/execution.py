@@ -134,12 +134,15 @@ def _pulse(t0: float, duration: float, force: np.ndarray):
 
 #: scenario constants [m, s, N]
 OFFSET_EE = (-0.02, 0.02, 0.015, -0.015)    # initial offsets of x_1, y_1, x_2, y_2 (figs. 4-11, 4-13)
-DISTURB_LEAD = 0.08                         # disturbance starts this long before the mean first contact
-DISTURB_DURATION = 0.03
-DISTURB_FORCE = (12.0, 0.0, 12.0, 0.0)      # pushes both end effectors to the right
+DISTURB_LEAD = 0.10                         # disturbed: push starts this long before the mean first contact
+DISTURB_DURATION = 0.05
+DISTURB_FORCE = (30.0, 0.0, -30.0, 0.0)     # pushes both end effectors towards the box: both contacts earlier
 TIMING_SHIFT_S = 0.03                       # impact_timing_*: 30 ms
-REVERSE_LEAD = 0.35                         # reversed: torque pulse starts this long before the shelf contact
-REVERSE_DURATION = 0.2
+LATE_LEAD = 0.08                            # impact_timing_late: hold-back pulse this long before the mean contact
+LATE_DURATION = 0.06
+LATE_FORCE = (-40.0, 0.0, 40.0, 0.0)        # pulls both end effectors away from the box: both contacts later
+REVERSE_LEAD = 0.08                         # reversed: torque pulse starts this long before the shelf contact
+REVERSE_DURATION = 0.08
 REVERSE_FORCE = 12.0                        # +- vertical forces on the two end effectors
 
 
@@ -161,33 +164,43 @@ def scenario_setup(name: str, task: dict[str, Any], model_ref=None) -> ScenarioS
         return ScenarioSetup(q0, None, f"end effectors start offset by {OFFSET_EE} m (x_1, y_1, x_2, y_2)")
     if name == "disturbed":
         d = _pulse(t_contact - DISTURB_LEAD, DISTURB_DURATION, DISTURB_FORCE)
-        return ScenarioSetup(q0, d, f"{DISTURB_FORCE[0]:.0f} N push to the right on both end effectors "
-                                    f"for {DISTURB_DURATION * 1e3:.0f} ms, {DISTURB_LEAD * 1e3:.0f} ms before "
-                                    "the mean first contact: the left contact comes later, the right earlier")
+        return ScenarioSetup(q0, d, f"{DISTURB_FORCE[0]:.0f} N push of both end effectors towards the box for "
+                                    f"{DISTURB_DURATION * 1e3:.0f} ms, {DISTURB_LEAD * 1e3:.0f} ms before "
+                                    "the mean first contact: both contacts come clearly (~30 ms) earlier")
     if name == "reversed":
         t_shelf = float(task["events_mean"]["first_shelf_contact"])
-        # tilt the box against the demonstrated majority: raise the side that landed first
+        # tilt the box against the demonstrated majority: press down the side that landed last
         sign = 1.0 if task.get("first_corner_majority") == "right" else -1.0
         f = REVERSE_FORCE * np.array([0.0, -sign, 0.0, sign])
         d = _pulse(t_shelf - REVERSE_LEAD, REVERSE_DURATION, f)
         return ScenarioSetup(q0, d, f"vertical forces {f.tolist()} N on the end effectors for "
-                                    f"{REVERSE_DURATION * 1e3:.0f} ms before the shelf: tilts the box so that "
-                                    "the corners land in the opposite order from the demonstrated majority")
-    # impact timing: move the box so end effector 1's contact comes 30 ms later/earlier
-    v = _approach_speed(model_ref, t_contact)
-    sign = 1.0 if name == "impact_timing_late" else -1.0
-    q0[0] += sign * v * TIMING_SHIFT_S
-    q0[1:3] = q0[1:3]
-    return ScenarioSetup(q0, None, f"box moved by {sign * v * TIMING_SHIFT_S * 1e3:+.1f} mm: end effector 1's "
-                                   f"contact comes {TIMING_SHIFT_S * 1e3:.0f} ms "
-                                   f"{'later' if sign > 0 else 'earlier'} (end effector 2's the opposite)")
+                                    f"{REVERSE_DURATION * 1e3:.0f} ms, {REVERSE_LEAD * 1e3:.0f} ms before the "
+                                    "mean shelf contact: tilts the box so that the corners land in the opposite "
+                                    "order from the demonstrated majority")
+    t1 = float(task["ee_contact_time_mean"][0])
+    if name == "impact_timing_early":
+        # "grasp impact" = end effector 1's contact, which here is also the first contact (start of the
+        # impact phase): the box is moved towards end effector 1 by the distance its learned reference
+        # travels in the 30 ms before its mean contact, so nothing touches the box before that contact.
+        dx = _approach_distance(model_ref, t1, TIMING_SHIFT_S)
+        q0[0] -= dx
+        return ScenarioSetup(q0, None, f"box moved by {-dx * 1e3:+.1f} mm towards end effector 1: its contact "
+                                       f"(the grasp's first impact) comes {TIMING_SHIFT_S * 1e3:.0f} ms earlier "
+                                       "than its demonstrated mean")
+    # impact_timing_late: moving the box sideways cannot delay the first contact (the other end effector
+    # then hits earlier and pushes the box back), so the box stays at the mean demonstrated pose and a
+    # short pulse holds both end effectors back: both contacts (the grasp impact) come ~30 ms later.
+    d = _pulse(t_contact - LATE_LEAD, LATE_DURATION, LATE_FORCE)
+    return ScenarioSetup(q0, d, f"{abs(LATE_FORCE[0]):.0f} N pull of both end effectors away from the box for "
+                                f"{LATE_DURATION * 1e3:.0f} ms, {LATE_LEAD * 1e3:.0f} ms before the mean first "
+                                f"contact: both contacts come ~{TIMING_SHIFT_S * 1e3:.0f} ms later")
 
 
-def _approach_speed(model_ref, t_contact: float) -> float:
-    """End effector 1's learned approach speed at the mean contact time [m/s]."""
+def _approach_distance(model_ref, t_contact: float, dt: float) -> float:
+    """Distance end effector 1's learned reference covers in the ``dt`` before ``t_contact`` [m]."""
     if model_ref is None:
-        return 0.4
-    return abs(float(model_ref.qd_ref(t_contact, 0)[0]))
+        return 0.53 * dt
+    return abs(float(model_ref.q_ref(t_contact, 0)[0] - model_ref.q_ref(t_contact - dt, 0)[0]))
 
 
 # --------------------------------------------------------------------------
