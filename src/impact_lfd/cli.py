@@ -163,7 +163,62 @@ def cmd_learn(args) -> int:
     return 0
 
 
-COMMANDS = {"validate": cmd_validate, "demos": cmd_demos, "learn": cmd_learn}
+def cmd_execute(args) -> int:
+    from impact_lfd.execution import SCENARIOS, run_execution
+    from impact_lfd.io import check_output_file, write_json
+    from impact_lfd.learning import load_model
+    from impact_lfd.log import save_rollouts
+
+    if args.scenario not in SCENARIOS:
+        raise InputError(f"unknown scenario {args.scenario!r}; valid scenarios: {', '.join(SCENARIOS)}")
+    out = check_output_file(args.out, suffix=".npz")
+    model = load_model(args.model)
+    t0 = time.perf_counter()
+    log, m = run_execution(model, args.scenario, args.controller, args.plant)
+    js = out.with_suffix(".json")
+    save_rollouts(out, [log], kind="execution",
+                  header={"model": str(args.model), "scenario": args.scenario, "controller": args.controller,
+                          "plant": args.plant, "params": model.params})
+    write_json(js, m)
+    ev = " ".join(f"{k}={v:.3f}" if v is not None else f"{k}=--" for k, v in m["events"].items())
+    pk = m["peak_error_near_impacts"]
+    print(f"{args.scenario} / {args.controller} / {args.plant}: {'ok' if m['success'] else 'FAIL'} {ev}")
+    if not m["success"]:
+        print(f"  failure: {m['failure']}")
+    print(f"  first_ee={m['first_ee']} first_corner={m['first_corner']} placement error "
+          f"{m['placement_error_m'] * 1e3:.2f} mm; peak error near impacts: position "
+          f"{_fmt(pk['position'], 1e3)} mm, velocity {_fmt(pk['velocity'])} m/s; peak input "
+          f"{_fmt(m['peak_input_near_impacts_N'])} N")
+    print(f"wrote {out} and {js} ({time.perf_counter() - t0:.1f} s)")
+    return 0 if m["success"] else EXIT_FAILURE
+
+
+def _fmt(x, scale: float = 1.0) -> str:
+    return "--" if x is None else f"{x * scale:.3g}"
+
+
+def cmd_reproduce(args) -> int:
+    from impact_lfd.pipeline import peak_velocity_ratios, reproduce
+
+    s = reproduce(args.out, seed=args.seed, params=_params(args.variant), video=not args.no_video,
+                  force=args.force, progress=True)
+    ok = {sc: {c: bool(m.get("success")) for c, m in d.items()} for sc, d in s.get("executions", {}).items()}
+    for sc, d in ok.items():
+        print(f"{sc:>20s}: " + ", ".join(f"{c} {'ok' if v else 'FAIL'}" for c, v in d.items()))
+    rat = peak_velocity_ratios(s)
+    print("peak velocity error near impacts, RS / classical: "
+          + ", ".join(f"{sc} {_fmt(r)}" for sc, r in rat.items()))
+    print(f"wrote {Path(args.out) / 'summary.json'} and {Path(args.out) / 'report.md'} "
+          f"({s['wall_time_s']['total']:.1f} s)")
+    if s.get("stages_failed"):
+        print(f"impact-lfd: stage(s) failed: {', '.join(s['stages_failed'])}; see summary.json",
+              file=sys.stderr)
+        return EXIT_FAILURE
+    return 0
+
+
+COMMANDS = {"validate": cmd_validate, "demos": cmd_demos, "learn": cmd_learn, "execute": cmd_execute,
+            "reproduce": cmd_reproduce}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

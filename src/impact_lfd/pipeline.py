@@ -1,0 +1,531 @@
+"""The whole reproduction: demos, learning, executions, cross-validation, figures, report, videos.
+
+:func:`reproduce` runs every stage into one output directory::
+
+    DIR/demos.npz, demos.json          5 demonstrations on MuJoCo (section 4-4)
+    DIR/model.npz, model.json          the learned per-mode ProMPs and the classical baseline
+    DIR/runs/<scenario>_<controller>_<plant>.npz (+ .json)   every execution log and its metrics
+    DIR/validation/                    ODE vs MuJoCo cross-validation
+    DIR/figures/*.png                  learning and execution figures
+    DIR/report.md                      a self-contained report
+    DIR/videos/*.mp4                   unless ``video=False``
+    DIR/summary.json                   every number, written after each stage ("complete": false/true)
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from impact_lfd.errors import ImpactLfdError, RenderUnavailable
+
+MARKER = "summary.json"
+N_DEMOS = 5
+#: what a previous run leaves in DIR (removed with ``force``)
+RUN_OUTPUTS = ("demos.npz", "demos.json", "model.npz", "model.json", "runs", "validation", "figures",
+               "videos", "report.md", MARKER)
+#: the scenario shown in the RS vs classical videos
+VIDEO_SCENARIO = "disturbed"
+
+
+def _say(progress: bool, msg: str) -> None:
+    if progress:
+        print(f"reproduce: {msg}", file=sys.stderr, flush=True)
+
+
+def clear_previous(out: Path) -> None:
+    """Remove the files a previous run wrote in ``out`` (nothing else)."""
+    for name in RUN_OUTPUTS:
+        p = out / name
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        elif p.exists() or p.is_symlink():
+            p.unlink()
+
+
+def run_name(scenario: str, controller: str, plant: str) -> str:
+    return f"{scenario}_{controller}_{plant}"
+
+
+def _failed_metrics(scenario: str, controller: str, plant: str, err: Exception) -> dict[str, Any]:
+    return {"success": False, "failure": f"{type(err).__name__}: {err}", "scenario": scenario,
+            "controller": controller, "plant": plant, "error": f"{type(err).__name__}: {err}"}
+
+
+def executions_plan(scenarios=None) -> list[tuple[str, str, str]]:
+    """(scenario, controller, plant) of every execution of the pipeline."""
+    from impact_lfd.execution import CONTROLLERS, SCENARIOS
+
+    scen = SCENARIOS if scenarios is None else tuple(scenarios)
+    plan = [(s, c, "mujoco") for s in scen for c in CONTROLLERS]
+    plan += [("nominal", c, "ode") for c in CONTROLLERS]
+    return plan
+
+
+def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bool = False,
+              progress: bool = True, scenarios=None, validation_cases=None) -> dict[str, Any]:
+    """Run the whole pipeline into ``out_dir``; returns the summary (also in ``DIR/summary.json``).
+
+    Args:
+        scenarios: subset of :data:`impact_lfd.execution.SCENARIOS` (default all; for tests).
+        validation_cases: subset of :data:`impact_lfd.validate.CASES` (default all; for tests).
+
+    Raises:
+        InputError: ``out_dir`` holds a previous run and not ``force``.
+    """
+    from tqdm import tqdm
+
+    from impact_lfd.demos import generate_demos, save_demos
+    from impact_lfd.execution import run_execution
+    from impact_lfd.io import check_output_dir, package_version, write_json
+    from impact_lfd.learning import learn_command, load_model
+    from impact_lfd.log import save_rollouts
+    from impact_lfd.params import Params
+
+    params = params or Params()
+    out = check_output_dir(out_dir, force=force, marker=MARKER)
+    clear_previous(out)
+    t_all = time.perf_counter()
+    summary: dict[str, Any] = {"complete": False, "seed": seed, "package_version": package_version(),
+                               "params": params.to_dict(), "out_dir": str(out), "stages_failed": {},
+                               "wall_time_s": {}}
+
+    def save() -> None:
+        summary["wall_time_s"]["total"] = time.perf_counter() - t_all
+        write_json(out / MARKER, summary)
+
+    def stage(name: str, fatal: bool = False):
+        """Time a stage and record it; a failed non-fatal stage is recorded and the run goes on."""
+        class _Stage:
+            def __enter__(self):
+                _say(progress, f"stage {name} ...")
+                self.t0 = time.perf_counter()
+                return self
+
+            def __exit__(self, et, ev, tb):
+                dt = time.perf_counter() - self.t0
+                summary["wall_time_s"][name] = dt
+                if ev is not None:
+                    summary["stages_failed"][name] = f"{type(ev).__name__}: {ev}"
+                    _say(progress, f"stage {name} FAILED after {dt:.1f} s: {type(ev).__name__}: {ev}")
+                else:
+                    _say(progress, f"stage {name} done in {dt:.1f} s")
+                save()
+                return ev is not None and not fatal and isinstance(ev, Exception)
+        return _Stage()
+
+    save()
+    # ---------------------------------------------------------------- demos
+    with stage("demos", fatal=True):
+        demo_logs = generate_demos(N_DEMOS, seed, params, "mujoco", progress=progress)
+        save_demos(out / "demos.npz", demo_logs, params, seed, "mujoco")
+        summary["demos"] = [lg.summary() for lg in demo_logs]
+    # ---------------------------------------------------------------- learning
+    with stage("learning", fatal=True):
+        summary["learning"] = learn_command(out / "demos.npz", out / "model.npz")
+        model = load_model(out / "model.npz")
+        from impact_lfd.plots_learning import plot_all
+
+        import matplotlib.pyplot as plt
+
+        figs = plot_all(model, demo_logs, out / "figures")
+        plt.close("all")
+        summary["figures_learning"] = [str(p.relative_to(out)) for p in figs]
+    # ---------------------------------------------------------------- executions
+    logs: dict[tuple[str, str, str], Any] = {}
+    with stage("executions"):
+        (out / "runs").mkdir(exist_ok=True)
+        summary["executions"], summary["executions_ode"] = {}, {}
+        plan = executions_plan(scenarios)
+        for sc, ctl, pl in tqdm(plan, desc="executions", unit="run", disable=not progress, leave=False):
+            name = run_name(sc, ctl, pl)
+            t_run = time.perf_counter()
+            try:
+                log, m = run_execution(model, sc, ctl, pl, params)
+            except ImpactLfdError as e:
+                m = _failed_metrics(sc, ctl, pl, e)
+                log = None
+            m["wall_time_s"] = time.perf_counter() - t_run
+            if log is not None:
+                logs[(sc, ctl, pl)] = log
+                save_rollouts(out / "runs" / f"{name}.npz", [log], kind="execution",
+                              header={"params": params.to_dict(), "seed": seed, "scenario": sc,
+                                      "controller": ctl, "plant": pl})
+            write_json(out / "runs" / f"{name}.json", m)
+            key = "executions" if pl == "mujoco" else "executions_ode"
+            summary[key].setdefault(sc, {})[ctl] = m
+            if progress:
+                tqdm.write(f"  {name}: {'ok' if m.get('success') else 'FAIL'}"
+                           + ("" if m.get("success") else f" ({m.get('failure')})"), file=sys.stderr)
+            save()
+    # ---------------------------------------------------------------- cross-validation
+    with stage("cross_validation"):
+        from impact_lfd.validate import CASES, write_validation
+
+        (out / "validation").mkdir(exist_ok=True)
+        cv = write_validation(out / "validation", params, cases=tuple(validation_cases or CASES),
+                              progress=(lambda s: _say(True, f"  validate: {s}")) if progress else None)
+        summary["cross_validation"] = cv
+    # ---------------------------------------------------------------- figures
+    with stage("figures"):
+        from impact_lfd.plots_exec import plot_executions
+
+        figs = plot_executions(model, demo_logs, logs, params, out / "figures")
+        summary["figures_execution"] = [str(p.relative_to(out)) for p in figs]
+    # ---------------------------------------------------------------- videos
+    if video:
+        with stage("videos"):
+            summary["videos"] = _videos(out, demo_logs, logs, params, progress)
+    else:
+        summary["videos"] = {"skipped": "video=False (--no-video)"}
+    # ---------------------------------------------------------------- report
+    with stage("report"):
+        summary["wall_time_s"]["total"] = time.perf_counter() - t_all
+        write_report(out / "report.md", summary)
+    summary["complete"] = not summary["stages_failed"]
+    save()
+    # the report shows the final total
+    if "report" not in summary["stages_failed"]:
+        write_report(out / "report.md", summary)
+    if isinstance(summary.get("videos"), dict) and "error" in summary["videos"]:
+        print(f"impact-lfd: videos not rendered: {summary['videos']['error']}\n"
+              "  everything else was written; install/enable offscreen GL (see the message) or pass "
+              "--no-video", file=sys.stderr)
+    _say(progress, f"wrote {out / MARKER} and {out / 'report.md'} "
+                   f"({summary['wall_time_s']['total']:.1f} s total)")
+    return summary
+
+
+def _videos(out: Path, demo_logs, logs, params, progress: bool, scenario: str = VIDEO_SCENARIO
+            ) -> dict[str, Any]:
+    """Render the videos; on :class:`RenderUnavailable` return ``{"error": msg}``."""
+    from impact_lfd import render
+
+    try:
+        render.check_gl()
+    except RenderUnavailable as e:
+        return {"error": str(e)}
+    vdir = out / "videos"
+    vdir.mkdir(exist_ok=True)
+    files: dict[str, Any] = {}
+
+    def _one(name: str, fn, *a, **kw):
+        try:
+            p = fn(*a, **kw)
+            files[name] = {"path": str(Path(p).relative_to(out)), "frames": _frame_count(p)}
+        except ImpactLfdError as e:
+            files[name] = {"error": f"{type(e).__name__}: {e}"}
+        _say(progress, f"  video {name}: {files[name]}")
+
+    for d, lg in enumerate(demo_logs):
+        _one(f"demo_{d}", render.render_rollout, lg, params, vdir / f"demo_{d}.mp4", label=f"demo {d}")
+    sc = scenario
+    rs, cl = logs.get((sc, "rs", "mujoco")), logs.get((sc, "classical", "mujoco"))
+    for kind, lg in (("rs", rs), ("classical", cl)):
+        if lg is not None:
+            _one(f"{kind}_{sc}", render.render_rollout, lg, params, vdir / f"{kind}_{sc}.mp4",
+                 label=f"{'RS' if kind == 'rs' else 'classical'} - {sc}")
+    if rs is not None and cl is not None:
+        _one("side_by_side", render.render_side_by_side, [rs, cl], [f"RS - {sc}", f"classical - {sc}"],
+             params, vdir / "side_by_side.mp4")
+    return {"scenario": sc, "files": files}
+
+
+def _frame_count(path) -> int | None:
+    try:
+        import imageio_ffmpeg
+
+        n, _ = imageio_ffmpeg.count_frames_and_secs(str(path))
+        return int(n)
+    except Exception:
+        return None
+
+
+# --------------------------------------------------------------------------
+# report
+
+
+def _f(x, fmt: str = ".3g", scale: float = 1.0) -> str:
+    if x is None:
+        return "--"
+    if isinstance(x, bool):
+        return "yes" if x else "**no**"
+    try:
+        return format(float(x) * scale, fmt)
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def peak_velocity_ratios(summary: dict[str, Any]) -> dict[str, float | None]:
+    """RS / classical ratio of the peak velocity error near impacts, per scenario."""
+    out: dict[str, float | None] = {}
+    for sc, d in summary.get("executions", {}).items():
+        try:
+            rs = d["rs"]["peak_error_near_impacts"]["velocity"]
+            cl = d["classical"]["peak_error_near_impacts"]["velocity"]
+            out[sc] = rs / cl if rs is not None and cl else None
+        except (KeyError, TypeError):
+            out[sc] = None
+    return out
+
+
+INTRO = """\
+## The task and the method
+
+A planar robot with two point end effectors (EE 1 on the left, EE 2 on the right)
+must grab a box standing on the floor by hitting its two sides simultaneously,
+lift it and place it on a shelf. The two end effectors reach the box at nearly,
+but never exactly, the same time, and the box's two bottom corners land on the
+shelf at slightly different times: every execution passes through two *impact
+phases* (free motion -> grasp, lifting -> placed), whose duration and order of
+contacts vary from run to run.
+
+*Learning from demonstration* (LfD) fits a probabilistic movement primitive
+(ProMP, a Gaussian distribution over weights of radial basis functions) to a
+few demonstrations and tracks its mean. The classical approach fits one ProMP to
+the whole, time-indexed demonstrations; near an impact it compares the state of
+one side of the impact with a reference of the other side (the reference jumps
+at the *demonstrated* impact time, the robot at its own), which produces large
+spikes of the tracking error and of the control input: the *peaking
+phenomenon*.
+
+*Impact-aware LfD* with *reference spreading* (RS, the method reproduced here)
+segments every demonstration at the detected impact events into one segment per
+contact mode (mode 0: free motion, mode 1: lifting the grasped box), *extends*
+each segment beyond its own end and before its own start (first-order hold for
+positions, zero-order hold for inputs and forces) and fits one ProMP per mode.
+During an execution the controller (a QP) tracks the reference of the mode it
+currently *detects*, evaluated at the current time; during an impact phase it
+applies the learned feedforward input of the mode before the impact, without
+feedback. The error therefore never compares states across an impact, and the
+peaks disappear. The demonstrations are generated by a scripted noisy
+demonstrator on a MuJoCo plant; an independent ODE implementation of the same
+contact model cross-validates MuJoCo.
+"""
+
+
+def write_report(path, summary: dict[str, Any]) -> Path:
+    """The self-contained Markdown report of one :func:`reproduce` run."""
+    from impact_lfd.execution import SCENARIOS
+
+    path = Path(path)
+    out = path.parent
+    L: list[str] = [f"# Impact-aware learning from demonstration: reproduction report\n",
+                    f"seed {summary.get('seed')}, impact-lfd {summary.get('package_version')}, variant "
+                    f"`{summary.get('params', {}).get('departures', {}).get('name', '?')}`; "
+                    f"{'complete' if summary.get('complete') else 'INCOMPLETE'} run.\n"]
+    if summary.get("stages_failed"):
+        L.append("**Failed stages:** " + "; ".join(f"{k}: {v}" for k, v in summary["stages_failed"].items())
+                 + "\n")
+    L.append(INTRO)
+    # ---- demos
+    demos = summary.get("demos") or []
+    if demos:
+        L.append("## Demonstrations\n")
+        L.append(f"{len(demos)} demonstrations on MuJoCo (noisy via points, seed {summary.get('seed')}). "
+                 "Event times [s]; 'first EE' is the end effector that touches the box first, 'first "
+                 "corner' the box corner that touches the shelf first.\n")
+        rows = []
+        for d, s in enumerate(demos):
+            ev = s.get("events", {})
+            rows.append([d, _f(s.get("success")), *(_f(ev.get(k), ".3f") for k in
+                         ("first_ee_contact", "grasp_complete", "first_shelf_contact", "placed")),
+                         s.get("first_ee"), s.get("first_corner")])
+        L.append(_table(["demo", "success", "first EE contact", "grasp complete", "first shelf contact",
+                         "placed", "first EE", "first corner"], rows) + "\n")
+    # ---- learning
+    lrn = summary.get("learning")
+    if lrn:
+        L.append("## Learning\n")
+        L.append("One ProMP per mode on the extended segments. RMS residual of each signal's own-demo fit "
+                 "over the original (not extended) samples, and the signal's range:\n")
+        rows = []
+        for i, md in lrn.get("modes", {}).items():
+            for name, sg in md["signals"].items():
+                rows.append([i, f"`{name}`", _f(sg["rms_residual"], ".3e"), _f(sg["range"], ".3g"),
+                             sg["unit"], _f(sg.get("velocity_error_rel"), ".2e")])
+        L.append(_table(["mode", "signal", "RMS residual", "range", "unit", "rel. velocity error"], rows))
+        L.append(f"\n**Boundary-issue ratio** (velocity error of the mode-0 fit at the end of the original "
+                 f"data, without / with extension): {_f(lrn.get('boundary_issue_ratio'))} "
+                 "(> 1: the extension removes the ProMP boundary issue).\n")
+    # ---- executions
+    ex = summary.get("executions") or {}
+    if ex:
+        L.append("## Executions\n")
+        L.append("Every scenario is run with the RS controller and with the classical baseline on MuJoCo. "
+                 "Scenarios:\n")
+        for sc in SCENARIOS:
+            desc = next((m.get("description") for m in ex.get(sc, {}).values() if m.get("description")), "")
+            if sc in ex:
+                L.append(f"* **{sc}**: {desc or '(failed to start)'}")
+        L.append("\nColumns: placement error = distance of the final box position from the mean demonstrated "
+                 "one; min lambda_N = smallest end-effector normal force during lifting (grip kept if > 0); "
+                 "peak errors and input = maxima within +-50 ms of every event; RMS = tracking-error norm over "
+                 "each mode (positions in mm, velocities in m/s).\n")
+        rows = []
+        for sc, d in ex.items():
+            for ctl in ("rs", "classical"):
+                m = d.get(ctl)
+                if m is None:
+                    continue
+                ev = m.get("events") or {}
+                nev = sum(v is not None for v in ev.values()) if ev else 0
+                pk = m.get("peak_error_near_impacts") or {}
+                rms = m.get("rms_tracking_error") or {}
+                r0, r1 = rms.get("mode0") or {}, rms.get("mode1") or {}
+                fail = "" if m.get("success") else f" ({m.get('failure')})"
+                rows.append([sc, ctl, _f(m.get("success")) + fail, f"{nev}/4", m.get("first_ee"),
+                             m.get("first_corner"), _f(m.get("placement_error_m"), ".2f", 1e3),
+                             _f(m.get("min_normal_force_N_mode1"), ".2f"), _f(pk.get("position"), ".2f", 1e3),
+                             _f(pk.get("velocity"), ".3f"), _f(m.get("peak_input_near_impacts_N"), ".1f"),
+                             _f(r0.get("position"), ".2f", 1e3), _f(r0.get("velocity"), ".3f"),
+                             _f(r1.get("position"), ".2f", 1e3), _f(r1.get("velocity"), ".3f")])
+        L.append(_table(["scenario", "ctrl", "success", "events", "first EE", "first corner",
+                         "placement err [mm]", "min lambda_N mode 1 [N]", "peak pos err near impacts [mm]",
+                         "peak vel err near impacts [m/s]", "peak input near impacts [N]",
+                         "RMS pos mode 0 [mm]", "RMS vel mode 0", "RMS pos mode 1 [mm]", "RMS vel mode 1"],
+                        rows) + "\n")
+        L.append("Event times per run [s]:\n")
+        rows = []
+        for sc, d in ex.items():
+            for ctl, m in d.items():
+                ev = m.get("events") or {}
+                rows.append([sc, ctl, *(_f(ev.get(k), ".3f") for k in
+                                        ("first_ee_contact", "grasp_complete", "first_shelf_contact", "placed"))])
+        L.append(_table(["scenario", "ctrl", "first EE contact", "grasp complete", "first shelf contact",
+                         "placed"], rows) + "\n")
+        L.append("### RS / classical ratio of the peak velocity error near impacts\n")
+        L.append("(< 1: reference spreading removes part of the peaking.)\n")
+        rat = peak_velocity_ratios(summary)
+        L.append(_table(["scenario", "RS / classical"], [[sc, _f(r, ".3f")] for sc, r in rat.items()]) + "\n")
+    exo = summary.get("executions_ode") or {}
+    if exo:
+        L.append("### Nominal executions on the ODE plant\n")
+        rows = []
+        for sc, d in exo.items():
+            for ctl, m in d.items():
+                pk = m.get("peak_error_near_impacts") or {}
+                rows.append([sc, ctl, _f(m.get("success")), _f(m.get("placement_error_m"), ".2f", 1e3),
+                             _f(pk.get("velocity"), ".3f"), _f(m.get("peak_input_near_impacts_N"), ".1f")])
+        L.append(_table(["scenario", "ctrl", "success", "placement err [mm]", "peak vel err [m/s]",
+                         "peak input [N]"], rows) + "\n")
+    # ---- cross-validation
+    cv = summary.get("cross_validation")
+    if cv:
+        L.append("## Cross-validation: MuJoCo vs the ODE model\n")
+        L.append("Open-loop test cases simulated on both plants; relative error |MuJoCo - ODE| / |ODE| per "
+                 "quantity, and whether it is within the tolerance.\n")
+        rows = []
+        tol = cv.get("tolerances", {})
+        for case, r in cv.items():
+            if not isinstance(r, dict) or "ode" not in r:
+                continue
+            for k, v in r["ode"].items():
+                if not isinstance(v, (int, float)):
+                    continue
+                rel = r.get("relative_error", {}).get(k)
+                t = tol.get(case, {}).get(k)
+                ok = "" if t is None else ("ok" if rel is not None and rel <= t else "**out**")
+                rows.append([case, f"`{k}`", _f(v, ".4g"), _f(r["mujoco"].get(k), ".4g"), _f(rel, ".2e"),
+                             _f(t), ok])
+        L.append(_table(["case", "quantity", "ODE", "MuJoCo", "rel. error", "tolerance", ""], rows) + "\n")
+        figs = [Path(f) for f in cv.get("figures", [])]
+        for f in figs:
+            try:
+                L.append(f"![{f.stem}]({f.relative_to(out).as_posix()})")
+            except ValueError:
+                pass
+        L.append("")
+    # ---- wall times
+    wt = summary.get("wall_time_s") or {}
+    if wt:
+        L.append("## Wall times\n")
+        L.append(_table(["stage", "s"], [[k, _f(v, ".1f")] for k, v in wt.items()]) + "\n")
+    # ---- figures
+    figs = (summary.get("figures_learning") or []) + (summary.get("figures_execution") or [])
+    if figs:
+        L.append("## Figures\n")
+        captions = _captions()
+        for f in summary.get("figures_execution") or []:
+            L.append(f"**{_caption(f, captions)}**\n\n![{Path(f).stem}]({Path(f).as_posix()})\n")
+        L.append("### Learning figures\n")
+        for f in summary.get("figures_learning") or []:
+            L.append(f"![{Path(f).stem}]({Path(f).as_posix()})\n")
+    # ---- videos
+    v = summary.get("videos") or {}
+    L.append("## Videos\n")
+    if "error" in v:
+        L.append(f"Not rendered: {v['error']}\n")
+    elif "skipped" in v:
+        L.append(f"Not rendered ({v['skipped']}).\n")
+    else:
+        for name, info in (v.get("files") or {}).items():
+            if "path" in info:
+                L.append(f"* [{name}]({Path(info['path']).as_posix()}) ({info.get('frames')} frames)")
+            else:
+                L.append(f"* {name}: failed ({info.get('error')})")
+        L.append("")
+    path.write_text("\n".join(L) + "\n")
+    return path
+
+
+def _captions() -> dict[str, str]:
+    return {
+        "fig4-5": "Fig. 4-5 analogue: the demonstrations' box height y_b during lifting (mode 1).",
+        "fig4-6": "Fig. 4-6 analogue: demonstration data in the x-y plane; end effectors in free motion "
+                  "(blue), box in lifting (red).",
+        "fig4-11": "Fig. 4-11 analogue: RS tracking of the end-effector positions and velocities in mode 0.",
+        "fig4-12": "Fig. 4-12 analogue: indentations delta_1, delta_2 at the end effectors over the first "
+                   "impact phase (RS and classical).",
+        "fig4-13": "Fig. 4-13 analogue: RS tracking of the box pose, velocity and normal forces in mode 1.",
+        "fig4-14": "Fig. 4-14 analogue: corner indentations delta_3, delta_4 over the second impact phase.",
+        "fig4-15": "Fig. 4-15 analogue: the same for the 'reversed' scenario (corners land in the other order).",
+        "fig4-16": "Fig. 4-16 analogue: x-y paths of the box and the end effectors with the mean references.",
+        "peaking": "RS vs classical: tracking-error norms and input norm over time (peaking phenomenon).",
+    }
+
+
+def _caption(f: str, captions: dict[str, str]) -> str:
+    stem = Path(f).stem
+    for k, c in captions.items():
+        if stem.startswith(k + "_") or stem.startswith(k):
+            return c + f" (`{stem}`)"
+    return stem
+
+
+def render_videos_from_dir(out: Path, scenario: str | None = None, progress: bool = True) -> dict[str, Any]:
+    """Render the videos of a finished (or ``--no-video``) run in ``out``; updates its summary.json."""
+    import json
+
+    from impact_lfd.errors import InputError
+    from impact_lfd.io import write_json
+    from impact_lfd.log import load_rollouts
+    from impact_lfd.params import Params
+
+    out = Path(out)
+    if not (out / MARKER).exists():
+        raise InputError(f"{out} holds no reproduction run ({MARKER} missing)")
+    summary = json.loads((out / MARKER).read_text())
+    demo_logs, header = load_rollouts(out / "demos.npz")
+    params = Params.from_dict(header["params"]) if header.get("params") else Params()
+    sc = scenario or VIDEO_SCENARIO
+    logs = {}
+    for ctl in ("rs", "classical"):
+        p = out / "runs" / f"{run_name(sc, ctl, 'mujoco')}.npz"
+        if p.exists():
+            logs[(sc, ctl, "mujoco")] = load_rollouts(p, kind="execution")[0][0]
+    t0 = time.perf_counter()
+    v = _videos(out, demo_logs, logs, params, progress, scenario=sc)
+    summary["videos"] = v
+    summary.setdefault("wall_time_s", {})["videos"] = time.perf_counter() - t0
+    write_json(out / MARKER, summary)
+    return v

@@ -1,0 +1,122 @@
+"""The whole pipeline (reproduce) and the execute / reproduce commands."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from impact_lfd.cli import main
+from impact_lfd.execution import SCENARIOS
+
+KEYS = ("seed", "package_version", "params", "demos", "executions", "executions_ode", "cross_validation",
+        "learning", "wall_time_s", "complete")
+METRIC_KEYS = ("success", "events", "placement_error_m", "min_normal_force_N_mode1",
+               "peak_error_near_impacts", "peak_input_near_impacts_N", "rms_tracking_error")
+
+
+@pytest.mark.slow
+def test_reproduce_writes_summary_report_figures(tmp_path, monkeypatch):
+    from impact_lfd import pipeline
+    from impact_lfd.pipeline import reproduce
+
+    out = tmp_path / "run"
+    scen = ("nominal", "disturbed")      # a subset of SCENARIOS (and one ODE run) keeps the test under a minute
+    full = pipeline.executions_plan
+    monkeypatch.setattr(pipeline, "executions_plan",
+                        lambda scenarios=None: [r for r in full(scen) if r != ("nominal", "classical", "ode")])
+    s = reproduce(out, seed=0, video=False, progress=False, scenarios=scen, validation_cases=("drop",))
+    disk = json.loads((out / "summary.json").read_text())
+    for k in KEYS:
+        assert k in disk, k
+    assert disk["complete"] is True and not disk["stages_failed"]
+    assert len(disk["demos"]) == 5 and all("events" in d for d in disk["demos"])
+    assert set(disk["executions"]) == set(scen)
+    for sc in scen:
+        for ctl in ("rs", "classical"):
+            m = disk["executions"][sc][ctl]
+            for k in METRIC_KEYS:
+                assert k in m, (sc, ctl, k)
+            assert (out / "runs" / f"{sc}_{ctl}_mujoco.npz").exists()
+    assert set(disk["executions_ode"]["nominal"]) == {"rs"}
+    assert "drop" in disk["cross_validation"]
+    assert "boundary_issue_ratio" in disk["learning"]
+    for st in ("demos", "learning", "executions", "cross_validation", "figures", "report", "total"):
+        assert disk["wall_time_s"][st] >= 0
+    assert s["seed"] == 0
+    report = (out / "report.md").read_text()
+    for sc in scen:
+        assert sc in report
+    figs = {p.name for p in (out / "figures").glob("*.png")}
+    for prefix in ("fig4-5_", "fig4-6_", "fig4-12_", "fig4-14_", "fig4-16_", "peaking_rs_vs_classical_disturbed",
+                   "fig4-9_"):
+        assert any(f.startswith(prefix) for f in figs), prefix
+    for f in figs:
+        assert f"figures/{f}" in report
+    # the loaded log of a run holds the same events as its metrics
+    from impact_lfd.log import load_rollouts
+
+    lg = load_rollouts(out / "runs" / "nominal_rs_mujoco.npz", kind="execution")[0][0]
+    assert lg.summary()["events"] == disk["executions"]["nominal"]["rs"]["events"]
+
+
+def test_report_mentions_every_scenario(tmp_path):
+    """write_report on a synthetic summary lists every scenario and controller."""
+    from impact_lfd.pipeline import peak_velocity_ratios, write_report
+
+    m = {"success": True, "events": {}, "placement_error_m": 0.001, "min_normal_force_N_mode1": 5.0,
+         "peak_error_near_impacts": {"position": 0.01, "velocity": 0.2}, "peak_input_near_impacts_N": 30.0,
+         "rms_tracking_error": {"mode0": {"position": 0.001, "velocity": 0.01},
+                                "mode1": {"position": 0.001, "velocity": 0.01}}}
+    cl = dict(m, peak_error_near_impacts={"position": 0.02, "velocity": 0.4})
+    s = {"seed": 0, "executions": {sc: {"rs": m, "classical": cl} for sc in SCENARIOS}, "wall_time_s": {}}
+    p = write_report(tmp_path / "report.md", s)
+    text = p.read_text()
+    for sc in SCENARIOS:
+        assert sc in text
+    assert peak_velocity_ratios(s) == {sc: 0.5 for sc in SCENARIOS}
+
+
+def test_reproduce_refuses_previous_run(tmp_path, capsys):
+    (tmp_path / "summary.json").write_text("{}")
+    rc = main(["reproduce", "--out", str(tmp_path), "--no-video"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1 and "--force" in err[0]
+
+
+def test_force_clears_previous_files(tmp_path, monkeypatch):
+    from impact_lfd import pipeline
+
+    (tmp_path / "summary.json").write_text("{}")
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "stale_rs_mujoco.npz").write_bytes(b"old")
+    (tmp_path / "keep.txt").write_text("not ours")
+    pipeline.clear_previous(tmp_path)
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "summary.json").exists()
+    assert (tmp_path / "keep.txt").exists()
+
+
+def test_execute_unknown_scenario(tmp_path, capsys):
+    rc = main(["execute", str(tmp_path / "model.npz"), "--scenario", "bogus", "--out", str(tmp_path / "r.npz")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1
+    for sc in SCENARIOS:
+        assert sc in err[0]
+
+
+def test_execute_corrupted_model(tmp_path, capsys):
+    bad = tmp_path / "model.npz"
+    bad.write_bytes(b"\x00garbage\xff" * 10)
+    rc = main(["execute", str(bad), "--out", str(tmp_path / "r.npz")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc != 0
+    assert len(err) == 1 and "model.npz" in err[0]
+    assert not (tmp_path / "r.npz").exists()
+
+
+def test_execute_bad_output_path_checked_first(tmp_path, capsys):
+    rc = main(["execute", str(tmp_path / "missing.npz"), "--out", str(tmp_path / "no_dir" / "r.npz")])
+    assert rc == 2
+    assert "does not exist" in capsys.readouterr().err
