@@ -148,7 +148,7 @@ def test_stack_problem_matches_builder():
     prob = Q.stack_problem(
         15,
         [ws.lift_task.objective(q[BOX], qd[BOX], ref, Z3, Z3), ws.force_task.objective([25.0, 25.0])],
-        [ws.lift_eom.equality(qd, Jc), ws.loops.equality(qd, Jc, r)],
+        [ws.lift_eom.equality(Q.loop_point_velocities(q, qd, r), Jc), ws.loops.equality(qd, Jc, r)],
         [ws.cone.inequality(), ws.normal.inequality(f)],
         w_reg=p.controller.w_reg)
     built = lift(q, qd, p, ref=ref, t=0.02, workspace=ws).problem
@@ -291,8 +291,10 @@ def check_lift_solution(sol, built, q, qd, p, f_step, tol=1e-6):
     m = p.model
     M = np.diag([m.m_b, m.m_b, m.I_b, m.m_1, m.m_1, m.m_2, m.m_2])
     g = np.array([0.0, -m.m_b * m.g, 0.0, 0.0, -m.m_1 * m.g, 0.0, -m.m_2 * m.g])
+    # the damping is compensated with the velocities of the box-fixed loop points
+    _, r = Q.contact_jacobian(q)
     damp = np.zeros(NQ)
-    damp[EE] = p.departures.ee_joint_damping * qd[EE]
+    damp[EE] = p.departures.ee_joint_damping * Q.loop_point_velocities(q, qd, r)[EE]
     S = np.zeros((NQ, 4))
     S[EE] = np.eye(4)
     Jc = reference_Jc(q)
@@ -477,3 +479,18 @@ def test_direct_workspace_recovers_after_failure():
     assert ws.lift.solver is None
     sol = Q.solve_qp(lift(q, np.zeros(NQ), p, workspace=ws), backend="piqp-direct")
     np.testing.assert_allclose(sol.x, Q.solve_qp(lift(q, np.zeros(NQ), p)).x, atol=1e-6)
+
+
+def test_lift_damping_compensation_uses_the_loop_point_velocity():
+    """A relative end-effector/box velocity is not compensated (it stays damped); the shared one is."""
+    p = Params()
+    q = np.array([0.4, 0.3, 0.0, 0.35, 0.3, 0.45, 0.3])
+    _, r = Q.contact_jacobian(q)
+    qd = np.zeros(NQ)
+    qd[3] = 0.1  # end effector 1 moves relative to a box at rest
+    v = Q.loop_point_velocities(q, qd, r)
+    np.testing.assert_allclose(v[EE], 0.0, atol=1e-15)
+    qd = np.zeros(NQ)
+    qd[1] = 0.2  # everything moves up together
+    qd[4] = qd[6] = 0.2
+    np.testing.assert_allclose(Q.loop_point_velocities(q, qd, r)[EE], qd[EE], atol=1e-15)

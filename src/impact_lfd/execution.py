@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from impact_lfd.errors import InputError
-from impact_lfd.log import EVENTS, FREE, IMPACT1, LIFT, RolloutLog
+from impact_lfd.log import DONE, EVENTS, FREE, IMPACT1, IMPACT2, LIFT, RolloutLog
 from impact_lfd.params import Params
 from impact_lfd.rollout import Controller, rollout
 from impact_lfd.state import BOX, C_EE, EE, NU
@@ -69,8 +69,9 @@ class RSController(Controller):
         elif mode == LIFT:
             self.last_u = self._solve_lift(t, s, self.ref.q_ref(t, 1), self.ref.qd_ref(t, 1), zero3,
                                            self.ref.lambda_ref(t, 1), tracker.events["grasp_complete"])
-        else:  # IMPACT2 and the settling after ``placed``
+        elif mode == IMPACT2:
             self.last_u = self.ref.u_ff(t, 1)                      # (3-16), (4-24)
+        # DONE (after ``placed``, where the thesis ends the simulation): hold the last input
         return self.last_u
 
 
@@ -104,7 +105,7 @@ class ClassicalController(Controller):
         elif mode == LIFT:
             self.last_u = self._solve_lift(t, s, self.ref.q_ref(tt)[BOX], self.ref.qd_ref(tt)[BOX], np.zeros(3),
                                            self.ref.lambda_ref(tt), tracker.events["grasp_complete"])
-        else:
+        elif mode != DONE:
             self.last_u = self.ref.u_ff(tt)
         return self.last_u
 
@@ -141,9 +142,9 @@ TIMING_SHIFT_S = 0.03                       # impact_timing_*: 30 ms
 LATE_LEAD = 0.08                            # impact_timing_late: hold-back pulse this long before the mean contact
 LATE_DURATION = 0.06
 LATE_FORCE = (-40.0, 0.0, 40.0, 0.0)        # pulls both end effectors away from the box: both contacts later
-REVERSE_LEAD = 0.08                         # reversed: torque pulse starts this long before the shelf contact
-REVERSE_DURATION = 0.08
-REVERSE_FORCE = 12.0                        # +- vertical forces on the two end effectors
+REVERSE_LEAD = 0.15                         # reversed: torque pulse starts this long before the shelf contact
+REVERSE_DURATION = 0.10
+REVERSE_FORCE = 3.0                         # +- vertical forces on the two end effectors
 
 
 def scenario_setup(name: str, task: dict[str, Any], model_ref=None) -> ScenarioSetup:
@@ -233,11 +234,22 @@ def tracking_error(log: RolloutLog, controller) -> tuple[np.ndarray, np.ndarray,
 def metrics(log: RolloutLog, controller, task: dict[str, Any], params: Params) -> dict[str, Any]:
     """Every number reported per execution (documented in the README)."""
     t, ep, ev = tracking_error(log, controller)
+
+    def _max(x, mask):
+        x = x[mask & np.isfinite(x)]
+        return float(x.max()) if x.size else None
+
+    min_lam = log.lambda_N[:, C_EE].min(axis=1)
     near = np.zeros(len(log), dtype=bool)
     for e in EVENTS:
         te = log.events[e]
         if math.isfinite(te):
             near |= np.abs(t - te) <= NEAR_IMPACT_WINDOW
+    per_event = {}
+    for e in EVENTS:
+        te = log.events[e]
+        w = np.abs(t - te) <= NEAR_IMPACT_WINDOW if math.isfinite(te) else np.zeros(len(log), dtype=bool)
+        per_event[e] = {"position": _max(ep, w), "velocity": _max(ev, w)}
     pose = log.q[-1, BOX]
     target = np.array(task["final_box_pose_mean"])
     lift = log.mode_mask(LIFT)
@@ -251,10 +263,6 @@ def metrics(log: RolloutLog, controller, task: dict[str, Any], params: Params) -
         rms[name] = {"position": float(np.sqrt(np.mean(ep[m] ** 2))) if m.any() else None,
                      "velocity": float(np.sqrt(np.mean(ev[m] ** 2))) if m.any() else None}
 
-    def _max(x, mask):
-        x = x[mask & np.isfinite(x)]
-        return float(x.max()) if x.size else None
-
     return {
         "success": bool(log.success), "failure": log.failure,
         "events": {k: (v if math.isfinite(v) else None) for k, v in log.events.items()},
@@ -262,11 +270,10 @@ def metrics(log: RolloutLog, controller, task: dict[str, Any], params: Params) -
         "ee_contact_times": contact,
         "final_box_pose": pose.tolist(),
         "placement_error_m": float(np.linalg.norm(pose[:2] - target[:2])),
-        "min_normal_force_N_mode1": _max(-log.lambda_N[:, C_EE].min(axis=1), lift) and
-        -_max(-log.lambda_N[:, C_EE].min(axis=1), lift),
-        "min_normal_force_N_mode1_after_ramp": (-_max(-log.lambda_N[:, C_EE].min(axis=1), steady)
-                                                if steady.any() else None),
-        "peak_error_near_impacts": {"position": _max(ep, near), "velocity": _max(ev, near)},
+        "min_normal_force_N_mode1": (float(min_lam[lift].min()) if lift.any() else None),
+        "min_normal_force_N_mode1_after_ramp": (float(min_lam[steady].min()) if steady.any() else None),
+        "peak_error_near_impacts": {"position": _max(ep, near), "velocity": _max(ev, near),
+                                    "per_event": per_event},
         "peak_input_near_impacts_N": _max(np.abs(log.u).max(axis=1), near),
         "rms_tracking_error": rms,
     }

@@ -139,7 +139,7 @@ class Departures(_Validated):
 
     @classmethod
     def stabilized(cls) -> "Departures":
-        return cls(name="stabilized", ee_joint_damping=25.0, ground_damping=25.0,
+        return cls(name="stabilized", ee_joint_damping=100.0, ground_damping=25.0,
                    loop_baumgarte_kd=75.0)
 
 
@@ -228,7 +228,7 @@ class ProMPParams(_Validated):
     h: float = 1e-4
     lambda_reg: float = 0.0
     t_bw: tuple[float, float] = (-0.2, 0.0)
-    t_fw: tuple[float, float] = (0.8, 2.6)
+    t_fw: tuple[float, float] = (0.6, 2.2)
 
     _positive = ("h",)
     _nonneg = ("lambda_reg",)
@@ -266,10 +266,11 @@ class DemoParams(_Validated):
         (std 5 mm) moves one side towards and the other away from its end
         effector (5 mm is ~12 ms at 0.4 m/s), so the two contacts come in
         either order (~50/50), on average ~20 ms apart. Initial end-effector
-        noise (5 mm) and final-speed noise (0.05 m/s, x only: the vertical
+        noise (5 mm) and final-speed noise (0.15 m/s, x only: the vertical
         final velocity stays 0 so the contact point stays at mid-height) add
-        spread: over 2000 draws the reference reaches the box sides between
-        0.32 and 0.42 s at 0.25-0.6 m/s.
+        spread. (Measured on MuJoCo, seeds 0-19: with 0.05 m/s the first
+        contacts of a set of 5 spread by only 6-9 ms in 4 of 20 sets, with
+        0.15 m/s by 18-73 ms in every set; first contacts 0.29-0.37 s.)
 
     Mode 1 (lifting, times tau relative to t_1^0 = grasp_complete ~ 0.4 s):
         Via point 1 is the measured box state (p, v, a). Via points 2..5
@@ -359,7 +360,7 @@ class DemoParams(_Validated):
     ee_inset: float = 0.015
     ee_y_final: float = 0.0
     ee_vf: tuple[float, ...] = (0.4, 0.0, -0.4, 0.0)
-    ee_vf_std: tuple[float, ...] = (0.05, 0.0, 0.05, 0.0)
+    ee_vf_std: tuple[float, ...] = (0.15, 0.0, 0.15, 0.0)
     # ---- mode 1 (via points 2..5; via point 1 is measured)
     lift_tau: tuple[float, ...] = (0.0, 0.45, 0.85, 1.15, 1.40)
     lift_x: tuple[float, ...] = (0.40, 0.525, 0.77, 0.85)

@@ -65,13 +65,40 @@ def executions_plan(scenarios=None) -> list[tuple[str, str, str]]:
     return plan
 
 
+def _validation_job(out_dir, params_dict, cases):
+    """Worker: the cross-validation, run in a separate process beside the main pipeline."""
+    from impact_lfd.params import Params
+    from impact_lfd.validate import write_validation
+
+    t0 = time.perf_counter()
+    res = write_validation(out_dir, Params.from_dict(params_dict), cases=cases)
+    return res, time.perf_counter() - t0
+
+
+def _execution_job(model_path, scenario, controller, plant, params_dict):
+    """Worker: one execution; returns (log or None, metrics)."""
+    from impact_lfd.execution import run_execution
+    from impact_lfd.learning import load_model
+    from impact_lfd.params import Params
+
+    t0 = time.perf_counter()
+    try:
+        log, m = run_execution(load_model(model_path), scenario, controller, plant, Params.from_dict(params_dict))
+    except ImpactLfdError as e:
+        log, m = None, _failed_metrics(scenario, controller, plant, e)
+    m["wall_time_s"] = time.perf_counter() - t0
+    return log, m
+
+
 def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bool = False,
-              progress: bool = True, scenarios=None, validation_cases=None) -> dict[str, Any]:
+              progress: bool = True, scenarios=None, validation_cases=None, workers: int = 2) -> dict[str, Any]:
     """Run the whole pipeline into ``out_dir``; returns the summary (also in ``DIR/summary.json``).
 
     Args:
         scenarios: subset of :data:`impact_lfd.execution.SCENARIOS` (default all; for tests).
         validation_cases: subset of :data:`impact_lfd.validate.CASES` (default all; for tests).
+        workers: processes for the cross-validation and the executions, which run
+            beside the main process (stage wall times therefore overlap).
 
     Raises:
         InputError: ``out_dir`` holds a previous run and not ``force``.
@@ -79,7 +106,6 @@ def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bo
     from tqdm import tqdm
 
     from impact_lfd.demos import generate_demos, save_demos
-    from impact_lfd.execution import run_execution
     from impact_lfd.io import check_output_dir, package_version, write_json
     from impact_lfd.learning import learn_command, load_model
     from impact_lfd.log import save_rollouts
@@ -118,57 +144,74 @@ def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bo
         return _Stage()
 
     save()
-    # ---------------------------------------------------------------- demos
-    with stage("demos", fatal=True):
-        demo_logs = generate_demos(N_DEMOS, seed, params, "mujoco", progress=progress)
-        save_demos(out / "demos.npz", demo_logs, params, seed, "mujoco")
-        summary["demos"] = [lg.summary() for lg in demo_logs]
-    # ---------------------------------------------------------------- learning
-    with stage("learning", fatal=True):
-        summary["learning"] = learn_command(out / "demos.npz", out / "model.npz")
-        model = load_model(out / "model.npz")
-        from impact_lfd.plots_learning import plot_all
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        import matplotlib.pyplot as plt
+    from impact_lfd.validate import CASES
 
-        figs = plot_all(model, demo_logs, out / "figures")
-        plt.close("all")
-        summary["figures_learning"] = [str(p.relative_to(out)) for p in figs]
-    # ---------------------------------------------------------------- executions
-    logs: dict[tuple[str, str, str], Any] = {}
-    with stage("executions"):
+    pool = ProcessPoolExecutor(max_workers=max(1, workers), mp_context=mp.get_context("fork"))
+    try:
+        # the cross-validation needs only the parameters: start it at once, beside the demos
+        (out / "validation").mkdir(exist_ok=True)
+        t_cv = time.perf_counter()
+        fut_cv = pool.submit(_validation_job, out / "validation", params.to_dict(),
+                             tuple(validation_cases or CASES))
+        # ------------------------------------------------------------ demos
+        with stage("demos", fatal=True):
+            demo_logs = generate_demos(N_DEMOS, seed, params, "mujoco", progress=progress)
+            save_demos(out / "demos.npz", demo_logs, params, seed, "mujoco")
+            summary["demos"] = [lg.summary() for lg in demo_logs]
+        # ------------------------------------------------------------ learning
+        with stage("learning", fatal=True):
+            summary["learning"] = learn_command(out / "demos.npz", out / "model.npz")
+            model = load_model(out / "model.npz")
+        # ------------------------------------------------------------ executions (in the pool)
+        logs: dict[tuple[str, str, str], Any] = {}
         (out / "runs").mkdir(exist_ok=True)
         summary["executions"], summary["executions_ode"] = {}, {}
         plan = executions_plan(scenarios)
-        for sc, ctl, pl in tqdm(plan, desc="executions", unit="run", disable=not progress, leave=False):
-            name = run_name(sc, ctl, pl)
-            t_run = time.perf_counter()
-            try:
-                log, m = run_execution(model, sc, ctl, pl, params)
-            except ImpactLfdError as e:
-                m = _failed_metrics(sc, ctl, pl, e)
-                log = None
-            m["wall_time_s"] = time.perf_counter() - t_run
-            if log is not None:
-                logs[(sc, ctl, pl)] = log
-                save_rollouts(out / "runs" / f"{name}.npz", [log], kind="execution",
-                              header={"params": params.to_dict(), "seed": seed, "scenario": sc,
-                                      "controller": ctl, "plant": pl})
-            write_json(out / "runs" / f"{name}.json", m)
-            key = "executions" if pl == "mujoco" else "executions_ode"
-            summary[key].setdefault(sc, {})[ctl] = m
-            if progress:
-                tqdm.write(f"  {name}: {'ok' if m.get('success') else 'FAIL'}"
-                           + ("" if m.get("success") else f" ({m.get('failure')})"), file=sys.stderr)
-            save()
-    # ---------------------------------------------------------------- cross-validation
-    with stage("cross_validation"):
-        from impact_lfd.validate import CASES, write_validation
+        t_ex = time.perf_counter()
+        futs = {pool.submit(_execution_job, out / "model.npz", sc, ctl, pl, params.to_dict()): (sc, ctl, pl)
+                for sc, ctl, pl in plan}
+        # learning figures in the main process while the pool works
+        with stage("learning_figures"):
+            import matplotlib.pyplot as plt
 
-        (out / "validation").mkdir(exist_ok=True)
-        cv = write_validation(out / "validation", params, cases=tuple(validation_cases or CASES),
-                              progress=(lambda s: _say(True, f"  validate: {s}")) if progress else None)
-        summary["cross_validation"] = cv
+            from impact_lfd.plots_learning import plot_all
+
+            figs = plot_all(model, demo_logs, out / "figures")
+            plt.close("all")
+            summary["figures_learning"] = [str(p.relative_to(out)) for p in figs]
+        with stage("executions"):
+            for fut in tqdm(as_completed(futs), total=len(futs), desc="executions", unit="run",
+                            disable=not progress, leave=False):
+                sc, ctl, pl = futs[fut]
+                name = run_name(sc, ctl, pl)
+                try:
+                    log, m = fut.result()
+                except Exception as e:  # a worker died: record it, keep the rest
+                    log, m = None, _failed_metrics(sc, ctl, pl, e)
+                if log is not None:
+                    logs[(sc, ctl, pl)] = log
+                    save_rollouts(out / "runs" / f"{name}.npz", [log], kind="execution",
+                                  header={"params": params.to_dict(), "seed": seed, "scenario": sc,
+                                          "controller": ctl, "plant": pl})
+                write_json(out / "runs" / f"{name}.json", m)
+                key = "executions" if pl == "mujoco" else "executions_ode"
+                summary[key].setdefault(sc, {})[ctl] = m
+                if progress:
+                    tqdm.write(f"  {name}: {'ok' if m.get('success') else 'FAIL'}"
+                               + ("" if m.get("success") else f" ({m.get('failure')})"), file=sys.stderr)
+                save()
+            summary["wall_time_s"]["executions_since_submit"] = time.perf_counter() - t_ex
+        # ------------------------------------------------------------ cross-validation
+        with stage("cross_validation"):
+            cv, dt_cv = fut_cv.result()
+            summary["cross_validation"] = cv
+            summary["wall_time_s"]["cross_validation_worker"] = dt_cv
+            summary["wall_time_s"]["cross_validation_since_start"] = time.perf_counter() - t_cv
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
     # ---------------------------------------------------------------- figures
     with stage("figures"):
         from impact_lfd.plots_exec import plot_executions
@@ -319,7 +362,7 @@ def write_report(path, summary: dict[str, Any]) -> Path:
 
     path = Path(path)
     out = path.parent
-    L: list[str] = [f"# Impact-aware learning from demonstration: reproduction report\n",
+    L: list[str] = ["# Impact-aware learning from demonstration: reproduction report\n",
                     f"seed {summary.get('seed')}, impact-lfd {summary.get('package_version')}, variant "
                     f"`{summary.get('params', {}).get('departures', {}).get('name', '?')}`; "
                     f"{'complete' if summary.get('complete') else 'INCOMPLETE'} run.\n"]

@@ -788,6 +788,23 @@ def build_free_qp(q: np.ndarray, qd: np.ndarray, ref_pos: Any, ref_vel: Any, ref
     return BuiltQP(st.problem, FREE_SLICES, st.eq_rows, st.ineq_rows, "free", solver, st)
 
 
+def loop_point_velocities(q: np.ndarray, qd: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """qd with the end-effector entries replaced by the world velocities of the box-fixed
+    loop points r_z (box coordinates, shape (2, 2)), shape (7,).
+
+    The lifting QP compensates the end-effector joint damping (a departure, see
+    ``Departures``) with these velocities rather than the end effectors' own: the
+    motion shared with the box is compensated, the relative end-effector/box motion
+    (the grip ringing against the stiff contact) stays damped.
+    """
+    from impact_lfd.kinematics import box_point_velocity
+
+    out = np.array(qd, dtype=float)
+    out[EE1] = box_point_velocity(q, qd, r[0])
+    out[EE2] = box_point_velocity(q, qd, r[1])
+    return out
+
+
 def build_lift_qp(q: np.ndarray, qd: np.ndarray, ref_pos: Any, ref_vel: Any, ref_acc: Any,
                   lambda_ref: Any, params: Params, *, t: float, t_grasp: float,
                   workspace: QPWorkspace | None = None, extra: Sequence[Any] = ()) -> BuiltQP:
@@ -813,6 +830,7 @@ def build_lift_qp(q: np.ndarray, qd: np.ndarray, ref_pos: Any, ref_vel: Any, ref
     ws = _check_params(workspace, params)
     st = ws.lift
     Jc, r = contact_jacobian(q)
+    qd_comp = loop_point_velocities(q, qd, r)
     args = (q[BOX], qd[BOX], _vec(ref_pos, 3, "ref_pos"), _vec(ref_vel, 3, "ref_vel"),
             _vec(ref_acc, 3, "ref_acc"))
     f = smooth_step(t, t_grasp, params.controller.delta_st)
@@ -820,14 +838,14 @@ def build_lift_qp(q: np.ndarray, qd: np.ndarray, ref_pos: Any, ref_vel: Any, ref
     if extra:
         ineqs = [ws.cone.inequality(), ws.normal.inequality(f)] + [c.inequality() for c in extra]
         prob = stack_problem(N_LIFT, [ws.lift_task.objective(*args), ws.force_task.objective(lambda_ref)],
-                             [ws.lift_eom.equality(qd, Jc), ws.loops.equality(qd, Jc, r)], ineqs,
+                             [ws.lift_eom.equality(qd_comp, Jc), ws.loops.equality(qd, Jc, r)], ineqs,
                              P_fixed=st.buffers.P)
         names = ["friction", "normal"] + [c.name for c in extra]
         return BuiltQP(prob, LIFT_SLICES, st.eq_rows, _extra_rows(names, ineqs), "lift", solver, None)
     # in place: the two tasks write disjoint entries of q (the others stay 0)
     ws.lift_task.objective(*args, out=st.buffers.q)
     ws.force_task.objective(lambda_ref, out=st.buffers.q)
-    ws.lift_eom.equality(qd, Jc, out=st.eq_out["eom"])
+    ws.lift_eom.equality(qd_comp, Jc, out=st.eq_out["eom"])
     ws.loops.equality(qd, Jc, r, out=st.eq_out["loops"])
     ws.normal.inequality(f, out=st.h_out["normal"])
     return BuiltQP(st.problem, LIFT_SLICES, st.eq_rows, st.ineq_rows, "lift", solver, st)

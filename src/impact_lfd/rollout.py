@@ -191,8 +191,9 @@ def evaluate_success(log: RolloutLog, params: Params, failure: str | None = None
 
     A rollout succeeds when no event is missing, both end effectors stayed in
     contact from ``grasp_complete`` to ``first_shelf_contact``, and at the end
-    both box corners rest on the shelf, the box bottom is at y_shelf within
-    2 mm and the box lies wholly right of x_shelf.
+    both box corners rest on the shelf (over the last :data:`REST_WINDOW`, each
+    corner's mean indentation and mean normal force are positive), the box
+    bottom is at y_shelf within 2 mm and the box lies wholly right of x_shelf.
 
     Returns:
         (success, reason): reason is None on success, else the first failed check.
@@ -212,8 +213,15 @@ def evaluate_success(log: RolloutLog, params: Params, failure: str | None = None
     from impact_lfd.kinematics import corners_world
 
     corners = corners_world(q, mp)
-    if not np.all(log.delta[-1, C_CORNER] > 0.0) or not np.all(corners[:, 0] >= mp.x_shelf):
-        return False, "box corners do not both rest on the shelf at the end"
+    # "rest": over the last REST_WINDOW each corner is on the shelf and carries load on
+    # average (the held input makes the grip ring at ~70 Hz, so single samples may separate)
+    last = log.t >= log.t[-1] - REST_WINDOW
+    mean_delta = log.delta[last][:, C_CORNER].mean(axis=0)
+    mean_force = log.lambda_N[last][:, C_CORNER].mean(axis=0)
+    if not (np.all(mean_delta > 0.0) and np.all(mean_force > 0.0)) or not np.all(corners[:, 0] >= mp.x_shelf):
+        return False, (f"box corners do not both rest on the shelf at the end (mean indentation "
+                       f"{mean_delta[0] * 1e3:.3f}, {mean_delta[1] * 1e3:.3f} mm over the last "
+                       f"{REST_WINDOW * 1e3:.0f} ms)")
     bottom = float(corners[:, 1].min())
     if abs(bottom - mp.y_shelf) > SUCCESS_HEIGHT_TOL:
         return False, f"box bottom at y = {bottom:.4f} m, not within 2 mm of the shelf top"
@@ -225,3 +233,5 @@ def evaluate_success(log: RolloutLog, params: Params, failure: str | None = None
 
 #: tolerance of the box bottom against the shelf top in the success check [m]
 SUCCESS_HEIGHT_TOL = 2e-3
+#: window at the end of a rollout over which both corners must rest on the shelf [s]
+REST_WINDOW = 0.05
