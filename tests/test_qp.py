@@ -483,7 +483,6 @@ def test_direct_workspace_recovers_after_failure():
 
 def test_lift_damping_compensation_uses_the_loop_point_velocity():
     """A relative end-effector/box velocity is not compensated (it stays damped); the shared one is."""
-    p = Params()
     q = np.array([0.4, 0.3, 0.0, 0.35, 0.3, 0.45, 0.3])
     _, r = Q.contact_jacobian(q)
     qd = np.zeros(NQ)

@@ -107,6 +107,7 @@ def task_statistics(logs: list[RolloutLog]) -> dict[str, Any]:
 
     q0 = np.mean([lg.q[0] for lg in logs], axis=0)
     qf = np.mean([lg.q[-1] for lg in logs], axis=0)
+
     contact = []
     for lg in logs:
         on = lg.delta[:, C_EE] > 0

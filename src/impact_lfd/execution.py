@@ -147,7 +147,7 @@ REVERSE_DURATION = 0.10
 REVERSE_FORCE = 3.0                         # +- vertical forces on the two end effectors
 
 
-def scenario_setup(name: str, task: dict[str, Any], model_ref=None) -> ScenarioSetup:
+def scenario_setup(name: str, task: dict[str, Any], model_ref=None, params: Params | None = None) -> ScenarioSetup:
     """Initial state and disturbance of scenario ``name``.
 
     Args:
@@ -178,16 +178,19 @@ def scenario_setup(name: str, task: dict[str, Any], model_ref=None) -> ScenarioS
                                     f"{REVERSE_DURATION * 1e3:.0f} ms, {REVERSE_LEAD * 1e3:.0f} ms before the "
                                     "mean shelf contact: tilts the box so that the corners land in the opposite "
                                     "order from the demonstrated majority")
-    t1 = float(task["ee_contact_time_mean"][0])
     if name == "impact_timing_early":
-        # "grasp impact" = end effector 1's contact, which here is also the first contact (start of the
-        # impact phase): the box is moved towards end effector 1 by the distance its learned reference
-        # travels in the 30 ms before its mean contact, so nothing touches the box before that contact.
-        dx = _approach_distance(model_ref, t1, TIMING_SHIFT_S)
-        q0[0] -= dx
-        return ScenarioSetup(q0, None, f"box moved by {-dx * 1e3:+.1f} mm towards end effector 1: its contact "
-                                       f"(the grasp's first impact) comes {TIMING_SHIFT_S * 1e3:.0f} ms earlier "
-                                       "than its demonstrated mean")
+        # "grasp impact" = the first end-effector contact t_0^1. The box is moved towards end effector 1
+        # so that its left side lies where end effector 1's learned (extended, impact-free) reference is
+        # 30 ms before the demonstrated mean first contact: end effector 1 then touches first, at about
+        # that time, and nothing touches the box before.
+        t_target = t_contact - TIMING_SHIFT_S
+        x_side = float(model_ref.q_ref(t_target, 0)[0]) if model_ref is not None else q0[0] - 0.05
+        w = (params or Params()).model.w_b
+        dx = q0[0] - (x_side + w / 2)
+        q0[0] = x_side + w / 2
+        return ScenarioSetup(q0, None, f"box moved by {-dx * 1e3:+.1f} mm towards end effector 1: the first "
+                                       f"contact comes {TIMING_SHIFT_S * 1e3:.0f} ms before the demonstrated "
+                                       "mean first contact")
     # impact_timing_late: moving the box sideways cannot delay the first contact (the other end effector
     # then hits earlier and pushes the box back), so the box stays at the mean demonstrated pose and a
     # short pulse holds both end effectors back: both contacts (the grasp impact) come ~30 ms later.
@@ -195,13 +198,6 @@ def scenario_setup(name: str, task: dict[str, Any], model_ref=None) -> ScenarioS
     return ScenarioSetup(q0, d, f"{abs(LATE_FORCE[0]):.0f} N pull of both end effectors away from the box for "
                                 f"{LATE_DURATION * 1e3:.0f} ms, {LATE_LEAD * 1e3:.0f} ms before the mean first "
                                 f"contact: both contacts come ~{TIMING_SHIFT_S * 1e3:.0f} ms later")
-
-
-def _approach_distance(model_ref, t_contact: float, dt: float) -> float:
-    """Distance end effector 1's learned reference covers in the ``dt`` before ``t_contact`` [m]."""
-    if model_ref is None:
-        return 0.53 * dt
-    return abs(float(model_ref.q_ref(t_contact, 0)[0] - model_ref.q_ref(t_contact - dt, 0)[0]))
 
 
 # --------------------------------------------------------------------------
@@ -304,7 +300,7 @@ def run_execution(model, scenario: str, controller: str = "rs", plant: str = "mu
     if task is None:
         raise InputError("this model file holds no task statistics; re-run 'impact-lfd learn'")
     ctrl = make_controller(controller, model, params)
-    setup = scenario_setup(scenario, task, model.reference())
+    setup = scenario_setup(scenario, task, model.reference(), params)
     log = rollout(make_plant(plant, params), ctrl, params, setup.q0, disturbance=setup.disturbance,
                   meta={"scenario": scenario, "description": setup.description})
     m = metrics(log, ctrl, task, params)

@@ -44,7 +44,8 @@ def save_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray], *, kind: st
     return path
 
 
-def load_npz(path: str | os.PathLike, *, kind: str, schema_version: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+def load_npz(path: str | os.PathLike, *, kind: str,
+             schema_version: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Read a file written by :func:`save_npz`; check its kind and schema version."""
     path = Path(path)
     if not path.exists():

@@ -77,7 +77,7 @@ class RolloutLog:
         return {prefix + k: np.asarray(getattr(self, k)) for k in self.ARRAYS}
 
     @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray], info: dict[str, Any], prefix: str = "") -> "RolloutLog":
+    def from_arrays(cls, arrays: dict[str, np.ndarray], info: dict[str, Any], prefix: str = "") -> RolloutLog:
         kw = {k: np.asarray(arrays[prefix + k]) for k in cls.ARRAYS}
         ev = {k: (math.nan if info["events"].get(k) is None else float(info["events"][k])) for k in EVENTS}
         return cls(**kw, events=ev, first_ee=info.get("first_ee"), first_corner=info.get("first_corner"),

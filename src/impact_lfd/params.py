@@ -134,11 +134,11 @@ class Departures(_Validated):
     _nonneg = ("ee_joint_damping", "ground_damping", "loop_baumgarte_kd")
 
     @classmethod
-    def as_written(cls) -> "Departures":
+    def as_written(cls) -> Departures:
         return cls()
 
     @classmethod
-    def stabilized(cls) -> "Departures":
+    def stabilized(cls) -> Departures:
         return cls(name="stabilized", ee_joint_damping=100.0, ground_damping=25.0,
                    loop_baumgarte_kd=75.0)
 
@@ -172,7 +172,8 @@ class SimParams(_Validated):
     ode_max_step: float = 2.5e-4
     settle_time: float = 0.1
 
-    _positive = ("dt", "mj_substeps", "impratio", "mj_friction_ref_force", "ode_rtol", "ode_atol", "ode_max_step", "settle_time")
+    _positive = ("dt", "mj_substeps", "impratio", "mj_friction_ref_force", "ode_rtol", "ode_atol",
+                 "ode_max_step", "settle_time")
 
     def validate(self) -> None:
         if self.mj_integrator not in ("Euler", "implicitfast", "implicit", "RK4"):
@@ -430,7 +431,7 @@ class Params(_Validated):
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "Params":
+    def from_dict(cls, d: dict[str, Any]) -> Params:
         kinds = {f.name: f.default_factory for f in fields(cls)}  # type: ignore[misc]
         kw = {}
         for name, sub in d.items():
@@ -447,7 +448,7 @@ class Params(_Validated):
         return cls(**kw)
 
     @classmethod
-    def as_written(cls) -> "Params":
+    def as_written(cls) -> Params:
         """The thesis model exactly as written (no departures)."""
         return cls(departures=Departures.as_written())
 

@@ -572,3 +572,60 @@ def render_videos_from_dir(out: Path, scenario: str | None = None, progress: boo
     summary.setdefault("wall_time_s", {})["videos"] = time.perf_counter() - t0
     write_json(out / MARKER, summary)
     return v
+
+
+# --------------------------------------------------------------------------
+# success over seeds
+
+
+def _seed_job(seed: int, params_dict: dict, scenarios) -> dict[str, Any]:
+    """Worker: demos, learning and every MuJoCo execution of one seed (nothing written)."""
+    from impact_lfd.demos import generate_demos, task_statistics
+    from impact_lfd.execution import CONTROLLERS, SCENARIOS, run_execution
+    from impact_lfd.learning import fit_classical, learn
+    from impact_lfd.params import Params
+
+    params = Params.from_dict(params_dict)
+    logs = generate_demos(N_DEMOS, seed, params, "mujoco", progress=False)
+    out: dict[str, Any] = {"seed": seed, "demos_success": [bool(lg.success) for lg in logs], "executions": {}}
+    model = learn(logs, params, provenance={"task": task_statistics(logs)})
+    model.classical = fit_classical(logs, params)
+    for sc in scenarios or SCENARIOS:
+        for ctl in CONTROLLERS:
+            try:
+                _, m = run_execution(model, sc, ctl, "mujoco", params)
+                out["executions"].setdefault(sc, {})[ctl] = {
+                    "success": m["success"], "failure": m["failure"],
+                    "peak_velocity_error": m["peak_error_near_impacts"]["velocity"],
+                    "first_corner": m["first_corner"]}
+            except ImpactLfdError as e:
+                out["executions"].setdefault(sc, {})[ctl] = {"success": False, "failure": str(e)}
+    return out
+
+
+def seed_sweep(seeds, params=None, workers: int = 2, scenarios=None, progress: bool = True) -> dict[str, Any]:
+    """Success of every scenario and controller over ``seeds`` (each seed learns its own model).
+
+    Returns ``{"seeds": [...], "per_seed": [...], "table": {scenario: {controller: n_success}}}``.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm import tqdm
+
+    from impact_lfd.params import Params
+
+    params = params or Params()
+    seeds = list(seeds)
+    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=mp.get_context("fork")) as pool:
+        futs = [pool.submit(_seed_job, s, params.to_dict(), scenarios) for s in seeds]
+        per_seed = [f.result() for f in tqdm(futs, desc="seeds", unit="seed", disable=not progress)]
+    table: dict[str, dict[str, int]] = {}
+    for r in per_seed:
+        for sc, d in r["executions"].items():
+            for ctl, m in d.items():
+                table.setdefault(sc, {}).setdefault(ctl, 0)
+                table[sc][ctl] += int(bool(m["success"]))
+    return {"seeds": seeds, "n_seeds": len(seeds), "table": table,
+            "demos_success": int(sum(sum(r["demos_success"]) for r in per_seed)),
+            "demos_total": int(sum(len(r["demos_success"]) for r in per_seed)), "per_seed": per_seed}

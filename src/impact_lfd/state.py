@@ -47,7 +47,7 @@ class State:
     qd: np.ndarray
     t: float = 0.0
 
-    def copy(self) -> "State":
+    def copy(self) -> State:
         return State(np.array(self.q, dtype=float), np.array(self.qd, dtype=float), float(self.t))
 
 

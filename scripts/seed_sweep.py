@@ -1,0 +1,32 @@
+"""Success table of every scenario and controller over several seeds (README, issue 5).
+
+Each seed generates its own 5 demonstrations, learns its own model and runs every
+MuJoCo execution; the table counts successes. Writes a JSON file.
+"""
+
+import argparse
+import json
+
+from impact_lfd.io import write_json
+from impact_lfd.pipeline import seed_sweep
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--seeds", type=int, default=10, help="run seeds 0..N-1 (default 10)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="seed_sweep.json")
+    args = ap.parse_args()
+    res = seed_sweep(range(args.seeds), workers=args.workers)
+    write_json(args.out, res)
+    print(json.dumps({"table": res["table"], "demos": f"{res['demos_success']}/{res['demos_total']}"}, indent=1))
+    for r in res["per_seed"]:
+        for sc, d in r["executions"].items():
+            for ctl, m in d.items():
+                if not m["success"]:
+                    print(f"seed {r['seed']} {sc} {ctl}: {m['failure']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
