@@ -259,6 +259,8 @@ def _videos(out: Path, demo_logs, logs, params, progress: bool, scenario: str = 
         try:
             p = fn(*a, **kw)
             files[name] = {"path": str(Path(p).relative_to(out)), "frames": _frame_count(p)}
+            if fn is render.render_rollout:  # frames the slow-motion timeline asks for
+                files[name]["expected_frames"] = int(len(render.frame_times(a[0])))
         except ImpactLfdError as e:
             files[name] = {"error": f"{type(e).__name__}: {e}"}
         _say(progress, f"  video {name}: {files[name]}")
