@@ -203,6 +203,11 @@ def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bo
                     tqdm.write(f"  {name}: {'ok' if m.get('success') else 'FAIL'}"
                                + ("" if m.get("success") else f" ({m.get('failure')})"), file=sys.stderr)
                 save()
+            # report in the plan's order, not in completion order
+            for key in ("executions", "executions_ode"):
+                order = [sc for sc, _, _ in plan if sc in summary[key]]
+                summary[key] = {sc: {c: summary[key][sc][c] for _, c, _ in plan if c in summary[key][sc]}
+                                for sc in dict.fromkeys(order)}
             summary["wall_time_s"]["executions_since_submit"] = time.perf_counter() - t_ex
         # ------------------------------------------------------------ cross-validation
         with stage("cross_validation"):
@@ -452,6 +457,23 @@ def write_report(path, summary: dict[str, Any]) -> Path:
         L.append("(< 1: reference spreading removes part of the peaking.)\n")
         rat = peak_velocity_ratios(summary)
         L.append(_table(["scenario", "RS / classical"], [[sc, _f(r, ".3f")] for sc, r in rat.items()]) + "\n")
+        L.append("### Peak velocity error per event, RS / classical [m/s]\n")
+        L.append("(within +-50 ms of each event; where the classical reference, averaged over demonstrations "
+                 "with different event times, changes velocity before the actual event, its error peaks.)\n")
+        from impact_lfd.log import EVENTS
+
+        rows = []
+        for sc, d in summary.get("executions", {}).items():
+            row = [sc]
+            for e in EVENTS:
+                try:
+                    r = d["rs"]["peak_error_near_impacts"]["per_event"][e]["velocity"]
+                    c = d["classical"]["peak_error_near_impacts"]["per_event"][e]["velocity"]
+                    row.append(f"{_f(r, '.3f')} / {_f(c, '.3f')}")
+                except (KeyError, TypeError):
+                    row.append("--")
+            rows.append(row)
+        L.append(_table(["scenario", *EVENTS], rows) + "\n")
     exo = summary.get("executions_ode") or {}
     if exo:
         L.append("### Nominal executions on the ODE plant\n")
