@@ -34,7 +34,7 @@ from impact_lfd.errors import InputError
 from impact_lfd.log import DONE, EVENTS, FREE, IMPACT1, IMPACT2, LIFT, RolloutLog
 from impact_lfd.params import Params
 from impact_lfd.rollout import Controller, rollout
-from impact_lfd.state import BOX, C_EE, EE, NU
+from impact_lfd.state import BOX, BOX_POS, C_EE, EE, NU, THETA
 
 SCENARIOS = ("nominal", "offset", "disturbed", "reversed", "impact_timing_late", "impact_timing_early")
 CONTROLLERS = ("rs", "classical")
@@ -204,32 +204,43 @@ def scenario_setup(name: str, task: dict[str, Any], model_ref=None, params: Para
 # metrics
 
 
-def tracking_error(log: RolloutLog, controller) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def tracking_error(log: RolloutLog, controller, *, angle: bool = False
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The controller's own tracking error per sample.
 
     Returns:
-        t (N,), e_pos (N,), e_vel (N,): norms of the position and velocity
-        error of the current mode's task coordinates (end effectors in free
-        motion, box pose in lifting) against the reference the controller
-        tracks (RS: the current mode's extended reference; classical: alpha(t));
-        NaN in impact phases, where no error is fed back.
+        t (N,), e_pos (N,), e_vel (N,): norms of the position [m] and velocity
+        [m/s] error of the current mode's *translational* task coordinates (the
+        end effectors' x, y in free motion; the box's x_b, y_b in lifting)
+        against the reference the controller tracks (RS: the current mode's
+        extended reference; classical: alpha(t)). With ``angle=True``: the box
+        angle error [rad] and its rate [rad/s] in lifting instead (NaN in free
+        motion). NaN in impact phases, where no error is fed back.
     """
     n = len(log)
     ep, ev = np.full(n, np.nan), np.full(n, np.nan)
     for k in range(n):
         mode = tuple(int(x) for x in log.mode[k])
+        if angle and mode != LIFT:
+            continue
         ref = controller.tracking_reference(float(log.t[k]), mode)
         if ref is None:
             continue
-        sl = EE if mode == FREE else BOX
-        ep[k] = np.linalg.norm(ref[0] - log.q[k, sl])
-        ev[k] = np.linalg.norm(ref[1] - log.qd[k, sl])
+        if mode == FREE:
+            idx, sl = slice(0, 4), EE
+        elif angle:
+            idx, sl = slice(2, 3), slice(THETA, THETA + 1)
+        else:
+            idx, sl = slice(0, 2), BOX_POS
+        ep[k] = np.linalg.norm(ref[0][idx] - log.q[k, sl])
+        ev[k] = np.linalg.norm(ref[1][idx] - log.qd[k, sl])
     return log.t, ep, ev
 
 
 def metrics(log: RolloutLog, controller, task: dict[str, Any], params: Params) -> dict[str, Any]:
     """Every number reported per execution (documented in the README)."""
     t, ep, ev = tracking_error(log, controller)
+    _, ea, ew = tracking_error(log, controller, angle=True)
 
     def _max(x, mask):
         x = x[mask & np.isfinite(x)]
@@ -245,7 +256,8 @@ def metrics(log: RolloutLog, controller, task: dict[str, Any], params: Params) -
     for e in EVENTS:
         te = log.events[e]
         w = np.abs(t - te) <= NEAR_IMPACT_WINDOW if math.isfinite(te) else np.zeros(len(log), dtype=bool)
-        per_event[e] = {"position": _max(ep, w), "velocity": _max(ev, w)}
+        per_event[e] = {"position": _max(ep, w), "velocity": _max(ev, w),
+                        "angle_rad": _max(ea, w), "angle_rate_radps": _max(ew, w)}
     pose = log.q[-1, BOX]
     target = np.array(task["final_box_pose_mean"])
     lift = log.mode_mask(LIFT)
@@ -270,6 +282,7 @@ def metrics(log: RolloutLog, controller, task: dict[str, Any], params: Params) -
         "min_normal_force_N_mode1_after_ramp": (float(min_lam[steady].min()) if steady.any() else None),
         "peak_error_near_impacts": {"position": _max(ep, near), "velocity": _max(ev, near),
                                     "per_event": per_event},
+        "peak_angle_error_near_impacts": {"angle_rad": _max(ea, near), "angle_rate_radps": _max(ew, near)},
         "peak_input_near_impacts_N": _max(np.abs(log.u).max(axis=1), near),
         "rms_tracking_error": rms,
     }
