@@ -83,7 +83,6 @@ class ClassicalController(Controller):
     def __init__(self, params: Params, reference):
         super().__init__(params)
         self.ref = reference
-        self.t_end = reference.domain[1]
 
     def _t(self, t: float) -> float:
         lo, hi = self.ref.domain
@@ -184,8 +183,8 @@ def scenario_setup(name: str, task: dict[str, Any], model_ref=None, params: Para
         # 30 ms before the demonstrated mean first contact: end effector 1 then touches first, at about
         # that time, and nothing touches the box before.
         t_target = t_contact - TIMING_SHIFT_S
-        x_side = float(model_ref.q_ref(t_target, 0)[0]) if model_ref is not None else q0[0] - 0.05
         w = (params or Params()).model.w_b
+        x_side = float(model_ref.q_ref(t_target, 0)[0]) if model_ref is not None else q0[0] - w / 2
         dx = q0[0] - (x_side + w / 2)
         q0[0] = x_side + w / 2
         return ScenarioSetup(q0, None, f"box moved by {-dx * 1e3:+.1f} mm towards end effector 1: the first "

@@ -119,6 +119,16 @@ def fig_4_6(demos: Sequence[RolloutLog], out_dir: Path) -> list[Path]:
 # executions
 
 
+def _tracking_column(axes, t, q, qd, q_ref, qd_ref, name: str, unit: str, color: str, ref_label: str) -> None:
+    """Two panels: a coordinate and its velocity, actual against reference."""
+    for a, act, ref, sym, u in ((axes[0], q, q_ref, _tex(name), unit),
+                                (axes[1], qd, qd_ref, r"$\dot{" + _tex(name)[1:-1] + "}$", unit + "/s")):
+        a.plot(t, act, color=color, label="actual")
+        a.plot(t, ref, "k--", lw=1, label=ref_label)
+        a.set_ylabel(f"{sym} [{u}]")
+        a.grid(alpha=0.3)
+
+
 def fig_4_11(model, log: RolloutLog, params, out_dir: Path, scenario: str) -> list[Path]:
     """RS tracking of the EE positions and velocities in mode 0: reference vs actual."""
     from impact_lfd.execution import make_controller
@@ -129,16 +139,9 @@ def fig_4_11(model, log: RolloutLog, params, out_dir: Path, scenario: str) -> li
     names = Q_NAMES[3:7]
     fig, ax = _new(2, 4, size=(13, 5.5))
     for j, n in enumerate(names):
-        for row, (act, ref, unit) in enumerate(((log.q[m, 3 + j], qr[:, j], "m"),
-                                                (log.qd[m, 3 + j], qdr[:, j], "m/s"))):
-            a = ax[row, j]
-            a.plot(t, act, color="tab:blue", label="actual")
-            a.plot(t, ref, "k--", lw=1, label="reference (mode 0)")
-            sym = _tex(n) if row == 0 else r"$\dot{" + _tex(n)[1:-1] + "}$"
-            a.set_ylabel(f"{sym} [{unit}]")
-            a.grid(alpha=0.3)
-            if row == 1:
-                a.set_xlabel("t [s]")
+        _tracking_column(ax[:, j], t, log.q[m, 3 + j], log.qd[m, 3 + j], qr[:, j], qdr[:, j], n, "m",
+                         "tab:blue", "reference (mode 0)")
+        ax[1, j].set_xlabel("t [s]")
     ax[0, 0].legend(fontsize=8)
     fig.suptitle(f"RS tracking in free motion (mode 0), scenario '{scenario}'")
     return [_save(fig, out_dir, f"fig4-11_rs_ee_tracking_mode0_{scenario}.png")]
@@ -192,14 +195,8 @@ def fig_4_13(model, log: RolloutLog, params, out_dir: Path, scenario: str) -> li
     fig, ax = _new(3, 3, size=(13, 8))
     units = ("m", "m", "rad")
     for j, n in enumerate(Q_NAMES[0:3]):
-        for row, (act, rr, u) in enumerate(((log.q[m, j], qr[:, j], units[j]),
-                                            (log.qd[m, j], qdr[:, j], units[j] + "/s"))):
-            a = ax[row, j]
-            a.plot(t, act, color="tab:red", label="actual")
-            a.plot(t, rr, "k--", lw=1, label="reference (mode 1)")
-            sym = _tex(n) if row == 0 else r"$\dot{" + _tex(n)[1:-1] + "}$"
-            a.set_ylabel(f"{sym} [{u}]")
-            a.grid(alpha=0.3)
+        _tracking_column(ax[:2, j], t, log.q[m, j], log.qd[m, j], qr[:, j], qdr[:, j], n, units[j],
+                         "tab:red", "reference (mode 1)")
     for j in range(2):
         a = ax[2, j]
         a.plot(t, log.lambda_N[m, j], color="tab:red", label="actual")

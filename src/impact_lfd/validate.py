@@ -204,15 +204,13 @@ TASK_SEED = 0
 
 def case_task(make_plant, params):
     """The closed loop: demonstration 0 of seed :data:`TASK_SEED` (same reference on both plants)."""
-    import math as _m
-
     from impact_lfd.demos import demo_rngs, run_demo
     from impact_lfd.log import LIFT
 
     log = run_demo(params, demo_rngs(TASK_SEED, 1)[0], plant=make_plant())
     lift = log.mode_mask(LIFT)
     out = {"success": bool(log.success), "failure": log.failure,
-           "events": {k: (v if _m.isfinite(v) else None) for k, v in log.events.items()},
+           "events": {k: (v if math.isfinite(v) else None) for k, v in log.events.items()},
            "first_ee": log.first_ee, "first_corner": log.first_corner,
            "final_box_pose": log.q[-1, :3].tolist(),
            "min_normal_force_N_mode1": float(log.lambda_N[lift][:, C_EE].min()) if lift.any() else None,
