@@ -84,7 +84,7 @@ from scipy.integrate import Radau, solve_ivp
 from impact_lfd import kinematics
 from impact_lfd.errors import SimulationDiverged
 from impact_lfd.params import Params
-from impact_lfd.state import NQ, NU, Contacts, Plant, State
+from impact_lfd.state import NQ, NU, Contacts, Plant, State, check_box_force
 
 __all__ = ["EXP_CLIP", "OdePlant", "rhs", "jacobian", "ode_forces", "energy"]
 
@@ -421,6 +421,9 @@ class OdePlant(Plant):
         self._x: np.ndarray | None = None
         self._t = 0.0
         self._u = [0.0, 0.0, 0.0, 0.0]
+        self._box_acc: np.ndarray | None = None     # f_box / diag(m_b, m_b, I_b) of the current step
+        mp = self.params.model
+        self._box_inv_mass = 1.0 / np.array([mp.m_b, mp.m_b, mp.I_b])
         self._solver: Radau | None = None
         self._h_last: float | None = None
         self.stats = {"nfev": 0, "njev": 0, "nsteps": 0}
@@ -445,8 +448,13 @@ class OdePlant(Plant):
         x = self._require()
         return State(x[:NQ].copy(), x[NQ:].copy(), self._t)
 
-    def step(self, u: np.ndarray) -> None:
-        """Advance ``params.sim.dt`` with ``u = [u_1x, u_1y, u_2x, u_2y]`` [N] held constant."""
+    def step(self, u: np.ndarray, f_box: np.ndarray | None = None) -> None:
+        """Advance ``params.sim.dt`` with ``u = [u_1x, u_1y, u_2x, u_2y]`` [N] held constant.
+
+        ``f_box`` [N, N, N m], if given, is an external generalized force on
+        [x_b, y_b, theta_b], added to (4-2) as M_b^-1 f_box (the box's mass
+        matrix is diagonal in these coordinates); it leaves the Jacobian unchanged.
+        """
         x = self._require()
         u_arr = np.asarray(u, dtype=float).reshape(-1)
         if u_arr.shape != (NU,):
@@ -455,6 +463,7 @@ class OdePlant(Plant):
             raise SimulationDiverged(f"OdePlant.step: input u = {u_arr} has NaN/Inf",
                                      t=self._t, q=x[:NQ].copy(), qd=x[NQ:].copy())
         self._u = u_arr.tolist()
+        self._box_acc = None if f_box is None else check_box_force(f_box, self._t) * self._box_inv_mass
         t1 = self._t + self.params.sim.dt
         try:
             with np.errstate(all="ignore"):   # overflow is reported as SimulationDiverged below
@@ -500,7 +509,10 @@ class OdePlant(Plant):
 
     def _fun(self, t: float, y: np.ndarray) -> np.ndarray:
         self.stats["nfev"] += 1
-        return _rhs_fast(y, self._u, self._C)
+        out = _rhs_fast(y, self._u, self._C)
+        if self._box_acc is not None:
+            out[NQ:NQ + 3] += self._box_acc
+        return out
 
     def _jac(self, t: float, y: np.ndarray) -> np.ndarray:
         self.stats["njev"] += 1

@@ -21,7 +21,7 @@ from impact_lfd.errors import ParameterError, SimulationDiverged
 from impact_lfd.kinematics import R_AB, indentations
 from impact_lfd.model import ACTUATOR_NAMES, build_model, dof_adr, qpos_adr
 from impact_lfd.params import Params
-from impact_lfd.state import BOX_POS, NQ, NU, THETA, Contacts, Plant, State
+from impact_lfd.state import BOX, BOX_POS, NQ, NU, THETA, Contacts, Plant, State, check_box_force
 
 
 class MujocoPlant(Plant):
@@ -68,12 +68,15 @@ class MujocoPlant(Plant):
         mujoco.mj_forward(self.model, self.data)
         self._fresh = True
 
-    def step(self, u: np.ndarray) -> None:
+    def step(self, u: np.ndarray, f_box: np.ndarray | None = None) -> None:
         u = np.asarray(u, dtype=float)
         if u.shape != (NU,) or not np.all(np.isfinite(u)):
             raise SimulationDiverged(f"input u must be 4 finite numbers, got {u!r}", t=self.data.time)
         d = self.data
         d.ctrl[self._act] = u
+        # the box joints are x_b, y_b (slides) and theta_b (hinge at the centre): qfrc_applied
+        # on them is the generalized force [f_x, f_y, tau] of the thesis's coordinates
+        d.qfrc_applied[self._vadr[BOX]] = 0.0 if f_box is None else check_box_force(f_box, d.time)
         for _ in range(self._substeps):
             mujoco.mj_step(self.model, d)
         self._fresh = False

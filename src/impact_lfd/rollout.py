@@ -29,9 +29,12 @@ from impact_lfd.errors import ImpactLfdError
 from impact_lfd.log import DONE, EVENTS, FREE, LIFT, RolloutLog
 from impact_lfd.params import Params
 from impact_lfd.qp import QPWorkspace, build_free_qp, build_lift_qp, solve_qp
-from impact_lfd.state import BOX, C_CORNER, C_EE, NQ, NU, Contacts, Plant, State
+from impact_lfd.state import BOX, C_CORNER, C_EE, EE, NQ, NU, Contacts, Plant, State
 
-Disturbance = Callable[[float], np.ndarray]
+#: External generalized force of a scenario: (t, contacts) -> (7,) [N, N, N m, N, N, N, N] on
+#: q = [x_b, y_b, theta_b, x_1, y_1, x_2, y_2]. The end-effector part is added to u on the plant
+#: (and logged in ``u``), the box part is applied to the box (``Plant.step(u, f_box)``).
+Disturbance = Callable[[float, Contacts], np.ndarray]
 
 
 @dataclass
@@ -125,8 +128,9 @@ def rollout(plant: Plant, controller: Controller, params: Params, q0: np.ndarray
         params: run parameters (``sim.dt``, ``sim.settle_time``, ``demo.duration``).
         q0, qd0: initial state, shape (7,) each (qd0 defaults to zero).
         t_end: longest rollout [s] (default ``params.demo.duration``).
-        disturbance: optional external input added to u on the plant, t -> (4,) [N]
-            (logged in ``u`` as applied, the controller's own u in ``meta``).
+        disturbance: optional external generalized force, see :data:`Disturbance`
+            (its end-effector part is logged in ``u`` as applied; the box part in
+            ``meta["box_disturbance_impulse_Ns"]``).
         meta: extra information stored in ``log.meta``.
     """
     from impact_lfd.modes import ModeTracker
@@ -147,6 +151,7 @@ def rollout(plant: Plant, controller: Controller, params: Params, q0: np.ndarray
     MO = np.zeros((n_max, 2), dtype=np.int64)
     timer = controller.timer
     failure = None
+    box_impulse = np.zeros(3)
     n = 0
     try:
         for n in range(n_max):
@@ -162,14 +167,21 @@ def rollout(plant: Plant, controller: Controller, params: Params, q0: np.ndarray
                 n += 1
                 break
             u = controller(s.t, s, c, tracker)
+            f_box = None
             if disturbance is not None:
-                u = u + disturbance(s.t)
+                f = np.asarray(disturbance(s.t, c), dtype=float)
+                if f.shape != (NQ,):
+                    raise ValueError(f"a disturbance must return a (7,) generalized force, got shape {f.shape}")
+                u = u + f[EE]
+                if np.any(f[BOX]):
+                    f_box = f[BOX]
+                    box_impulse += f_box * dt
             U[n] = u
             if n == n_max - 1:
                 n += 1
                 break
             t0 = time.perf_counter()
-            plant.step(u)
+            plant.step(u, f_box)
             timer.add("physics", time.perf_counter() - t0)
     except ImpactLfdError as e:
         failure = f"{type(e).__name__}: {e}"
@@ -182,6 +194,8 @@ def rollout(plant: Plant, controller: Controller, params: Params, q0: np.ndarray
     log.meta = dict(meta or {})
     log.meta.update({"plant": plant.name, "controller": controller.name,
                      "timing_median_s": timer.medians()})
+    if np.any(box_impulse):
+        log.meta["box_disturbance_impulse_Ns"] = box_impulse.tolist()
     log.success, log.failure = evaluate_success(log, params, failure)
     return log
 

@@ -78,12 +78,24 @@ class Contacts:
     on_shelf: np.ndarray
 
 
+def check_box_force(f_box, t: float) -> np.ndarray:
+    """``f_box`` of ``Plant.step`` as a finite (3,) array [N, N, N m]; raises SimulationDiverged."""
+    from impact_lfd.errors import SimulationDiverged
+
+    f = np.asarray(f_box, dtype=float).reshape(-1)
+    if f.shape != (3,) or not np.all(np.isfinite(f)):
+        raise SimulationDiverged(f"box force f_box must be 3 finite numbers [f_x, f_y, tau], got {f_box!r}", t=t)
+    return f
+
+
 class Plant:
     """Interface of a plant: MuJoCo (:class:`impact_lfd.plant.MujocoPlant`) or
     the thesis's ODE model (:class:`impact_lfd.ode.OdePlant`).
 
-    ``step(u)`` advances one control period ``params.sim.dt`` with the input
-    ``u = [u_1x, u_1y, u_2x, u_2y]`` [N] held constant.
+    ``step(u, f_box=None)`` advances one control period ``params.sim.dt`` with
+    the input ``u = [u_1x, u_1y, u_2x, u_2y]`` [N] held constant and, if given,
+    an external generalized force ``f_box = [f_x, f_y, tau]`` [N, N, N m] on
+    the box coordinates [x_b, y_b, theta_b] (scenario disturbances).
     """
 
     name: str = "plant"
@@ -91,7 +103,7 @@ class Plant:
     def reset(self, state: State) -> None:
         raise NotImplementedError
 
-    def step(self, u: np.ndarray) -> None:
+    def step(self, u: np.ndarray, f_box: np.ndarray | None = None) -> None:
         raise NotImplementedError
 
     @property
