@@ -20,6 +20,12 @@ def main() -> int:
     res = seed_sweep(range(args.seeds), workers=args.workers)
     write_json(args.out, res)
     print(json.dumps({"table": res["table"], "demos": f"{res['demos_success']}/{res['demos_total']}"}, indent=1))
+    print("RS / baseline peak velocity error, median [min, max] over the seeds "
+          "(event windows; demonstrated-event windows):")
+    for sc, d in res["ratios"].items():
+        for b, r in d.items():
+            txt = "; ".join(f"{v['median']:.3f} [{v['min']:.3f}, {v['max']:.3f}]" for v in r.values())
+            print(f"  {sc:20s} {b:21s} {txt}")
     for r in res["per_seed"]:
         for sc, d in r["executions"].items():
             for ctl, m in d.items():

@@ -125,3 +125,74 @@ def test_execute_refuses_a_model_of_another_schema(tmp_path, capsys):
     rc = main(["execute", str(bad), "--out", str(tmp_path / "run.npz")])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc != 0 and len(err) == 1 and "schema version 99" in err[0] and str(bad) in err[0]
+
+
+def test_no_interim_error_runs_through_the_impact_phase():
+    """classical_no_interim compares alpha(t) with the state in the impact phase too (fig. 2-1a)."""
+    from impact_lfd.execution import ClassicalNoInterimController
+
+    tau, shift, v, dt = 0.3, -0.03, 0.4, 1e-3       # impact 30 ms EARLY: the EE stops, alpha goes on
+    t = np.arange(0.0, 0.5, dt)
+    t_imp = tau + shift
+    q = np.zeros((t.size, 7))
+    q[:, 3], q[:, 5] = v * np.minimum(t, t_imp), 1.0
+    qd = np.zeros_like(q)
+    qd[:, 3] = np.where(t < t_imp, v, 0.0)
+    mode = np.array([FREE if tk < t_imp else IMPACT1 for tk in t])
+    z = np.zeros((t.size, 4))
+    log = RolloutLog(t=t, q=q, qd=qd, u=z, lambda_N=z, lambda_T=z, delta=z, mode=mode)
+    p = Params()
+    _, _, ev_cl = tracking_error(log, ClassicalController(p, _Classical(tau, v, 0.0)))
+    _, _, ev_ni = tracking_error(log, ClassicalNoInterimController(p, _Classical(tau, v, 0.0)))
+    imp = (t >= t_imp) & (t < tau)
+    assert np.all(np.isnan(ev_cl[imp]))                 # the interim mode hides the early impact
+    np.testing.assert_allclose(ev_ni[imp], v)           # without it the error is the whole jump
+    assert np.nanmax(ev_ni[t >= tau]) < 1e-12           # and vanishes once alpha has stopped too
+
+
+@pytest.mark.slow
+def test_no_interim_baseline_feeds_back_in_the_impact_phase(model):
+    """In the first impact phase classical_no_interim solves the free-motion QP, not u(t)."""
+    from impact_lfd.execution import make_controller
+    from impact_lfd.state import EE
+
+    log, m = run_execution(model, "nominal", "classical_no_interim")
+    idx = np.flatnonzero(log.mode_mask(IMPACT1))
+    assert idx.size > 5
+    ctrl = make_controller("classical_no_interim", model, Params())
+    _, _, ev = tracking_error(log, ctrl)
+    assert np.all(np.isfinite(ev[idx]))
+    lo, hi = model.classical.domain
+    ff = np.array([model.classical.u_ff(min(max(float(log.t[k]), lo), hi)) for k in idx])
+    assert np.max(np.abs(log.u[idx] - ff)) > 1.0        # not the feedforward
+    # the QP output at one impact-phase sample, recomputed from the logged state
+    from impact_lfd.qp import build_free_qp, solve_qp
+
+    k = int(idx[len(idx) // 2])
+    tt = float(log.t[k])
+    alpha, alphad = model.classical.q_ref(tt)[EE], model.classical.qd_ref(tt)[EE]
+    built = build_free_qp(log.q[k], log.qd[k], alpha, alphad, np.zeros(4), Params())
+    u = solve_qp(built, t=tt, mode=FREE, q=log.q[k], qd=log.qd[k], backend="piqp-direct").u
+    np.testing.assert_allclose(log.u[k], u, atol=1e-6)
+
+
+def test_peak_near_demonstrated_impacts_sees_a_run_that_never_gets_there():
+    """A run that stalls before the contact has no event window; the demonstrated window still
+    catches the classical reference stopping under a moving end effector (fig. 2-1a)."""
+    from impact_lfd.execution import metrics
+
+    tau, v, dt = 0.3, 0.4, 1e-3
+    t = np.arange(0.0, 0.5, dt)
+    q = np.zeros((t.size, 7))
+    q[:, 3], q[:, 5] = v * t, 1.0                      # the EE keeps moving: no contact at all
+    qd = np.zeros_like(q)
+    qd[:, 3] = v
+    z = np.zeros((t.size, 4))
+    log = RolloutLog(t=t, q=q, qd=qd, u=z, lambda_N=z, lambda_T=z, delta=z - 1.0,
+                     mode=np.array([FREE] * t.size))
+    task = {"events_mean": {"first_ee_contact": tau + 0.02}, "final_box_pose_mean": [0.0, 0.0, 0.0]}
+    m = metrics(log, ClassicalController(Params(), _Classical(tau, v, 0.0)), task, Params())
+    assert m["peak_error_near_impacts"]["velocity"] is None          # no event, no window
+    assert m["peak_error_near_demonstrated_impacts"]["velocity"] == pytest.approx(v)
+    m_rs = metrics(log, RSController(Params(), _Extended(tau, v, 0.0)), task, Params())
+    assert m_rs["peak_error_near_demonstrated_impacts"]["velocity"] < 1e-12

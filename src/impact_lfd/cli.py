@@ -4,7 +4,7 @@ Commands:
     validate   cross-validate MuJoCo against the ODE model (eq. 4-2)
     demos      generate noisy demonstrations (section 4-4, Appendix C)
     learn      segment, extend and fit one ProMP per mode (chapter 3)
-    execute    run one execution with the RS or the classical controller
+    execute    run one execution with the RS or a classical controller
     reproduce  the whole pipeline: demos, learning, executions, report, videos
 
 Bad input prints one line ``impact-lfd: error: ...`` and exits with code 2;
@@ -88,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("execute", help="run one execution of a learned model")
     p.add_argument("model", help="learned model .npz written by 'impact-lfd learn'")
     p.add_argument("--scenario", default="nominal")
-    p.add_argument("--controller", choices=("rs", "classical"), default="rs")
+    p.add_argument("--controller", choices=("rs", "classical", "classical_no_interim"), default="rs")
     p.add_argument("--plant", choices=("mujoco", "ode"), default="mujoco")
     p.add_argument("--out", default="run.npz", help="output .npz log (metrics in a .json beside it)")
 
@@ -163,13 +163,13 @@ def cmd_learn(args) -> int:
 
 
 def cmd_execute(args) -> int:
-    from impact_lfd.execution import SCENARIOS, run_execution
+    from impact_lfd.execution import ALL_SCENARIOS, run_execution
     from impact_lfd.io import check_output_file, write_json
     from impact_lfd.learning import load_model
     from impact_lfd.log import save_rollouts
 
-    if args.scenario not in SCENARIOS:
-        raise InputError(f"unknown scenario {args.scenario!r}; valid scenarios: {', '.join(SCENARIOS)}")
+    if args.scenario not in ALL_SCENARIOS:
+        raise InputError(f"unknown scenario {args.scenario!r}; valid scenarios: {', '.join(ALL_SCENARIOS)}")
     out = check_output_file(args.out, suffix=".npz")
     model = load_model(args.model)
     t0 = time.perf_counter()
@@ -197,16 +197,18 @@ def _fmt(x, scale: float = 1.0) -> str:
 
 
 def cmd_reproduce(args) -> int:
-    from impact_lfd.pipeline import peak_velocity_ratios, reproduce
+    from impact_lfd.pipeline import baseline_failed, peak_velocity_ratios, reproduce
 
     s = reproduce(args.out, seed=args.seed, params=_params(args.variant), video=not args.no_video,
                   force=args.force, progress=True)
     ok = {sc: {c: bool(m.get("success")) for c, m in d.items()} for sc, d in s.get("executions", {}).items()}
     for sc, d in ok.items():
         print(f"{sc:>20s}: " + ", ".join(f"{c} {'ok' if v else 'FAIL'}" for c, v in d.items()))
-    rat = peak_velocity_ratios(s)
-    print("peak velocity error near impacts, RS / classical: "
-          + ", ".join(f"{sc} {_fmt(r)}" for sc, r in rat.items()))
+    for b in ("classical", "classical_no_interim"):
+        rat, failed = peak_velocity_ratios(s, b), baseline_failed(s, b)
+        print(f"peak velocity error near impacts, RS / {b}: "
+              + ", ".join(f"{sc} {_fmt(r)}{' (baseline failed)' if failed.get(sc) else ''}"
+                          for sc, r in rat.items()))
     print(f"wrote {Path(args.out) / 'summary.json'} and {Path(args.out) / 'report.md'} "
           f"({s['wall_time_s']['total']:.1f} s)")
     if s.get("stages_failed"):

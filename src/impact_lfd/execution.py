@@ -15,7 +15,14 @@ Controllers
   switches on detected contact (end-effector tasks in free motion, box and
   force tasks in lifting), and during impact phases the input is the plain
   ProMP's u(t). Past the end of its domain (the shortest demonstration) the
-  classical reference holds its last value.
+  classical reference holds its last value. It differs from RS in the error
+  definition only.
+* :class:`ClassicalNoInterimController` -- the textbook time-indexed tracker of
+  fig. 2-1a (control law (2-3) without the jump counter): the same alpha(t) is
+  tracked with feedback at every instant; there is no impact phase (interim
+  mode), so u(t) is never applied. The task set still follows the detected
+  contacts: end-effector tasks until ``grasp_complete``, box and force tasks
+  from then until ``placed``; after ``placed`` it holds its last input.
 
 Scenarios (:data:`SCENARIOS`) perturb the mean demonstrated initial state or
 add an external force (:func:`scenario_setup`); :func:`metrics` defines every
@@ -34,10 +41,13 @@ from impact_lfd.errors import InputError
 from impact_lfd.log import DONE, EVENTS, FREE, IMPACT1, IMPACT2, LIFT, RolloutLog
 from impact_lfd.params import Params
 from impact_lfd.rollout import Controller, rollout
-from impact_lfd.state import BOX, BOX_POS, C_EE, EE, NU, THETA
+from impact_lfd.state import BOX, BOX_POS, C_EE, EE, NQ, THETA
 
 SCENARIOS = ("nominal", "offset", "disturbed", "reversed", "impact_timing_late", "impact_timing_early")
-CONTROLLERS = ("rs", "classical")
+#: earlier variants of two scenarios, selectable by name but not run by ``reproduce``
+EXTRA_SCENARIOS = ("disturbed_ee_push", "impact_timing_late_pulse")
+ALL_SCENARIOS = SCENARIOS + EXTRA_SCENARIOS
+CONTROLLERS = ("rs", "classical", "classical_no_interim")
 #: window around each event for the "near impacts" metrics [s]
 NEAR_IMPACT_WINDOW = 0.05
 
@@ -109,6 +119,30 @@ class ClassicalController(Controller):
         return self.last_u
 
 
+class ClassicalNoInterimController(ClassicalController):
+    """Time-indexed tracking without impact phases (see module docstring)."""
+
+    name = "classical_no_interim"
+
+    def tracking_reference(self, t: float, mode):
+        tt = self._t(t)
+        if mode in (FREE, IMPACT1):
+            return self.ref.q_ref(tt)[EE], self.ref.qd_ref(tt)[EE]
+        if mode in (LIFT, IMPACT2):
+            return self.ref.q_ref(tt)[BOX], self.ref.qd_ref(tt)[BOX]
+        return None
+
+    def __call__(self, t, s, c, tracker):
+        mode = tracker.mode
+        tt = self._t(t)
+        if mode in (FREE, IMPACT1):
+            self.last_u = self._solve_free(t, s, self.ref.q_ref(tt)[EE], self.ref.qd_ref(tt)[EE], np.zeros(4))
+        elif mode in (LIFT, IMPACT2):
+            self.last_u = self._solve_lift(t, s, self.ref.q_ref(tt)[BOX], self.ref.qd_ref(tt)[BOX], np.zeros(3),
+                                           self.ref.lambda_ref(tt), tracker.events["grasp_complete"])
+        return self.last_u
+
+
 # --------------------------------------------------------------------------
 # scenarios
 
@@ -122,28 +156,82 @@ class ScenarioSetup:
     description: str = ""
 
 
-def _pulse(t0: float, duration: float, force: np.ndarray):
-    force = np.asarray(force, float)
-    zero = np.zeros(NU)
+def _generalized(box=(0.0, 0.0, 0.0), ee=(0.0, 0.0, 0.0, 0.0)) -> np.ndarray:
+    f = np.zeros(NQ)
+    f[BOX], f[EE] = box, ee
+    return f
 
-    def disturbance(t: float) -> np.ndarray:
+
+def _pulse(t0: float, duration: float, force: np.ndarray):
+    """A rectangular pulse of the (7,) generalized force ``force`` on [t0, t0 + duration)."""
+    force = np.asarray(force, float)
+    zero = np.zeros(NQ)
+
+    def disturbance(t: float, c=None) -> np.ndarray:
         return force if t0 <= t < t0 + duration else zero
 
     return disturbance
 
 
+class FreeMotionLoad:
+    """A steady load on each end effector that lets go when that end effector touches the box.
+
+    ``force`` (4,) [N] is ramped in with a smooth step over ``t_ramp`` from t = 0
+    and dropped, for good, on end effector j at the first sample with
+    delta_j > 0. Stateful: build one per rollout.
+    """
+
+    def __init__(self, force, t_ramp: float):
+        self.force = np.asarray(force, float)
+        self.t_ramp = float(t_ramp)
+        self.released = [False, False]
+
+    def __call__(self, t: float, c) -> np.ndarray:
+        for j in range(2):
+            self.released[j] = self.released[j] or bool(c.delta[j] > 0.0)
+        s = min(max(t / self.t_ramp, 0.0), 1.0)
+        f = self.force * (s * s * (3.0 - 2.0 * s))
+        for j in range(2):
+            if self.released[j]:
+                f[2 * j:2 * j + 2] = 0.0
+        return _generalized(ee=f)
+
+
 #: scenario constants [m, s, N]
 OFFSET_EE = (-0.02, 0.02, 0.015, -0.015)    # initial offsets of x_1, y_1, x_2, y_2 (figs. 4-11, 4-13)
-DISTURB_LEAD = 0.10                         # disturbed: push starts this long before the mean first contact
-DISTURB_DURATION = 0.05
-DISTURB_FORCE = (30.0, 0.0, -30.0, 0.0)     # pushes both end effectors towards the box: both contacts earlier
+DISTURB_LEAD = 0.06                         # disturbed: the box is pushed from this long before the mean first contact
+DISTURB_DURATION = 0.04
+DISTURB_BOX_FORCE = 30.0                    # push of the box towards end effector 2 (+x) [N]; friction is 6.9 N
 TIMING_SHIFT_S = 0.03                       # impact_timing_*: 30 ms
-LATE_LEAD = 0.08                            # impact_timing_late: hold-back pulse this long before the mean contact
-LATE_DURATION = 0.06
-LATE_FORCE = (-40.0, 0.0, 40.0, 0.0)        # pulls both end effectors away from the box: both contacts later
+LATE_LOAD_RAMP = 0.10                       # impact_timing_late: the load is ramped in over this time
 REVERSE_LEAD = 0.15                         # reversed: torque pulse starts this long before the shelf contact
 REVERSE_DURATION = 0.10
 REVERSE_FORCE = 3.0                         # +- vertical forces on the two end effectors
+# the earlier variants of `disturbed` and `impact_timing_late`, kept selectable (EXTRA_SCENARIOS)
+DISTURB_EE_LEAD = 0.10                      # disturbed_ee_push: push starts this long before the mean first contact
+DISTURB_EE_DURATION = 0.05
+DISTURB_EE_FORCE = (30.0, 0.0, -30.0, 0.0)  # pushes both end effectors towards the box: both contacts earlier
+LATE_PULSE_LEAD = 0.08                      # impact_timing_late_pulse: pulse this long before the mean contact
+LATE_PULSE_DURATION = 0.06
+LATE_PULSE_FORCE = (-40.0, 0.0, 40.0, 0.0)  # pulls both end effectors away from the box: both contacts later
+
+
+def late_load(model_ref, t_contact: float, params: Params) -> np.ndarray:
+    """The outward load (4,) [N] of ``impact_timing_late``.
+
+    A steady force F on an end effector that the QP does not model settles,
+    under the task-space PD law (4-30), to a steady lag e = F / (m k_p) behind
+    the reference with no velocity error. A lag of v_j * TIMING_SHIFT_S, with
+    v_j the learned reference's inward speed of end effector j at the mean
+    first contact, delays its contact by TIMING_SHIFT_S:
+    F_j = m_j k_p v_j TIMING_SHIFT_S, pulling outwards.
+    """
+    mp, kp = params.model, params.controller.kp
+    qd = model_ref.qd_ref(t_contact, 0)
+    v1, v2 = abs(float(qd[0])), abs(float(qd[2]))
+    f1 = mp.m_1 * kp * v1 * TIMING_SHIFT_S
+    f2 = mp.m_2 * kp * v2 * TIMING_SHIFT_S
+    return np.array([-f1, 0.0, f2, 0.0])
 
 
 def scenario_setup(name: str, task: dict[str, Any], model_ref=None, params: Params | None = None) -> ScenarioSetup:
@@ -152,27 +240,40 @@ def scenario_setup(name: str, task: dict[str, Any], model_ref=None, params: Para
     Args:
         task: ``demos.task_statistics`` of the demonstrations (mean initial state,
             mean event and contact times, majority corner order).
+        model_ref: the learned :class:`~impact_lfd.learning.LearnedReference`
+            (needed by ``impact_timing_early`` and ``impact_timing_late``).
     """
-    if name not in SCENARIOS:
-        raise InputError(f"unknown scenario {name!r}; valid scenarios: {', '.join(SCENARIOS)}")
+    if name not in ALL_SCENARIOS:
+        raise InputError(f"unknown scenario {name!r}; valid scenarios: {', '.join(ALL_SCENARIOS)}")
+    params = params or Params()
     q0 = np.array(task["q0_mean"], dtype=float)
     t_contact = float(task["events_mean"]["first_ee_contact"])
+    if name in ("impact_timing_early", "impact_timing_late") and model_ref is None:
+        raise ValueError(f"scenario {name!r} is placed from the learned reference: pass model_ref")
     if name == "nominal":
         return ScenarioSetup(q0, None, "the mean demonstrated initial state")
     if name == "offset":
         q0[EE] += np.array(OFFSET_EE)
         return ScenarioSetup(q0, None, f"end effectors start offset by {OFFSET_EE} m (x_1, y_1, x_2, y_2)")
     if name == "disturbed":
-        d = _pulse(t_contact - DISTURB_LEAD, DISTURB_DURATION, DISTURB_FORCE)
-        return ScenarioSetup(q0, d, f"{DISTURB_FORCE[0]:.0f} N push of both end effectors towards the box for "
-                                    f"{DISTURB_DURATION * 1e3:.0f} ms, {DISTURB_LEAD * 1e3:.0f} ms before "
+        # the box is not a tracked coordinate in free motion: pushing it moves the contact times
+        # without adding to either controller's tracking error (disturbed_ee_push does both)
+        d = _pulse(t_contact - DISTURB_LEAD, DISTURB_DURATION, _generalized(box=(DISTURB_BOX_FORCE, 0.0, 0.0)))
+        return ScenarioSetup(q0, d, f"{DISTURB_BOX_FORCE:.0f} N push of the box towards end effector 2 for "
+                                    f"{DISTURB_DURATION * 1e3:.0f} ms, from {DISTURB_LEAD * 1e3:.0f} ms before "
+                                    "the mean first contact: end effector 2 touches clearly earlier, end "
+                                    "effector 1 later")
+    if name == "disturbed_ee_push":
+        d = _pulse(t_contact - DISTURB_EE_LEAD, DISTURB_EE_DURATION, _generalized(ee=DISTURB_EE_FORCE))
+        return ScenarioSetup(q0, d, f"{DISTURB_EE_FORCE[0]:.0f} N push of both end effectors towards the box for "
+                                    f"{DISTURB_EE_DURATION * 1e3:.0f} ms, {DISTURB_EE_LEAD * 1e3:.0f} ms before "
                                     "the mean first contact: both contacts come clearly (~30 ms) earlier")
     if name == "reversed":
         t_shelf = float(task["events_mean"]["first_shelf_contact"])
         # tilt the box against the demonstrated majority: press down the side that landed last
         sign = 1.0 if task.get("first_corner_majority") == "right" else -1.0
         f = REVERSE_FORCE * np.array([0.0, -sign, 0.0, sign])
-        d = _pulse(t_shelf - REVERSE_LEAD, REVERSE_DURATION, f)
+        d = _pulse(t_shelf - REVERSE_LEAD, REVERSE_DURATION, _generalized(ee=f))
         return ScenarioSetup(q0, d, f"vertical forces {f.tolist()} N on the end effectors for "
                                     f"{REVERSE_DURATION * 1e3:.0f} ms, {REVERSE_LEAD * 1e3:.0f} ms before the "
                                     "mean shelf contact: tilts the box so that the corners land in the opposite "
@@ -183,20 +284,30 @@ def scenario_setup(name: str, task: dict[str, Any], model_ref=None, params: Para
         # 30 ms before the demonstrated mean first contact: end effector 1 then touches first, at about
         # that time, and nothing touches the box before.
         t_target = t_contact - TIMING_SHIFT_S
-        w = (params or Params()).model.w_b
-        x_side = float(model_ref.q_ref(t_target, 0)[0]) if model_ref is not None else q0[0] - w / 2
+        w = params.model.w_b
+        x_side = float(model_ref.q_ref(t_target, 0)[0])
         dx = q0[0] - (x_side + w / 2)
         q0[0] = x_side + w / 2
         return ScenarioSetup(q0, None, f"box moved by {-dx * 1e3:+.1f} mm towards end effector 1: the first "
                                        f"contact comes {TIMING_SHIFT_S * 1e3:.0f} ms before the demonstrated "
                                        "mean first contact")
-    # impact_timing_late: moving the box sideways cannot delay the first contact (the other end effector
-    # then hits earlier and pushes the box back), so the box stays at the mean demonstrated pose and a
-    # short pulse holds both end effectors back: both contacts (the grasp impact) come ~30 ms later.
-    d = _pulse(t_contact - LATE_LEAD, LATE_DURATION, LATE_FORCE)
-    return ScenarioSetup(q0, d, f"{abs(LATE_FORCE[0]):.0f} N pull of both end effectors away from the box for "
-                                f"{LATE_DURATION * 1e3:.0f} ms, {LATE_LEAD * 1e3:.0f} ms before the mean first "
-                                f"contact: both contacts come ~{TIMING_SHIFT_S * 1e3:.0f} ms later")
+    if name == "impact_timing_late":
+        # Moving the box sideways cannot delay the first contact (the other end effector then hits
+        # earlier). The box stays at the mean demonstrated pose and a steady load that the controller
+        # does not model holds each end effector ~TIMING_SHIFT_S behind its reference, with no
+        # velocity error (late_load); it lets go at the end effector's contact, so the grasp is the
+        # controller's alone.
+        f = late_load(model_ref, t_contact, params)
+        return ScenarioSetup(q0, FreeMotionLoad(f, LATE_LOAD_RAMP),
+                             f"outward loads of {abs(f[0]):.1f} N and {abs(f[2]):.1f} N on the end effectors "
+                             f"(ramped in over {LATE_LOAD_RAMP * 1e3:.0f} ms, each released at its end "
+                             f"effector's contact) hold them {TIMING_SHIFT_S * 1e3:.0f} ms behind their "
+                             "references: both contacts come ~30 ms later")
+    # impact_timing_late_pulse: the earlier variant
+    d = _pulse(t_contact - LATE_PULSE_LEAD, LATE_PULSE_DURATION, _generalized(ee=LATE_PULSE_FORCE))
+    return ScenarioSetup(q0, d, f"{abs(LATE_PULSE_FORCE[0]):.0f} N pull of both end effectors away from the box "
+                                f"for {LATE_PULSE_DURATION * 1e3:.0f} ms, {LATE_PULSE_LEAD * 1e3:.0f} ms before "
+                                f"the mean first contact: both contacts come ~{TIMING_SHIFT_S * 1e3:.0f} ms later")
 
 
 # --------------------------------------------------------------------------
@@ -213,19 +324,21 @@ def tracking_error(log: RolloutLog, controller, *, angle: bool = False
         end effectors' x, y in free motion; the box's x_b, y_b in lifting)
         against the reference the controller tracks (RS: the current mode's
         extended reference; classical: alpha(t)). With ``angle=True``: the box
-        angle error [rad] and its rate [rad/s] in lifting instead (NaN in free
-        motion). NaN in impact phases, where no error is fed back.
+        angle error [rad] and its rate [rad/s] where the box is tracked
+        instead (NaN elsewhere). NaN wherever the controller feeds back no
+        error (the impact phases of RS and ``classical``, after ``placed``).
     """
     n = len(log)
     ep, ev = np.full(n, np.nan), np.full(n, np.nan)
     for k in range(n):
         mode = tuple(int(x) for x in log.mode[k])
-        if angle and mode != LIFT:
+        ee_task = mode in (FREE, IMPACT1)
+        if angle and ee_task:
             continue
         ref = controller.tracking_reference(float(log.t[k]), mode)
         if ref is None:
             continue
-        if mode == FREE:
+        if ee_task:
             idx, sl = slice(0, 4), EE
         elif angle:
             idx, sl = slice(2, 3), slice(THETA, THETA + 1)
@@ -257,6 +370,13 @@ def metrics(log: RolloutLog, controller, task: dict[str, Any], params: Params) -
         w = np.abs(t - te) <= NEAR_IMPACT_WINDOW if math.isfinite(te) else np.zeros(len(log), dtype=bool)
         per_event[e] = {"position": _max(ep, w), "velocity": _max(ev, w),
                         "angle_rad": _max(ea, w), "angle_rate_radps": _max(ew, w)}
+    # the same error near the *demonstrated* mean event times tau (fig. 2-1a: a time-indexed error
+    # peaks between tau and the actual event, and a run that never reaches an event has no window)
+    near_demo = np.zeros(len(log), dtype=bool)
+    for e in EVENTS:
+        te = task.get("events_mean", {}).get(e)
+        if te is not None and math.isfinite(te):
+            near_demo |= np.abs(t - te) <= NEAR_IMPACT_WINDOW
     pose = log.q[-1, BOX]
     target = np.array(task["final_box_pose_mean"])
     lift = log.mode_mask(LIFT)
@@ -281,6 +401,7 @@ def metrics(log: RolloutLog, controller, task: dict[str, Any], params: Params) -
         "min_normal_force_N_mode1_after_ramp": (float(min_lam[steady].min()) if steady.any() else None),
         "peak_error_near_impacts": {"position": _max(ep, near), "velocity": _max(ev, near),
                                     "per_event": per_event},
+        "peak_error_near_demonstrated_impacts": {"position": _max(ep, near_demo), "velocity": _max(ev, near_demo)},
         "peak_angle_error_near_impacts": {"angle_rad": _max(ea, near), "angle_rate_radps": _max(ew, near)},
         "peak_input_near_impacts_N": _max(np.abs(log.u).max(axis=1), near),
         "rms_tracking_error": rms,
@@ -292,13 +413,14 @@ def metrics(log: RolloutLog, controller, task: dict[str, Any], params: Params) -
 
 
 def make_controller(kind: str, model, params: Params):
-    """``"rs"`` (mean extended references) or ``"classical"`` (model.classical)."""
+    """``"rs"`` (mean extended references), ``"classical"`` or ``"classical_no_interim"`` (model.classical)."""
     if kind == "rs":
         return RSController(params, model.reference())
-    if kind == "classical":
+    if kind in ("classical", "classical_no_interim"):
         if model.classical is None:
             raise InputError("this model file holds no classical baseline; re-run 'impact-lfd learn'")
-        return ClassicalController(params, model.classical)
+        cls = ClassicalController if kind == "classical" else ClassicalNoInterimController
+        return cls(params, model.classical)
     raise InputError(f"unknown controller {kind!r}; use one of {', '.join(CONTROLLERS)}")
 
 

@@ -20,6 +20,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from impact_lfd.errors import ImpactLfdError, RenderUnavailable
 
 MARKER = "summary.json"
@@ -61,7 +63,7 @@ def executions_plan(scenarios=None) -> list[tuple[str, str, str]]:
 
     scen = SCENARIOS if scenarios is None else tuple(scenarios)
     plan = [(s, c, "mujoco") for s in scen for c in CONTROLLERS]
-    plan += [("nominal", c, "ode") for c in CONTROLLERS]
+    plan += [("nominal", c, "ode") for c in ("rs", "classical")]
     return plan
 
 
@@ -315,17 +317,30 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def peak_velocity_ratios(summary: dict[str, Any]) -> dict[str, float | None]:
-    """RS / classical ratio of the peak velocity error near impacts, per scenario."""
+def peak_velocity_ratios(summary: dict[str, Any], baseline: str = "classical",
+                         metric: str = "peak_error_near_impacts") -> dict[str, float | None]:
+    """RS / ``baseline`` ratio of a peak velocity error, per scenario.
+
+    ``metric`` is ``"peak_error_near_impacts"`` (near the events each run
+    reached; where the baseline failed the ratio compares different things,
+    see :func:`baseline_failed`) or ``"peak_error_near_demonstrated_impacts"``
+    (near the mean demonstrated event times, the same windows for every run).
+    """
     out: dict[str, float | None] = {}
     for sc, d in summary.get("executions", {}).items():
         try:
-            rs = d["rs"]["peak_error_near_impacts"]["velocity"]
-            cl = d["classical"]["peak_error_near_impacts"]["velocity"]
+            rs = d["rs"][metric]["velocity"]
+            cl = d[baseline][metric]["velocity"]
             out[sc] = rs / cl if rs is not None and cl else None
         except (KeyError, TypeError):
             out[sc] = None
     return out
+
+
+def baseline_failed(summary: dict[str, Any], baseline: str = "classical") -> dict[str, str | None]:
+    """Per scenario, the baseline's failure reason (None where it succeeded or did not run)."""
+    return {sc: (None if d.get(baseline, {}).get("success", True) else d[baseline].get("failure"))
+            for sc, d in summary.get("executions", {}).items()}
 
 
 INTRO = """\
@@ -346,7 +361,10 @@ the whole, time-indexed demonstrations; near an impact it compares the state of
 one side of the impact with a reference of the other side (the reference jumps
 at the *demonstrated* impact time, the robot at its own), which produces large
 spikes of the tracking error and of the control input: the *peaking
-phenomenon*.
+phenomenon*. Two classical baselines are run: `classical` has the same
+impact phases as RS (feedforward only, switched by the detected contacts) and
+differs from it in the error definition only; `classical_no_interim` is the
+textbook time-indexed tracker, which feeds the error back through the impacts.
 
 *Impact-aware LfD* with *reference spreading* (RS, the method reproduced here)
 segments every demonstration at the detected impact events into one segment per
@@ -365,7 +383,7 @@ contact model cross-validates MuJoCo.
 
 def write_report(path, summary: dict[str, Any]) -> Path:
     """The self-contained Markdown report of one :func:`reproduce` run."""
-    from impact_lfd.execution import SCENARIOS
+    from impact_lfd.execution import CONTROLLERS, SCENARIOS
 
     path = Path(path)
     out = path.parent
@@ -411,8 +429,9 @@ def write_report(path, summary: dict[str, Any]) -> Path:
     ex = summary.get("executions") or {}
     if ex:
         L.append("## Executions\n")
-        L.append("Every scenario is run with the RS controller and with the classical baseline on MuJoCo. "
-                 "Scenarios:\n")
+        L.append("Every scenario is run on MuJoCo with the RS controller and the two classical baselines "
+                 "(`classical`: time-indexed error, same impact phases as RS; `classical_no_interim`: "
+                 "time-indexed error fed back through the impacts, no impact phases). Scenarios:\n")
         for sc in SCENARIOS:
             desc = next((m.get("description") for m in ex.get(sc, {}).values() if m.get("description")), "")
             if sc in ex:
@@ -423,7 +442,7 @@ def write_report(path, summary: dict[str, Any]) -> Path:
                  "each mode (positions in mm, velocities in m/s).\n")
         rows = []
         for sc, d in ex.items():
-            for ctl in ("rs", "classical"):
+            for ctl in CONTROLLERS:
                 m = d.get(ctl)
                 if m is None:
                     continue
@@ -453,25 +472,42 @@ def write_report(path, summary: dict[str, Any]) -> Path:
                                         ("first_ee_contact", "grasp_complete", "first_shelf_contact", "placed"))])
         L.append(_table(["scenario", "ctrl", "first EE contact", "grasp complete", "first shelf contact",
                          "placed"], rows) + "\n")
-        L.append("### RS / classical ratio of the peak velocity error near impacts\n")
-        L.append("(< 1: reference spreading removes part of the peaking.)\n")
-        rat = peak_velocity_ratios(summary)
-        L.append(_table(["scenario", "RS / classical"], [[sc, _f(r, ".3f")] for sc, r in rat.items()]) + "\n")
-        L.append("### Peak velocity error per event, RS / classical [m/s]\n")
-        L.append("(within +-50 ms of each event; where the classical reference, averaged over demonstrations "
-                 "with different event times, changes velocity before the actual event, its error peaks.)\n")
+        L.append("### RS / baseline ratio of the peak velocity error near impacts\n")
+        L.append("(< 1: RS's error peaks less. Where a baseline failed, its peaks are taken near the "
+                 "events it reached, so the ratio is not a like-for-like comparison and is marked.)\n")
+        L.append("Two windows: +-50 ms around the events each run reached (`peak_error_near_impacts`), and "
+                 "+-50 ms around the mean *demonstrated* event times (`peak_error_near_demonstrated_impacts`), "
+                 "where a time-indexed reference changes velocity whether or not the run gets there.\n")
+        rows = []
+        for sc in ex:
+            row = [sc]
+            for b in ("classical", "classical_no_interim"):
+                f = baseline_failed(summary, b).get(sc)
+                for metric in ("peak_error_near_impacts", "peak_error_near_demonstrated_impacts"):
+                    r = peak_velocity_ratios(summary, b, metric).get(sc)
+                    row.append(_f(r, ".3f") + (" (baseline failed)" if f and metric == "peak_error_near_impacts"
+                                               else ""))
+            rows.append(row)
+        L.append(_table(["scenario", "RS / classical", "RS / classical, demonstrated windows",
+                         "RS / classical_no_interim", "RS / classical_no_interim, demonstrated windows"],
+                        rows) + "\n")
+        L.append("### Peak velocity error per event, RS / classical / classical_no_interim [m/s]\n")
+        L.append("(within +-50 ms of each event; where a time-indexed reference, averaged over "
+                 "demonstrations with different event times, changes velocity before the actual event, or "
+                 "is tracked through an impact, its error peaks; -- where the run never reached the event.)\n")
         from impact_lfd.log import EVENTS
 
         rows = []
-        for sc, d in summary.get("executions", {}).items():
+        for sc, d in ex.items():
             row = [sc]
             for e in EVENTS:
-                try:
-                    r = d["rs"]["peak_error_near_impacts"]["per_event"][e]["velocity"]
-                    c = d["classical"]["peak_error_near_impacts"]["per_event"][e]["velocity"]
-                    row.append(f"{_f(r, '.3f')} / {_f(c, '.3f')}")
-                except (KeyError, TypeError):
-                    row.append("--")
+                vals = []
+                for ctl in CONTROLLERS:
+                    try:
+                        vals.append(_f(d[ctl]["peak_error_near_impacts"]["per_event"][e]["velocity"], ".3f"))
+                    except (KeyError, TypeError):
+                        vals.append("--")
+                row.append(" / ".join(vals))
             rows.append(row)
         L.append(_table(["scenario", *EVENTS], rows) + "\n")
     exo = summary.get("executions_ode") or {}
@@ -621,6 +657,7 @@ def _seed_job(seed: int, params_dict: dict, scenarios) -> dict[str, Any]:
                 out["executions"].setdefault(sc, {})[ctl] = {
                     "success": m["success"], "failure": m["failure"],
                     "peak_velocity_error": m["peak_error_near_impacts"]["velocity"],
+                    "peak_velocity_error_demonstrated": m["peak_error_near_demonstrated_impacts"]["velocity"],
                     "first_corner": m["first_corner"]}
             except ImpactLfdError as e:
                 out["executions"].setdefault(sc, {})[ctl] = {"success": False, "failure": str(e)}
@@ -650,6 +687,21 @@ def seed_sweep(seeds, params=None, workers: int = 2, scenarios=None, progress: b
             for ctl, m in d.items():
                 table.setdefault(sc, {}).setdefault(ctl, 0)
                 table[sc][ctl] += int(bool(m["success"]))
-    return {"seeds": seeds, "n_seeds": len(seeds), "table": table,
+    # RS / baseline peak velocity error ratios per seed, and their medians and ranges over the seeds
+    ratios: dict[str, dict[str, dict[str, Any]]] = {}
+    for sc in table:
+        for b in [c for c in table[sc] if c != "rs"]:
+            for key in ("peak_velocity_error", "peak_velocity_error_demonstrated"):
+                vals = []
+                for r in per_seed:
+                    d = r["executions"].get(sc, {})
+                    rs, cl = d.get("rs", {}).get(key), d.get(b, {}).get(key)
+                    if rs is not None and cl:
+                        vals.append(rs / cl)
+                if vals:
+                    ratios.setdefault(sc, {}).setdefault(b, {})[key] = {
+                        "median": float(np.median(vals)), "min": float(np.min(vals)), "max": float(np.max(vals)),
+                        "n": len(vals)}
+    return {"seeds": seeds, "n_seeds": len(seeds), "table": table, "ratios": ratios,
             "demos_success": int(sum(sum(r["demos_success"]) for r in per_seed)),
             "demos_total": int(sum(len(r["demos_success"]) for r in per_seed)), "per_seed": per_seed}

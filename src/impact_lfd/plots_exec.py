@@ -22,8 +22,8 @@ from impact_lfd.log import EVENTS, FREE, IMPACT1, IMPACT2, LIFT, RolloutLog
 from impact_lfd.state import BOX, Q_NAMES
 
 DPI = 120
-C_CTRL = {"rs": "tab:blue", "classical": "tab:orange"}
-L_CTRL = {"rs": "RS (IA-LfD)", "classical": "classical"}
+C_CTRL = {"rs": "tab:blue", "classical": "tab:orange", "classical_no_interim": "tab:red"}
+L_CTRL = {"rs": "RS (IA-LfD)", "classical": "classical", "classical_no_interim": "classical, no impact phases"}
 EVENT_COLORS = {"first_ee_contact": "tab:green", "grasp_complete": "tab:purple",
                 "first_shelf_contact": "tab:olive", "placed": "tab:brown"}
 DEMO_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
@@ -254,7 +254,7 @@ def fig_4_16(model, log: RolloutLog, params, out_dir: Path, scenario="nominal") 
 
 
 def fig_peaking(model, runs: dict[str, RolloutLog], params, out_dir: Path, scenario: str) -> list[Path]:
-    """RS vs classical: tracking-error norms and |u| over time, events as vertical lines."""
+    """RS vs the classical baselines: tracking-error norms and |u| over time, events as vertical lines."""
     from impact_lfd.execution import make_controller, tracking_error
 
     fig, ax = _new(3, 1, size=(10, 8))
@@ -269,12 +269,12 @@ def fig_peaking(model, runs: dict[str, RolloutLog], params, out_dir: Path, scena
     ax[0, 0].set_ylabel(r"$\|e_{pos}\|$ [mm]")
     ax[1, 0].set_ylabel(r"$\|e_{vel}\|$ [m/s]")
     ax[2, 0].set_ylabel(r"$\|u\|$ [N]")
-    ax[2, 0].set_xlabel("t [s]   (vertical lines: events; dashed RS, dotted classical)")
+    ax[2, 0].set_xlabel("t [s]   (vertical lines: events; dashed RS, dotted baselines)")
     for r in range(3):
         ax[r, 0].grid(alpha=0.3)
     ax[0, 0].legend(fontsize=8)
     fig.suptitle(f"Error peaking: RS vs classical, scenario '{scenario}' "
-                 "(errors blank in impact phases, where none is fed back)")
+                 "(errors blank where none is fed back)")
     paths = [_save(fig, out_dir, f"peaking_rs_vs_classical_{scenario}.png")]
     # zoom around the first impact
     lg = runs.get("rs") or next(iter(runs.values()))
@@ -322,6 +322,9 @@ def plot_executions(model, demos: Sequence[RolloutLog], logs: dict[tuple[str, st
     def pair(sc):
         return {c: get(sc, c) for c in ("rs", "classical") if get(sc, c) is not None}
 
+    def every(sc):
+        return {c: get(sc, c) for c in C_CTRL if get(sc, c) is not None}
+
     paths += fig_4_5(demos, out_dir)
     paths += fig_4_6(demos, out_dir)
     off = "offset" if get("offset") is not None else "nominal"
@@ -336,9 +339,9 @@ def plot_executions(model, demos: Sequence[RolloutLog], logs: dict[tuple[str, st
         paths += fig_4_14(pair("reversed"), out_dir, "reversed", "4-15")
     if get("nominal") is not None:
         paths += fig_4_16(model, get("nominal"), params, out_dir, "nominal")
-    for sc in ("disturbed", "impact_timing_late"):
-        if pair(sc):
-            paths += fig_peaking(model, pair(sc), params, out_dir, sc)
+    for sc in ("disturbed", "impact_timing_late", "impact_timing_early"):
+        if every(sc):
+            paths += fig_peaking(model, every(sc), params, out_dir, sc)
     return paths
 
 
