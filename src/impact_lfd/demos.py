@@ -114,7 +114,14 @@ def task_statistics(logs: list[RolloutLog]) -> dict[str, Any]:
         contact.append([float(lg.t[np.argmax(on[:, j])]) if on[:, j].any() else math.nan for j in range(2)])
     corners = [lg.first_corner for lg in logs if lg.first_corner]
     majority = max(("left", "right"), key=corners.count) if corners else None
-    ev = {k: float(np.nanmean([lg.events[k] for lg in logs])) for k in EVENTS}
+    def _mean(x) -> float:
+        """Mean over the demonstrations that have the value (NaN where none has it)."""
+        x = np.asarray(x, dtype=float)
+        x = x[np.isfinite(x)]
+        return float(x.mean()) if x.size else math.nan
+
+    ev = {k: _mean([lg.events[k] for lg in logs]) for k in EVENTS}
+    contact = np.array(contact)
     return {"q0_mean": q0.tolist(), "final_box_pose_mean": qf[:3].tolist(),
-            "ee_contact_time_mean": np.nanmean(np.array(contact), axis=0).tolist(),
+            "ee_contact_time_mean": [_mean(contact[:, j]) for j in range(2)],
             "first_corner_majority": majority, "events_mean": ev}

@@ -593,7 +593,8 @@ def _captions() -> dict[str, str]:
         "fig4-14": "Fig. 4-14 analogue: corner indentations delta_3, delta_4 over the second impact phase.",
         "fig4-15": "Fig. 4-15 analogue: the same for the 'reversed' scenario (corners land in the other order).",
         "fig4-16": "Fig. 4-16 analogue: x-y paths of the box and the end effectors with the mean references.",
-        "peaking": "RS vs classical: tracking-error norms and input norm over time (peaking phenomenon).",
+        "peaking": "RS vs the classical baselines: tracking-error norms and input norm over time (peaking "
+                   "phenomenon; an error is blank where its controller feeds none back).",
     }
 
 
