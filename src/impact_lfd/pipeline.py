@@ -31,6 +31,8 @@ RUN_OUTPUTS = ("demos.npz", "demos.json", "model.npz", "model.json", "runs", "va
                "videos", "report.md", MARKER)
 #: the scenario shown in the RS vs classical videos
 VIDEO_SCENARIO = "disturbed"
+#: further RS vs classical side-by-side videos (late contacts: the classical baseline stalls short of the box)
+VIDEO_EXTRA_SIDE_BY_SIDE = ("impact_timing_late",)
 
 
 def _say(progress: bool, msg: str) -> None:
@@ -283,6 +285,11 @@ def _videos(out: Path, demo_logs, logs, params, progress: bool, scenario: str = 
     if rs is not None and cl is not None:
         _one("side_by_side", render.render_side_by_side, [rs, cl], [f"RS - {sc}", f"classical - {sc}"],
              params, vdir / "side_by_side.mp4")
+    for sc2 in VIDEO_EXTRA_SIDE_BY_SIDE:
+        rs2, cl2 = logs.get((sc2, "rs", "mujoco")), logs.get((sc2, "classical", "mujoco"))
+        if sc2 != sc and rs2 is not None and cl2 is not None:
+            _one(f"side_by_side_{sc2}", render.render_side_by_side, [rs2, cl2],
+                 [f"RS - {sc2}", f"classical - {sc2}"], params, vdir / f"side_by_side_{sc2}.mp4")
     return {"scenario": sc, "files": files}
 
 
@@ -623,10 +630,11 @@ def render_videos_from_dir(out: Path, scenario: str | None = None, progress: boo
     params = Params.from_dict(header["params"]) if header.get("params") else Params()
     sc = scenario or VIDEO_SCENARIO
     logs = {}
-    for ctl in ("rs", "classical"):
-        p = out / "runs" / f"{run_name(sc, ctl, 'mujoco')}.npz"
-        if p.exists():
-            logs[(sc, ctl, "mujoco")] = load_rollouts(p, kind="execution")[0][0]
+    for sc_i in dict.fromkeys((sc, *VIDEO_EXTRA_SIDE_BY_SIDE)):
+        for ctl in ("rs", "classical"):
+            p = out / "runs" / f"{run_name(sc_i, ctl, 'mujoco')}.npz"
+            if p.exists():
+                logs[(sc_i, ctl, "mujoco")] = load_rollouts(p, kind="execution")[0][0]
     t0 = time.perf_counter()
     v = _videos(out, demo_logs, logs, params, progress, scenario=sc)
     summary["videos"] = v
