@@ -89,19 +89,23 @@ class _Classical:
         return qd
 
 
+def _ee1_log(t, t_imp, v, x0=0.0):
+    """Synthetic log: x_1 moves at v until t_imp and then rests; FREE before, IMPACT1 after."""
+    q = np.zeros((t.size, 7))
+    q[:, 3], q[:, 5] = x0 + v * np.minimum(t, t_imp), 1.0
+    qd = np.zeros_like(q)
+    qd[:, 3] = np.where(t < t_imp, v, 0.0)
+    mode = np.array([FREE if tk < t_imp else IMPACT1 for tk in t])
+    z = np.zeros((t.size, 4))
+    return RolloutLog(t=t, q=q, qd=qd, u=z, lambda_N=z, lambda_T=z, delta=z, mode=mode)
+
+
 def test_rs_error_does_not_peak_where_the_classical_error_does():
     """Impact 30 ms later than demonstrated: e(t) = alpha(t) - x(t) peaks before it, e_rs does not."""
     tau, shift, v, x0, dt = 0.3, 0.03, 0.4, 0.0, 1e-3
     t = np.arange(0.0, 0.5, dt)
     t_imp = tau + shift
-    x1 = x0 + v * np.minimum(t, t_imp)
-    q = np.zeros((t.size, 7))
-    q[:, 3], q[:, 5] = x1, 1.0
-    qd = np.zeros_like(q)
-    qd[:, 3] = np.where(t < t_imp, v, 0.0)
-    mode = np.array([FREE if tk < t_imp else IMPACT1 for tk in t])
-    z = np.zeros((t.size, 4))
-    log = RolloutLog(t=t, q=q, qd=qd, u=z, lambda_N=z, lambda_T=z, delta=z, mode=mode)
+    log = _ee1_log(t, t_imp, v, x0)
     p = Params()
     _, ep_rs, ev_rs = tracking_error(log, RSController(p, _Extended(tau, v, x0)))
     _, ep_cl, ev_cl = tracking_error(log, ClassicalController(p, _Classical(tau, v, x0)))
@@ -134,13 +138,7 @@ def test_no_interim_error_runs_through_the_impact_phase():
     tau, shift, v, dt = 0.3, -0.03, 0.4, 1e-3       # impact 30 ms EARLY: the EE stops, alpha goes on
     t = np.arange(0.0, 0.5, dt)
     t_imp = tau + shift
-    q = np.zeros((t.size, 7))
-    q[:, 3], q[:, 5] = v * np.minimum(t, t_imp), 1.0
-    qd = np.zeros_like(q)
-    qd[:, 3] = np.where(t < t_imp, v, 0.0)
-    mode = np.array([FREE if tk < t_imp else IMPACT1 for tk in t])
-    z = np.zeros((t.size, 4))
-    log = RolloutLog(t=t, q=q, qd=qd, u=z, lambda_N=z, lambda_T=z, delta=z, mode=mode)
+    log = _ee1_log(t, t_imp, v)
     p = Params()
     _, _, ev_cl = tracking_error(log, ClassicalController(p, _Classical(tau, v, 0.0)))
     _, _, ev_ni = tracking_error(log, ClassicalNoInterimController(p, _Classical(tau, v, 0.0)))

@@ -68,7 +68,6 @@ def test_impact_timing_late_pulse(model):
 
 
 def test_disturbed_timing(model, nominal):
-    m, log = None, None
     log, m = execution.run_execution(model, "disturbed", "rs")
     assert m["success"], m["failure"]
     shift = [a - b for a, b in zip(m["ee_contact_times"], nominal["ee_contact_times"], strict=True)]

@@ -71,13 +71,12 @@ class RSController(Controller):
 
     def __call__(self, t, s, c, tracker):
         mode = tracker.mode
-        zero4, zero3 = np.zeros(4), np.zeros(3)
         if mode == FREE:
-            self.last_u = self._solve_free(t, s, self.ref.q_ref(t, 0), self.ref.qd_ref(t, 0), zero4)
+            self.last_u = self._solve_free(t, s, *self.tracking_reference(t, mode), np.zeros(4))
         elif mode == IMPACT1:
             self.last_u = self.ref.u_ff(t, 0)                      # (3-16), (4-14)
         elif mode == LIFT:
-            self.last_u = self._solve_lift(t, s, self.ref.q_ref(t, 1), self.ref.qd_ref(t, 1), zero3,
+            self.last_u = self._solve_lift(t, s, *self.tracking_reference(t, mode), np.zeros(3),
                                            self.ref.lambda_ref(t, 1), tracker.events["grasp_complete"])
         elif mode == IMPACT2:
             self.last_u = self.ref.u_ff(t, 1)                      # (3-16), (4-24)
@@ -94,26 +93,32 @@ class ClassicalController(Controller):
         super().__init__(params)
         self.ref = reference
 
+    #: modes in which the end effectors / the box (with the forces) are tracked; elsewhere the
+    #: impact phases apply u(t) and DONE holds the last input
+    EE_MODES: tuple = (FREE,)
+    BOX_MODES: tuple = (LIFT,)
+
     def _t(self, t: float) -> float:
         lo, hi = self.ref.domain
         return min(max(t, lo), hi)
 
     def tracking_reference(self, t: float, mode):
         tt = self._t(t)
-        if mode == FREE:
+        if mode in self.EE_MODES:
             return self.ref.q_ref(tt)[EE], self.ref.qd_ref(tt)[EE]
-        if mode == LIFT:
+        if mode in self.BOX_MODES:
             return self.ref.q_ref(tt)[BOX], self.ref.qd_ref(tt)[BOX]
         return None
 
     def __call__(self, t, s, c, tracker):
         mode = tracker.mode
         tt = self._t(t)
-        if mode == FREE:
-            self.last_u = self._solve_free(t, s, self.ref.q_ref(tt)[EE], self.ref.qd_ref(tt)[EE], np.zeros(4))
-        elif mode == LIFT:
-            self.last_u = self._solve_lift(t, s, self.ref.q_ref(tt)[BOX], self.ref.qd_ref(tt)[BOX], np.zeros(3),
-                                           self.ref.lambda_ref(tt), tracker.events["grasp_complete"])
+        ref = self.tracking_reference(t, mode)
+        if mode in self.EE_MODES:
+            self.last_u = self._solve_free(t, s, *ref, np.zeros(4))
+        elif mode in self.BOX_MODES:
+            self.last_u = self._solve_lift(t, s, *ref, np.zeros(3), self.ref.lambda_ref(tt),
+                                           tracker.events["grasp_complete"])
         elif mode != DONE:
             self.last_u = self.ref.u_ff(tt)
         return self.last_u
@@ -123,24 +128,8 @@ class ClassicalNoInterimController(ClassicalController):
     """Time-indexed tracking without impact phases (see module docstring)."""
 
     name = "classical_no_interim"
-
-    def tracking_reference(self, t: float, mode):
-        tt = self._t(t)
-        if mode in (FREE, IMPACT1):
-            return self.ref.q_ref(tt)[EE], self.ref.qd_ref(tt)[EE]
-        if mode in (LIFT, IMPACT2):
-            return self.ref.q_ref(tt)[BOX], self.ref.qd_ref(tt)[BOX]
-        return None
-
-    def __call__(self, t, s, c, tracker):
-        mode = tracker.mode
-        tt = self._t(t)
-        if mode in (FREE, IMPACT1):
-            self.last_u = self._solve_free(t, s, self.ref.q_ref(tt)[EE], self.ref.qd_ref(tt)[EE], np.zeros(4))
-        elif mode in (LIFT, IMPACT2):
-            self.last_u = self._solve_lift(t, s, self.ref.q_ref(tt)[BOX], self.ref.qd_ref(tt)[BOX], np.zeros(3),
-                                           self.ref.lambda_ref(tt), tracker.events["grasp_complete"])
-        return self.last_u
+    EE_MODES = (FREE, IMPACT1)
+    BOX_MODES = (LIFT, IMPACT2)
 
 
 # --------------------------------------------------------------------------
