@@ -83,3 +83,33 @@ def test_validate_refuses_existing_file_and_unwritable_path(tmp_path, capsys):
     assert "cannot create" in capsys.readouterr().err
     assert main(["validate", "--out", str(tmp_path / "v"), "--cases", "nope"]) == 2
     assert "unknown case" in capsys.readouterr().err
+
+
+class _PushAway:
+    """A controller that pushes end effector 1 away from the box with a constant force."""
+
+    name = "push_away"
+
+    def __init__(self, params):
+        from impact_lfd.rollout import StepTimer
+
+        self.timer, self.last_u = StepTimer(), np.zeros(4)
+
+    def __call__(self, t, s, c, tracker):
+        self.last_u = np.array([-2000.0, 0.0, 0.0, 0.0])
+        return self.last_u
+
+
+def test_a_runaway_closed_loop_stops_with_a_typed_failure_and_keeps_its_log():
+    """An end effector leaving the workspace ends the rollout as SimulationDiverged, not a silent run."""
+    from impact_lfd.demos import make_plant
+    from impact_lfd.params import Params
+    from impact_lfd.rollout import rollout
+
+    p = Params()
+    q0 = np.array([0.4, 0.05, 0.0, 0.2, 0.05, 0.6, 0.05])
+    log = rollout(make_plant("mujoco", p), _PushAway(p), p, q0, t_end=2.0)
+    assert not log.success and log.failure.startswith("SimulationDiverged") and "x_1" in log.failure
+    # the joint damping caps the speed at 2000 N / b (20 m/s): 5.2 m takes ~0.3 s, not the 2 s asked for
+    assert log.t[-1] < 0.5 and len(log) == round(log.t[-1] / p.sim.dt) + 1
+    assert abs(log.q[-1, 3]) > p.sim.workspace_limit and np.all(np.isfinite(log.q))

@@ -8,7 +8,7 @@ import pytest
 from impact_lfd.demos import generate_demos, task_statistics
 from impact_lfd.execution import ClassicalController, RSController, run_execution, tracking_error
 from impact_lfd.learning import diagnostics, fit_classical, learn
-from impact_lfd.log import FREE, IMPACT1, IMPACT2, RolloutLog
+from impact_lfd.log import FREE, IMPACT1, IMPACT2, LIFT, RolloutLog
 from impact_lfd.params import Params
 
 
@@ -150,28 +150,42 @@ def test_no_interim_error_runs_through_the_impact_phase():
 
 @pytest.mark.slow
 def test_no_interim_baseline_feeds_back_in_the_impact_phase(model):
-    """In the first impact phase classical_no_interim solves the free-motion QP, not u(t)."""
-    from impact_lfd.execution import make_controller
-    from impact_lfd.state import EE
+    """In the first impact phase classical_no_interim solves a QP, never u(t).
+
+    End-effector tasks until both end effectors touch at one sample, then the
+    lifting QP (box and force tasks) with the force ramp starting there.
+    """
+    from impact_lfd.execution import ee_grasp_mask, make_controller
+    from impact_lfd.qp import build_free_qp, build_lift_qp, solve_qp
+    from impact_lfd.state import BOX, EE
 
     log, m = run_execution(model, "nominal", "classical_no_interim")
     idx = np.flatnonzero(log.mode_mask(IMPACT1))
-    assert idx.size > 5
+    grasped = ee_grasp_mask(log)
+    pre, post = idx[~grasped[idx]], idx[grasped[idx]]
+    assert pre.size >= 2 and post.size >= 5
     ctrl = make_controller("classical_no_interim", model, Params())
     _, _, ev = tracking_error(log, ctrl)
     assert np.all(np.isfinite(ev[idx]))
     lo, hi = model.classical.domain
     ff = np.array([model.classical.u_ff(min(max(float(log.t[k]), lo), hi)) for k in idx])
     assert np.max(np.abs(log.u[idx] - ff)) > 1.0        # not the feedforward
-    # the QP output at one impact-phase sample, recomputed from the logged state
-    from impact_lfd.qp import build_free_qp, solve_qp
-
-    k = int(idx[len(idx) // 2])
+    # the QP outputs, recomputed from the logged state: free motion before the latch ...
+    k = int(pre[-1])
     tt = float(log.t[k])
     alpha, alphad = model.classical.q_ref(tt)[EE], model.classical.qd_ref(tt)[EE]
     built = build_free_qp(log.q[k], log.qd[k], alpha, alphad, np.zeros(4), Params())
     u = solve_qp(built, t=tt, mode=FREE, q=log.q[k], qd=log.qd[k], backend="piqp-direct").u
     np.testing.assert_allclose(log.u[k], u, atol=1e-6)
+    # ... and lifting after it, with the force ramp from the first sample with both contacts
+    k, t_both = int(post[len(post) // 2]), float(log.t[post[0]])
+    tt = float(log.t[k])
+    alpha, alphad = model.classical.q_ref(tt)[BOX], model.classical.qd_ref(tt)[BOX]
+    built = build_lift_qp(log.q[k], log.qd[k], alpha, alphad, np.zeros(3), model.classical.lambda_ref(tt),
+                          Params(), t=tt, t_grasp=t_both)
+    u = solve_qp(built, t=tt, mode=LIFT, q=log.q[k], qd=log.qd[k], backend="piqp-direct").u
+    np.testing.assert_allclose(log.u[k], u, atol=1e-5)
+    assert m["success"]                                  # switching on detected contact closes the grasp
 
 
 def test_peak_near_demonstrated_impacts_sees_a_run_that_never_gets_there():
@@ -194,3 +208,27 @@ def test_peak_near_demonstrated_impacts_sees_a_run_that_never_gets_there():
     assert m["peak_error_near_demonstrated_impacts"]["velocity"] == pytest.approx(v)
     m_rs = metrics(log, RSController(Params(), _Extended(tau, v, 0.0)), task, Params())
     assert m_rs["peak_error_near_demonstrated_impacts"]["velocity"] < 1e-12
+
+
+def test_no_interim_task_set_switches_when_both_end_effectors_touch():
+    """classical_no_interim: end-effector tasks until delta_1, delta_2 > 0 at one sample, box tasks from then."""
+    from impact_lfd.execution import ClassicalNoInterimController, ee_grasp_mask
+    from impact_lfd.log import DONE
+
+    t = np.arange(0.0, 0.01, 1e-3)
+    d = np.zeros((t.size, 4))
+    d[2:, 0] = 1e-4                        # end effector 1 touches at sample 2 ...
+    d[5, 1] = 1e-4                         # ... end effector 2 only at sample 5, then bounces off
+    mode = np.array([FREE] * 2 + [IMPACT1] * 7 + [DONE])
+    z = np.zeros((t.size, 7))
+    log = RolloutLog(t=t, q=z, qd=z, u=d, lambda_N=d, lambda_T=d, delta=d, mode=mode)
+    g = ee_grasp_mask(log)
+    assert g.tolist() == [False] * 5 + [True] * 5          # latched: the bounce does not undo it
+    ctrl = ClassicalNoInterimController(Params(), _Classical(0.3, 0.4, 0.0))
+    tasks = [ctrl.task_set(tuple(int(x) for x in mode[k]), bool(g[k])) for k in range(t.size)]
+    assert tasks == ["ee"] * 5 + ["box"] * 4 + [None]
+    assert ClassicalController(Params(), _Classical(0.3, 0.4, 0.0)).task_set(IMPACT1, True) is None
+    _, _, ev = tracking_error(log, ctrl)
+    assert np.all(np.isfinite(ev[:-1])) and math.isnan(ev[-1])
+    np.testing.assert_allclose(ev[:5], 0.4)                # x_1 rests, alpha moves at v
+    np.testing.assert_allclose(ev[5:9], 0.0)               # the box's x_b, y_b (at rest, as alpha)

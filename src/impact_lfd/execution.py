@@ -20,9 +20,12 @@ Controllers
 * :class:`ClassicalNoInterimController` -- the textbook time-indexed tracker of
   fig. 2-1a (control law (2-3) without the jump counter): the same alpha(t) is
   tracked with feedback at every instant; there is no impact phase (interim
-  mode), so u(t) is never applied. The task set still follows the detected
-  contacts: end-effector tasks until ``grasp_complete``, box and force tasks
-  from then until ``placed``; after ``placed`` it holds its last input.
+  mode), so u(t) is never applied. Its task set switches on detected contact
+  itself, not on the tracker's Delta_im-delayed ``grasp_complete`` (an RS
+  construct, 4-26): end-effector tasks until both end effectors touch the box
+  at the same sample (:func:`ee_grasp_mask`), box and force tasks from that
+  sample (where the force ramp (4-23) starts) until ``placed``; after
+  ``placed`` it holds its last input.
 
 Scenarios (:data:`SCENARIOS`) perturb the mean demonstrated initial state or
 add an external force (:func:`scenario_setup`); :func:`metrics` defines every
@@ -61,8 +64,11 @@ class RSController(Controller):
         super().__init__(params)
         self.ref = reference
 
-    def tracking_reference(self, t: float, mode) -> tuple[np.ndarray, np.ndarray] | None:
-        """(q_ref, qd_ref) of the task coordinates of ``mode`` at t, or None in impact phases."""
+    def tracking_reference(self, t: float, mode, grasped: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
+        """(q_ref, qd_ref) of the task coordinates of ``mode`` at t, or None in impact phases.
+
+        ``grasped`` (see :func:`ee_grasp_mask`) is ignored: RS's task set follows the mode.
+        """
         if mode == FREE:
             return self.ref.q_ref(t, 0), self.ref.qd_ref(t, 0)
         if mode == LIFT:
@@ -102,34 +108,76 @@ class ClassicalController(Controller):
         lo, hi = self.ref.domain
         return min(max(t, lo), hi)
 
-    def tracking_reference(self, t: float, mode):
-        tt = self._t(t)
+    def task_set(self, mode, grasped: bool = False) -> str | None:
+        """``"ee"`` (end-effector tasks), ``"box"`` (box and force tasks) or None (no feedback)."""
         if mode in self.EE_MODES:
-            return self.ref.q_ref(tt)[EE], self.ref.qd_ref(tt)[EE]
+            return "ee"
         if mode in self.BOX_MODES:
+            return "box"
+        return None
+
+    def tracking_reference(self, t: float, mode, grasped: bool = False):
+        """(alpha, alpha_dot) of the tracked task coordinates at t, or None where nothing is fed back."""
+        tt = self._t(t)
+        task = self.task_set(mode, grasped)
+        if task == "ee":
+            return self.ref.q_ref(tt)[EE], self.ref.qd_ref(tt)[EE]
+        if task == "box":
             return self.ref.q_ref(tt)[BOX], self.ref.qd_ref(tt)[BOX]
         return None
+
+    def _t_grasp(self, t: float, tracker) -> float:
+        """Start of the force ramp (4-23)."""
+        return tracker.events["grasp_complete"]
 
     def __call__(self, t, s, c, tracker):
         mode = tracker.mode
         tt = self._t(t)
-        ref = self.tracking_reference(t, mode)
-        if mode in self.EE_MODES:
+        task = self.task_set(mode, self._update_grasp(t, c))
+        ref = self.tracking_reference(t, mode, self._grasped)
+        if task == "ee":
             self.last_u = self._solve_free(t, s, *ref, np.zeros(4))
-        elif mode in self.BOX_MODES:
+        elif task == "box":
             self.last_u = self._solve_lift(t, s, *ref, np.zeros(3), self.ref.lambda_ref(tt),
-                                           tracker.events["grasp_complete"])
+                                           self._t_grasp(t, tracker))
         elif mode != DONE:
             self.last_u = self.ref.u_ff(tt)
         return self.last_u
+
+    # both end effectors in contact at one sample, latched (ee_grasp_mask); unused by this class
+    _grasped = False
+    t_ee_grasp = math.nan
+
+    def _update_grasp(self, t: float, c) -> bool:
+        if not self._grasped and c.delta[0] > 0.0 and c.delta[1] > 0.0:
+            self._grasped, self.t_ee_grasp = True, float(t)
+        return self._grasped
 
 
 class ClassicalNoInterimController(ClassicalController):
     """Time-indexed tracking without impact phases (see module docstring)."""
 
     name = "classical_no_interim"
-    EE_MODES = (FREE, IMPACT1)
-    BOX_MODES = (LIFT, IMPACT2)
+
+    def task_set(self, mode, grasped: bool = False) -> str | None:
+        if mode == DONE:
+            return None
+        if mode in (FREE, IMPACT1) and not grasped:
+            return "ee"
+        return "box"
+
+    def _t_grasp(self, t: float, tracker) -> float:
+        return self.t_ee_grasp
+
+
+def ee_grasp_mask(log: RolloutLog) -> np.ndarray:
+    """Per sample: have both end effectors touched the box at one sample yet (delta_1, delta_2 > 0)?
+
+    The contact-triggered switch of ``classical_no_interim``'s task set, read
+    from the logged indentations (the readout the controller saw at each step).
+    """
+    both = (log.delta[:, 0] > 0.0) & (log.delta[:, 1] > 0.0)
+    return np.maximum.accumulate(both) if both.size else both
 
 
 # --------------------------------------------------------------------------
@@ -319,13 +367,14 @@ def tracking_error(log: RolloutLog, controller, *, angle: bool = False
     """
     n = len(log)
     ep, ev = np.full(n, np.nan), np.full(n, np.nan)
+    grasped = ee_grasp_mask(log)
     for k in range(n):
         mode = tuple(int(x) for x in log.mode[k])
-        ee_task = mode in (FREE, IMPACT1)
-        if angle and ee_task:
-            continue
-        ref = controller.tracking_reference(float(log.t[k]), mode)
+        ref = controller.tracking_reference(float(log.t[k]), mode, bool(grasped[k]))
         if ref is None:
+            continue
+        ee_task = len(ref[0]) == 4
+        if angle and ee_task:
             continue
         if ee_task:
             idx, sl = slice(0, 4), EE

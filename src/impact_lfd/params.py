@@ -159,6 +159,9 @@ class SimParams(_Validated):
         ode_max_step: largest ODE step [s], so no contact onset is skipped.
         settle_time: how long a rollout runs on after ``placed`` [s], holding
             the impact-phase feedforward, before the success check.
+        workspace_limit: a rollout in which any coordinate x, y of the box or
+            an end effector leaves [-limit, limit] is stopped as diverged [m]
+            (the scene spans about 1 m; not a thesis value).
     """
 
     dt: float = 1e-3
@@ -171,9 +174,10 @@ class SimParams(_Validated):
     ode_atol: float = 1e-9
     ode_max_step: float = 2.5e-4
     settle_time: float = 0.1
+    workspace_limit: float = 5.0
 
     _positive = ("dt", "mj_substeps", "impratio", "mj_friction_ref_force", "ode_rtol", "ode_atol",
-                 "ode_max_step", "settle_time")
+                 "ode_max_step", "settle_time", "workspace_limit")
 
     def validate(self) -> None:
         if self.mj_integrator not in ("Euler", "implicitfast", "implicit", "RK4"):

@@ -371,7 +371,9 @@ spikes of the tracking error and of the control input: the *peaking
 phenomenon*. Two classical baselines are run: `classical` has the same
 impact phases as RS (feedforward only, switched by the detected contacts) and
 differs from it in the error definition only; `classical_no_interim` is the
-textbook time-indexed tracker, which feeds the error back through the impacts.
+textbook time-indexed tracker, which feeds the error back through the impacts
+(end-effector tasks until both end effectors touch the box, box and force tasks
+from that instant).
 
 *Impact-aware LfD* with *reference spreading* (RS, the method reproduced here)
 segments every demonstration at the detected impact events into one segment per
@@ -438,7 +440,8 @@ def write_report(path, summary: dict[str, Any]) -> Path:
         L.append("## Executions\n")
         L.append("Every scenario is run on MuJoCo with the RS controller and the two classical baselines "
                  "(`classical`: time-indexed error, same impact phases as RS; `classical_no_interim`: "
-                 "time-indexed error fed back through the impacts, no impact phases). Scenarios:\n")
+                 "time-indexed error fed back through the impacts, no impact phases; its task set switches "
+                 "from the end effectors to the box and forces when both end effectors touch). Scenarios:\n")
         for sc in SCENARIOS:
             desc = next((m.get("description") for m in ex.get(sc, {}).values() if m.get("description")), "")
             if sc in ex:

@@ -25,11 +25,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from impact_lfd.errors import ImpactLfdError
+from impact_lfd.errors import ImpactLfdError, SimulationDiverged
 from impact_lfd.log import DONE, EVENTS, FREE, LIFT, RolloutLog
 from impact_lfd.params import Params
 from impact_lfd.qp import QPWorkspace, build_free_qp, build_lift_qp, solve_qp
-from impact_lfd.state import BOX, C_CORNER, C_EE, EE, NQ, NU, Contacts, Plant, State
+from impact_lfd.state import BOX, C_CORNER, C_EE, EE, NQ, NU, Q_NAMES, Contacts, Plant, State
 
 #: External generalized force of a scenario: (t, contacts) -> (7,) [N, N, N m, N, N, N, N] on
 #: q = [x_b, y_b, theta_b, x_1, y_1, x_2, y_2]. The end-effector part is added to u on the plant
@@ -163,6 +163,7 @@ def rollout(plant: Plant, controller: Controller, params: Params, q0: np.ndarray
             T[n], Q[n], QD[n] = s.t, s.q, s.qd
             LN[n], LT[n], DE[n] = c.lambda_N, c.lambda_T, c.delta
             MO[n] = mode
+            _check_workspace(s, params)
             if mode == DONE and s.t >= tracker.events["placed"] + params.sim.settle_time:
                 n += 1
                 break
@@ -198,6 +199,22 @@ def rollout(plant: Plant, controller: Controller, params: Params, q0: np.ndarray
         log.meta["box_disturbance_impulse_Ns"] = box_impulse.tolist()
     log.success, log.failure = evaluate_success(log, params, failure)
     return log
+
+
+#: the translational coordinates x_b, y_b, x_1, y_1, x_2, y_2
+_XY = np.array([i for i, n in enumerate(Q_NAMES) if n != "theta_b"])
+
+
+def _check_workspace(s: State, params: Params) -> None:
+    """Raise :class:`SimulationDiverged` once a body has left the workspace (``sim.workspace_limit``)."""
+    lim = params.sim.workspace_limit
+    xy = s.q[_XY]
+    if np.all(np.abs(xy) <= lim):
+        return
+    j = int(np.argmax(np.abs(xy)))
+    raise SimulationDiverged(f"{Q_NAMES[_XY[j]]} = {xy[j]:.2f} m left the workspace [-{lim:g}, {lim:g}] m "
+                             "(sim.workspace_limit): the closed loop ran away", t=s.t, q=s.q.copy(),
+                             qd=s.qd.copy())
 
 
 def evaluate_success(log: RolloutLog, params: Params, failure: str | None = None) -> tuple[bool, str | None]:
