@@ -35,6 +35,11 @@ Rules the thesis leaves open, decided here:
   not fire ``first_shelf_contact``. A positive shelf indentation whose
   corner is over the shelf (x >= x_shelf, eqs. 4-9, 4-10) counts, whatever
   the height it came from.
+* End-effector contacts are the thesis's line contacts (4-6, 4-7): an end
+  effector past a side's line reads delta > 0 even where it is above or
+  below the box and no force acts. Kept as written; a controller that holds
+  the grasp never gets there, but one that loses it can fire a phantom event
+  (``classical_no_interim`` in ``disturbed``, README).
 * The entering sample belongs to the new mode: ``update`` returns the mode
   AT time t, and the event time is that sample's t.
 
