@@ -20,11 +20,12 @@ def main() -> int:
     res = seed_sweep(range(args.seeds), workers=args.workers)
     write_json(args.out, res)
     print(json.dumps({"table": res["table"], "demos": f"{res['demos_success']}/{res['demos_total']}"}, indent=1))
-    print("RS / baseline peak velocity error, median [min, max] over the seeds "
-          "(event windows; demonstrated-event windows):")
+    print("RS / baseline peak velocity error, median [min, max] over the seeds where both runs have a value:")
     for sc, d in res["ratios"].items():
         for b, r in d.items():
-            txt = "; ".join(f"{v['median']:.3f} [{v['min']:.3f}, {v['max']:.3f}]" for v in r.values())
+            txt = "; ".join(f"{'demonstrated windows' if k.endswith('demonstrated') else 'event windows'} "
+                            f"{v['median']:.3f} [{v['min']:.3f}, {v['max']:.3f}] (n = {v['n']})"
+                            for k, v in r.items())
             print(f"  {sc:20s} {b:21s} {txt}")
     for r in res["per_seed"]:
         for sc, d in r["executions"].items():

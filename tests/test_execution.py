@@ -161,7 +161,7 @@ def test_no_interim_baseline_feeds_back_in_the_impact_phase(model):
 
     log, m = run_execution(model, "nominal", "classical_no_interim")
     idx = np.flatnonzero(log.mode_mask(IMPACT1))
-    grasped = ee_grasp_mask(log)
+    grasped = ee_grasp_mask(log, Params())
     pre, post = idx[~grasped[idx]], idx[grasped[idx]]
     assert pre.size >= 2 and post.size >= 5
     ctrl = make_controller("classical_no_interim", model, Params())
@@ -222,7 +222,7 @@ def test_no_interim_task_set_switches_when_both_end_effectors_touch():
     mode = np.array([FREE] * 2 + [IMPACT1] * 7 + [DONE])
     z = np.zeros((t.size, 7))
     log = RolloutLog(t=t, q=z, qd=z, u=d, lambda_N=d, lambda_T=d, delta=d, mode=mode)
-    g = ee_grasp_mask(log)
+    g = ee_grasp_mask(log, Params())
     assert g.tolist() == [False] * 5 + [True] * 5          # latched: the bounce does not undo it
     ctrl = ClassicalNoInterimController(Params(), _Classical(0.3, 0.4, 0.0))
     tasks = [ctrl.task_set(tuple(int(x) for x in mode[k]), bool(g[k])) for k in range(t.size)]

@@ -178,3 +178,40 @@ def test_done_is_absorbing_and_initial_state():
     assert s["mode"] == [2, 0] and s["first_corner"] == "left" and s["events"]["placed"] == placed
     tr.reset()
     assert tr.mode == FREE and tr.first_corner is None and math.isnan(tr.events["placed"])
+
+
+def test_an_end_effector_off_the_side_is_no_contact_whatever_its_delta():
+    """delta_j > 0 above the box (past the side's line, 4-6) fires no event; level with the side it does."""
+    z = np.zeros(4)
+    d = np.array([2e-3, 1e-3, -1.0, -1.0])
+    above = Contacts(delta=d, delta_dot=z, lambda_N=z, lambda_T=z, on_shelf=np.zeros(4, bool),
+                     ee_alongside=np.array([False, False]))
+    tr = ModeTracker(PARAMS)
+    for n in range(50):
+        assert tr.update(n * DT, above) == FREE
+    assert above.ee_touching().tolist() == [False, False]
+    level1 = Contacts(delta=d, delta_dot=z, lambda_N=z, lambda_T=z, on_shelf=np.zeros(4, bool),
+                      ee_alongside=np.array([True, False]))
+    assert tr.update(50 * DT, level1) == IMPACT1 and tr.first_ee == "left"
+    assert level1.ee_touching().tolist() == [True, False]
+    # the readout of both plants reports the flag; None (synthetic readouts) means level
+    assert contacts(d).ee_touching().tolist() == [True, True]
+
+
+def test_ee_alongside_is_the_side_extent_in_the_box_frame():
+    from impact_lfd.kinematics import ee_alongside
+
+    m = PARAMS.model
+    q = np.array([0.4, 0.05, 0.0, 0.35, 0.05, 0.45, 0.05])
+    assert ee_alongside(q, m).tolist() == [True, True]
+    q2 = q.copy()
+    q2[4] = q[1] + m.h_b / 2 + m.ee_radius + 1e-3          # end effector 1 just over the top corner's reach
+    assert ee_alongside(q2, m).tolist() == [False, True]
+    # tilted box: the test is in the box frame (a point on the side line stays level)
+    th = 0.3
+    q3 = q.copy()
+    q3[2] = th
+    q3[3:5] = q[:2] + np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]]) @ [-m.w_b / 2, 0.04]
+    assert ee_alongside(q3, m)[0]
+    np.testing.assert_array_equal(ee_alongside(np.stack([q, q2, q3]), m),
+                                  [ee_alongside(x, m) for x in (q, q2, q3)])

@@ -43,7 +43,7 @@ import numpy as np
 from impact_lfd.errors import InputError
 from impact_lfd.log import DONE, EVENTS, FREE, IMPACT1, IMPACT2, LIFT, RolloutLog
 from impact_lfd.params import Params
-from impact_lfd.rollout import Controller, rollout
+from impact_lfd.rollout import Controller, ee_touching, rollout
 from impact_lfd.state import BOX, BOX_POS, C_EE, EE, NQ, THETA
 
 SCENARIOS = ("nominal", "offset", "disturbed", "reversed", "impact_timing_late", "impact_timing_early")
@@ -149,7 +149,7 @@ class ClassicalController(Controller):
     t_ee_grasp = math.nan
 
     def _update_grasp(self, t: float, c) -> bool:
-        if not self._grasped and c.delta[0] > 0.0 and c.delta[1] > 0.0:
+        if not self._grasped and bool(np.all(c.ee_touching())):
             self._grasped, self.t_ee_grasp = True, float(t)
         return self._grasped
 
@@ -170,13 +170,13 @@ class ClassicalNoInterimController(ClassicalController):
         return self.t_ee_grasp
 
 
-def ee_grasp_mask(log: RolloutLog) -> np.ndarray:
-    """Per sample: have both end effectors touched the box at one sample yet (delta_1, delta_2 > 0)?
+def ee_grasp_mask(log: RolloutLog, params: Params) -> np.ndarray:
+    """Per sample: have both end effectors touched the box at one sample yet (:func:`ee_touching`)?
 
     The contact-triggered switch of ``classical_no_interim``'s task set, read
-    from the logged indentations (the readout the controller saw at each step).
+    back from the log.
     """
-    both = (log.delta[:, 0] > 0.0) & (log.delta[:, 1] > 0.0)
+    both = ee_touching(log, params).all(axis=1)
     return np.maximum.accumulate(both) if both.size else both
 
 
@@ -224,8 +224,9 @@ class FreeMotionLoad:
         self.released = [False, False]
 
     def __call__(self, t: float, c) -> np.ndarray:
+        touching = c.ee_touching()
         for j in range(2):
-            self.released[j] = self.released[j] or bool(c.delta[j] > 0.0)
+            self.released[j] = self.released[j] or bool(touching[j])
         s = min(max(t / self.t_ramp, 0.0), 1.0)
         f = self.force * (s * s * (3.0 - 2.0 * s))
         for j in range(2):
@@ -367,7 +368,7 @@ def tracking_error(log: RolloutLog, controller, *, angle: bool = False
     """
     n = len(log)
     ep, ev = np.full(n, np.nan), np.full(n, np.nan)
-    grasped = ee_grasp_mask(log)
+    grasped = ee_grasp_mask(log, controller.params)
     for k in range(n):
         mode = tuple(int(x) for x in log.mode[k])
         ref = controller.tracking_reference(float(log.t[k]), mode, bool(grasped[k]))
@@ -420,7 +421,7 @@ def metrics(log: RolloutLog, controller, task: dict[str, Any], params: Params) -
     lift = log.mode_mask(LIFT)
     ramp_end = log.events["grasp_complete"] + params.controller.delta_st
     steady = lift & (t > ramp_end)
-    on = log.delta[:, C_EE] > 0
+    on = ee_touching(log, params)
     contact = [float(t[np.argmax(on[:, j])]) if on[:, j].any() else None for j in range(2)]
     rms = {}
     for name, mode in (("mode0", FREE), ("mode1", LIFT)):

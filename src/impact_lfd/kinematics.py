@@ -58,6 +58,24 @@ def ee_in_box(q: np.ndarray) -> np.ndarray:
     return np.stack([Rt @ (q[EE1] - o), Rt @ (q[EE2] - o)])
 
 
+def ee_alongside(q: np.ndarray, model: ModelParams) -> np.ndarray:
+    """Per end effector: is it level with its side of the box, shape (2,) bool?
+
+    The indentations (4-6, 4-7) measure the distance to the side's *line*, so
+    an end effector past that line above or below the box reads delta > 0
+    with no contact. It is level with the side while its box-frame height
+    |^B y_j| <= h_b / 2 + ee_radius (the sphere can still touch a corner).
+    ``q`` may also be a stack of states, shape (N, 7): the result is then (N, 2).
+    """
+    q = np.asarray(q, dtype=float)
+    th = q[..., THETA]
+    s, c = np.sin(th)[..., None], np.cos(th)[..., None]
+    dx = q[..., [EE1.start, EE2.start]] - q[..., BOX_POS.start, None]
+    dy = q[..., [EE1.start + 1, EE2.start + 1]] - q[..., BOX_POS.start + 1, None]
+    y_b = -s * dx + c * dy                 # second row of R_AB(theta)^T (p_j - o)
+    return np.abs(y_b) <= model.h_b / 2 + model.ee_radius
+
+
 def ee_in_box_velocity(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
     """Velocities of the end effectors relative to the box, in frame B, shape (2, 2).
 

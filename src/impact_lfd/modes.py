@@ -35,11 +35,13 @@ Rules the thesis leaves open, decided here:
   not fire ``first_shelf_contact``. A positive shelf indentation whose
   corner is over the shelf (x >= x_shelf, eqs. 4-9, 4-10) counts, whatever
   the height it came from.
-* End-effector contacts are the thesis's line contacts (4-6, 4-7): an end
-  effector past a side's line reads delta > 0 even where it is above or
-  below the box and no force acts. Kept as written; a controller that holds
-  the grasp never gets there, but one that loses it can fire a phantom event
-  (``classical_no_interim`` in ``disturbed``, README).
+* End-effector contacts count only while the end effector is level with its
+  side of the box (``Contacts.ee_alongside``: |^B y_j| <= h_b / 2 +
+  ee_radius), as corner contacts count only against the shelf. The
+  indentations (4-6, 4-7) measure the distance to the side's *line*: an end
+  effector above the box, past that line, reads delta > 0 with no contact.
+  A controller that holds the grasp never gets there; a time-indexed baseline
+  that lost the box does, and fired phantom events before this rule.
 * The entering sample belongs to the new mode: ``update`` returns the mode
   AT time t, and the event time is that sample's t.
 
@@ -129,9 +131,9 @@ class ModeTracker:
 
         Call once per control step with increasing t.
         """
-        return self.update_flags(t, contacts.delta, contacts.on_shelf)
+        return self.update_flags(t, contacts.delta, contacts.on_shelf, contacts.ee_alongside)
 
-    def update_flags(self, t: float, delta, on_shelf) -> tuple[int, int]:
+    def update_flags(self, t: float, delta, on_shelf, ee_alongside=None) -> tuple[int, int]:
         """As :meth:`update`, from raw arrays.
 
         Args:
@@ -139,10 +141,16 @@ class ModeTracker:
             delta: indentations delta_1..delta_4, shape (4,) [m]; > 0 is contact.
             on_shelf: per contact, whether the shelf is the active surface,
                 shape (4,) bool (only entries 2, 3 are used).
+            ee_alongside: per end effector, whether it is level with its side,
+                shape (2,) bool; None: both are.
         """
         t = float(t)
         d = np.asarray(delta, dtype=float)
         d1, d2 = float(d[_EE1]), float(d[_EE2])
+        if ee_alongside is not None:
+            # an end effector above or below the box is in no contact, whatever its delta
+            al = np.asarray(ee_alongside, dtype=bool)
+            d1, d2 = (d1 if al[0] else min(d1, 0.0)), (d2 if al[1] else min(d2, 0.0))
         sh = np.asarray(on_shelf, dtype=bool)
         # shelf indentations: a corner on the floor counts as no shelf contact
         d3 = float(d[_C3]) if sh[_C3] else 0.0

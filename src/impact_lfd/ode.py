@@ -493,7 +493,8 @@ class OdePlant(Plant):
         q, qd = x[:NQ], x[NQ:]
         delta, delta_dot, on_shelf = kinematics.indentations(q, qd, self.params.model)
         lN, lT = self.forces(q, qd)
-        return Contacts(delta=delta, delta_dot=delta_dot, lambda_N=lN, lambda_T=lT, on_shelf=on_shelf)
+        return Contacts(delta=delta, delta_dot=delta_dot, lambda_N=lN, lambda_T=lT, on_shelf=on_shelf,
+                        ee_alongside=kinematics.ee_alongside(q, self.params.model))
 
     def forces(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Contact forces lambda_N (4,), lambda_T (4,) [N] at (q, qd); see :func:`ode_forces`."""

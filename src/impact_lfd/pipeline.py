@@ -484,7 +484,8 @@ def write_report(path, summary: dict[str, Any]) -> Path:
                          "placed"], rows) + "\n")
         L.append("### RS / baseline ratio of the peak velocity error near impacts\n")
         L.append("(< 1: RS's error peaks less. Where a baseline failed, its peaks are taken near the "
-                 "events it reached, so the ratio is not a like-for-like comparison and is marked.)\n")
+                 "events it reached, so the ratio is not a like-for-like comparison and is marked; -- where it "
+                 "reached no event at all.)\n")
         L.append("Two windows: +-50 ms around the events each run reached (`peak_error_near_impacts`), and "
                  "+-50 ms around the mean *demonstrated* event times (`peak_error_near_demonstrated_impacts`), "
                  "where a time-indexed reference changes velocity whether or not the run gets there.\n")

@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from impact_lfd.errors import ParameterError, SimulationDiverged
-from impact_lfd.kinematics import R_AB, indentations
+from impact_lfd.kinematics import R_AB, ee_alongside, indentations
 from impact_lfd.model import ACTUATOR_NAMES, build_model, dof_adr, qpos_adr
 from impact_lfd.params import Params
 from impact_lfd.state import BOX, BOX_POS, NQ, NU, THETA, Contacts, Plant, State, check_box_force
@@ -135,4 +135,4 @@ class MujocoPlant(Plant):
                 lam_N[idx] += Fa[1]          # (4-8): ^A lambda = [-lambda_T, lambda_N]
                 lam_T[idx] += -Fa[0]
         return Contacts(delta=delta, delta_dot=delta_dot, lambda_N=lam_N, lambda_T=lam_T,
-                        on_shelf=on_shelf)
+                        on_shelf=on_shelf, ee_alongside=ee_alongside(q, self.params.model))

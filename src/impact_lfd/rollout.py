@@ -217,6 +217,18 @@ def _check_workspace(s: State, params: Params) -> None:
                              qd=s.qd.copy())
 
 
+def ee_touching(log: RolloutLog, params: Params) -> np.ndarray:
+    """Per sample and end effector, shape (N, 2) bool: delta_j > 0 while level with its side.
+
+    The readout ``Contacts.ee_touching`` the controllers and the mode tracker
+    saw at each step, recomputed from the logged indentations and positions.
+    """
+    from impact_lfd.kinematics import ee_alongside
+
+    along = ee_alongside(log.q, params.model).reshape(len(log), 2)
+    return (log.delta[:, C_EE] > 0.0) & along
+
+
 def evaluate_success(log: RolloutLog, params: Params, failure: str | None = None) -> tuple[bool, str | None]:
     """The success definition (issue "Definitions the later issues rely on").
 
@@ -237,8 +249,9 @@ def evaluate_success(log: RolloutLog, params: Params, failure: str | None = None
     mp = params.model
     g, s1 = log.events["grasp_complete"], log.events["first_shelf_contact"]
     held = (log.t >= g) & (log.t < s1)
-    if np.any(log.delta[held][:, C_EE] <= 0.0):
-        t_lost = float(log.t[held][np.any(log.delta[held][:, C_EE] <= 0, axis=1)][0])
+    lost = held & ~ee_touching(log, params).all(axis=1)
+    if np.any(lost):
+        t_lost = float(log.t[lost][0])
         return False, f"grasp lost at t = {t_lost:.3f} s"
     q = log.q[-1]
     from impact_lfd.kinematics import corners_world

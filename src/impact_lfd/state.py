@@ -69,6 +69,9 @@ class Contacts:
             -lambda_T,z.
         on_shelf: for the corners, whether the shelf (True) or the floor
             (False) is the active surface (4-9, 4-10); False for the end effectors.
+        ee_alongside: shape (2,) bool, whether each end effector is level with
+            its side of the box (:func:`impact_lfd.kinematics.ee_alongside`);
+            None means both are.
     """
 
     delta: np.ndarray
@@ -76,6 +79,12 @@ class Contacts:
     lambda_N: np.ndarray
     lambda_T: np.ndarray
     on_shelf: np.ndarray
+    ee_alongside: np.ndarray | None = None
+
+    def ee_touching(self) -> np.ndarray:
+        """Per end effector, shape (2,) bool: delta_j > 0 while level with its side."""
+        on = np.asarray(self.delta[:2]) > 0.0
+        return on if self.ee_alongside is None else on & np.asarray(self.ee_alongside, dtype=bool)
 
 
 def check_box_force(f_box, t: float) -> np.ndarray:
