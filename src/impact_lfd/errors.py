@@ -36,7 +36,7 @@ class DataFileError(ImpactLfdError):
 
 
 class SimulationDiverged(ImpactLfdError):
-    """The physics produced NaN/Inf or MuJoCo raised a warning.
+    """The physics produced NaN/Inf, MuJoCo raised a warning, or a body left the workspace.
 
     Attributes:
         t: simulation time [s]; q, qd: last finite state (may be None).
