@@ -130,11 +130,16 @@ class ClassicalController(Controller):
         """Start of the force ramp (4-23)."""
         return tracker.events["grasp_complete"]
 
+    def _grasped(self, t: float, c) -> bool:
+        """The contact state ``task_set`` reads (:func:`ee_grasp_mask`); this class does not use it."""
+        return False
+
     def __call__(self, t, s, c, tracker):
         mode = tracker.mode
         tt = self._t(t)
-        task = self.task_set(mode, self._update_grasp(t, c))
-        ref = self.tracking_reference(t, mode, self._grasped)
+        grasped = self._grasped(t, c)
+        ref = self.tracking_reference(t, mode, grasped)
+        task = self.task_set(mode, grasped)
         if task == "ee":
             self.last_u = self._solve_free(t, s, *ref, np.zeros(4))
         elif task == "box":
@@ -144,20 +149,16 @@ class ClassicalController(Controller):
             self.last_u = self.ref.u_ff(tt)
         return self.last_u
 
-    # both end effectors in contact at one sample, latched (ee_grasp_mask); unused by this class
-    _grasped = False
-    t_ee_grasp = math.nan
-
-    def _update_grasp(self, t: float, c) -> bool:
-        if not self._grasped and bool(np.all(c.ee_touching())):
-            self._grasped, self.t_ee_grasp = True, float(t)
-        return self._grasped
-
 
 class ClassicalNoInterimController(ClassicalController):
     """Time-indexed tracking without impact phases (see module docstring)."""
 
     name = "classical_no_interim"
+
+    def __init__(self, params: Params, reference):
+        super().__init__(params, reference)
+        #: first sample with both end effectors touching the box (the latch of ee_grasp_mask) [s]
+        self.t_ee_grasp = math.nan
 
     def task_set(self, mode, grasped: bool = False) -> str | None:
         if mode == DONE:
@@ -165,6 +166,11 @@ class ClassicalNoInterimController(ClassicalController):
         if mode in (FREE, IMPACT1) and not grasped:
             return "ee"
         return "box"
+
+    def _grasped(self, t: float, c) -> bool:
+        if math.isnan(self.t_ee_grasp) and bool(np.all(c.ee_touching())):
+            self.t_ee_grasp = float(t)
+        return not math.isnan(self.t_ee_grasp)
 
     def _t_grasp(self, t: float, tracker) -> float:
         return self.t_ee_grasp
@@ -374,7 +380,7 @@ def tracking_error(log: RolloutLog, controller, *, angle: bool = False
         ref = controller.tracking_reference(float(log.t[k]), mode, bool(grasped[k]))
         if ref is None:
             continue
-        ee_task = len(ref[0]) == 4
+        ee_task = len(ref[0]) == 4          # end-effector tasks: x_1, y_1, x_2, y_2; box tasks: 3
         if angle and ee_task:
             continue
         if ee_task:
