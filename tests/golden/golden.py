@@ -1,0 +1,144 @@
+"""Golden logs: record the seed-0 pipeline once, prove later that a refactor moved nothing.
+
+``record(path)`` runs the seed-0 demonstrations (``N_DEMOS``), learns the model
+and executes every scenario with every controller on MuJoCo (and ``nominal``
+on the ODE plant), then stores per log:
+
+* the SHA-256 of every array (bit-for-bit parity),
+* the events, ``first_ee``, ``first_corner``, success,
+* every ``DECIMATE``-th sample of every float array (parity to a tolerance
+  where a solver path changed).
+
+``compare(path)`` reruns the same and reports, per log, whether it is
+bit-identical, else the largest absolute difference on the stored samples.
+
+Run ``python tests/golden/golden.py record`` before a refactor and
+``python tests/golden/golden.py compare`` after it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+DEFAULT = HERE / "seed0.npz"
+DECIMATE = 10
+ARRAYS = ("t", "q", "qd", "u", "lambda_N", "lambda_T", "delta", "mode")
+
+
+def _digest(a: np.ndarray) -> str:
+    a = np.ascontiguousarray(a)
+    return hashlib.sha256(a.dtype.str.encode() + str(a.shape).encode() + a.tobytes()).hexdigest()
+
+
+def run_all(controllers=None, scenarios=None, ode=True):
+    """{name: RolloutLog} for the seed-0 demonstrations and executions."""
+    from impact_lfd.demos import generate_demos, task_statistics
+    from impact_lfd.execution import run_execution
+    from impact_lfd.learning import fit_classical, learn
+    from impact_lfd.params import Params
+    from impact_lfd.pipeline import N_DEMOS
+
+    params = Params()
+    logs = generate_demos(N_DEMOS, 0, params, "mujoco", progress=False)
+    out = {f"demo{d}": lg for d, lg in enumerate(logs)}
+    model = learn(logs, params, provenance={"task": task_statistics(logs)})
+    model.classical = fit_classical(logs, params)
+    for sc in scenarios:
+        for ctl in controllers:
+            out[f"{sc}/{ctl}/mujoco"] = run_execution(model, sc, ctl, "mujoco", params)[0]
+    if ode:
+        for ctl in controllers[:2]:
+            out[f"nominal/{ctl}/ode"] = run_execution(model, "nominal", ctl, "ode", params)[0]
+    return out
+
+
+def summarize(logs) -> tuple[dict, dict[str, np.ndarray]]:
+    meta, arrays = {}, {}
+    for name, lg in logs.items():
+        meta[name] = {"sha256": {a: _digest(getattr(lg, a)) for a in ARRAYS},
+                      "events": {k: (None if not math.isfinite(v) else v) for k, v in lg.events.items()},
+                      "first_ee": lg.first_ee, "first_corner": lg.first_corner,
+                      "success": bool(lg.success), "n": len(lg)}
+        for a in ARRAYS:
+            arrays[f"{name}|{a}"] = np.asarray(getattr(lg, a))[::DECIMATE]
+    return meta, arrays
+
+
+def record(path=DEFAULT, controllers=("rs", "classical", "classical_no_interim"), scenarios=None):
+    from impact_lfd.execution import SCENARIOS
+
+    logs = run_all(list(controllers), list(scenarios or SCENARIOS))
+    meta, arrays = summarize(logs)
+    np.savez_compressed(path, __meta__=np.array(json.dumps(meta)), **arrays)
+    return meta
+
+
+def load(path=DEFAULT):
+    with np.load(path, allow_pickle=False) as z:
+        meta = json.loads(str(z["__meta__"]))
+        arrays = {k: z[k] for k in z.files if k != "__meta__"}
+    return meta, arrays
+
+
+def diff(logs, path=DEFAULT, rename=None):
+    """{name: {"bitwise": bool, "max_abs": float, "events_equal": bool, ...}} against the record.
+
+    ``rename`` maps a recorded controller name to today's (for renamed controllers).
+    """
+    meta, arrays = load(path)
+    rename = rename or {}
+    report = {}
+    for name, m in meta.items():
+        parts = name.split("/")
+        if len(parts) == 3:
+            parts[1] = rename.get(parts[1], parts[1])
+        new = "/".join(parts)
+        lg = logs.get(new)
+        if lg is None:
+            continue
+        bitwise = all(_digest(getattr(lg, a)) == m["sha256"][a] for a in ARRAYS)
+        max_abs = 0.0
+        same_len = len(lg) == m["n"]
+        if same_len:
+            for a in ARRAYS:
+                ref = arrays[f"{name}|{a}"]
+                cur = np.asarray(getattr(lg, a))[::DECIMATE]
+                d = np.abs(cur.astype(float) - ref.astype(float))
+                d = d[np.isfinite(d)]
+                if d.size:
+                    max_abs = max(max_abs, float(d.max()))
+        ev = {k: (None if not math.isfinite(v) else v) for k, v in lg.events.items()}
+        report[new] = {"bitwise": bitwise, "same_length": same_len, "max_abs": max_abs if same_len else math.inf,
+                       "events_equal": ev == m["events"] and lg.first_ee == m["first_ee"]
+                       and lg.first_corner == m["first_corner"], "success_equal": bool(lg.success) == m["success"]}
+    return report
+
+
+if __name__ == "__main__":
+    import os
+
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    cmd = sys.argv[1] if len(sys.argv) > 1 else "compare"
+    if cmd == "record":
+        meta = record()
+        print(f"recorded {len(meta)} logs to {DEFAULT}")
+    else:
+        from impact_lfd.execution import SCENARIOS
+
+        names = json.loads(sys.argv[2]) if len(sys.argv) > 2 else {}
+        meta, _ = load()
+        ctls = sorted({k.split("/")[1] for k in meta if "/" in k}, key=["rs", "classical", "classical_no_interim"].index)
+        ctls = [names.get(c, c) for c in ctls]
+        rep = diff(run_all(ctls, list(SCENARIOS)), rename=names)
+        for k, v in rep.items():
+            print(f"{k:45s} bitwise={v['bitwise']!s:5s} max_abs={v['max_abs']:.3g} events={v['events_equal']} "
+                  f"success={v['success_equal']}")
+        bad = [k for k, v in rep.items() if not (v["events_equal"] and v["max_abs"] <= 1e-9)]
+        print("PARITY OK" if not bad and len(rep) == len(meta) else f"PARITY FAILED: {bad or 'missing logs'}")
