@@ -19,18 +19,10 @@ from impact_lfd.rollout import DemoController, rollout
 
 
 def make_plant(name: str, params: Params):
-    """A plant by name: ``"mujoco"`` or ``"ode"``."""
-    if name == "mujoco":
-        from impact_lfd.plant import MujocoPlant
+    """A registered plant by name (:data:`impact_lfd.registry.PLANTS`: ``"mujoco"``, ``"ode"``, ...)."""
+    from impact_lfd.registry import PLANTS
 
-        return MujocoPlant(params)
-    if name == "ode":
-        from impact_lfd.ode import OdePlant
-
-        return OdePlant(params)
-    from impact_lfd.errors import InputError
-
-    raise InputError(f"unknown plant {name!r}; use 'mujoco' or 'ode'")
+    return PLANTS.get(name)(params)
 
 
 def demo_rngs(seed: int, n: int) -> list[np.random.Generator]:
@@ -45,8 +37,11 @@ def run_demo(params: Params, rng: np.random.Generator, plant_name: str = "mujoco
 
     ref = sample_demo_reference(params, rng)
     plant = plant or make_plant(plant_name, params)
-    log = rollout(plant, DemoController(params, ref), params, ref.q0, ref.qd0, meta=meta)
+    ctrl = DemoController(params, ref)
+    log = rollout(plant, ctrl, params, ref.q0, ref.qd0, meta=meta)
     log.meta["reference"] = ref.to_dict()
+    lift = ctrl.reference.lift
+    log.meta["reference"]["lift"] = None if lift is None else lift.to_dict()
     return log
 
 

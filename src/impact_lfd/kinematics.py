@@ -10,6 +10,8 @@ A point fixed on the box at body coordinates r moves as
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from impact_lfd.params import ModelParams
@@ -124,3 +126,38 @@ def indentations(q: np.ndarray, qd: np.ndarray, model: ModelParams) -> tuple[np.
     ])
     delta_dot = np.array([vb[0, 0], -vb[1, 0], -vc[0, 1], -vc[1, 1]])
     return delta, delta_dot, on_shelf
+
+
+def contact_geometry(q, qd, model: ModelParams):
+    """Scalar form of :func:`indentations` and :func:`ee_alongside` for the control loop.
+
+    Args:
+        q, qd: sequences of 7 floats (``q.tolist()``).
+
+    Returns:
+        (delta, delta_dot, on_shelf_3, on_shelf_4, alongside_1, alongside_2):
+        lists of the 4 indentations (4-6, 4-7, 4-9, 4-10) [m] and their rates
+        [m/s], the corners' shelf switches and the end effectors' "level with
+        the side" flags. Equal to the array versions up to the rounding of a
+        2 x 2 product (a few 1e-17 m).
+    """
+    xb, yb, th, x1, y1, x2, y2 = q
+    vxb, vyb, w, vx1, vy1, vx2, vy2 = qd
+    c, s = math.cos(th), math.sin(th)
+    d1x, d1y, d2x, d2y = x1 - xb, y1 - yb, x2 - xb, y2 - yb
+    # ^B p_z = R^T (p_z - o) and its rate R^T (pd_z - od) - theta_dot S R^T (p_z - o)
+    p1x, p1y = c * d1x + s * d1y, -s * d1x + c * d1y
+    p2x, p2y = c * d2x + s * d2y, -s * d2x + c * d2y
+    v1x = c * (vx1 - vxb) + s * (vy1 - vyb) + w * p1y
+    v2x = c * (vx2 - vxb) + s * (vy2 - vyb) + w * p2y
+    hw, hh = model.w_b / 2, model.h_b / 2
+    # bottom corners o + R r with r = (-+w/2, -h/2), and their world velocities
+    cl_x, cl_y = xb + (-hw * c + hh * s), yb + (-hw * s - hh * c)
+    cr_x, cr_y = xb + (hw * c + hh * s), yb + (hw * s - hh * c)
+    vl_y = vyb + w * (-hw * c + hh * s)
+    vr_y = vyb + w * (hw * c + hh * s)
+    on3, on4 = cl_x >= model.x_shelf, cr_x >= model.x_shelf
+    delta = [p1x + hw, hw - p2x, -cl_y + (model.y_shelf if on3 else 0.0), -cr_y + (model.y_shelf if on4 else 0.0)]
+    delta_dot = [v1x, -v2x, -vl_y, -vr_y]
+    lim = hh + model.ee_radius
+    return delta, delta_dot, on3, on4, abs(p1y) <= lim, abs(p2y) <= lim

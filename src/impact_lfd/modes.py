@@ -75,7 +75,7 @@ def _which(d_left: float, d_right: float) -> str:
 
 
 class ModeTracker:
-    """Hybrid time (i, k) and event times from the contact readout.
+    """Hybrid time (i, k) and event times from the contact readout (the ``contact`` detector).
 
     Args:
         params: uses ``params.controller.delta_im`` (Delta_im [s]).
@@ -91,6 +91,8 @@ class ModeTracker:
             impact phase (t_init,0^2 or t_init,1^2) [s], or None.
         delta_im: Delta_im [s].
     """
+
+    name = "contact"
 
     def __init__(self, params: Params):
         self.delta_im = float(params.controller.delta_im)
@@ -126,6 +128,10 @@ class ModeTracker:
         return self.mode in (IMPACT1, IMPACT2)
 
     # -- updates -------------------------------------------------------------
+    def observe(self, t: float, q, qd, contacts: Contacts, u=None) -> tuple[int, int]:
+        """The detector protocol (:class:`impact_lfd.detectors.ImpactDetector`): uses the contacts only."""
+        return self.update_flags(t, contacts.delta, contacts.on_shelf, contacts.ee_alongside)
+
     def update(self, t: float, contacts: Contacts) -> tuple[int, int]:
         """Advance with the contact readout at time t; returns the mode at t.
 

@@ -84,7 +84,7 @@ from scipy.integrate import Radau, solve_ivp
 from impact_lfd import kinematics
 from impact_lfd.errors import SimulationDiverged
 from impact_lfd.params import Params
-from impact_lfd.state import NQ, NU, Contacts, Plant, State, check_box_force
+from impact_lfd.state import NQ, NU, Contacts, Plant, State, check_box_force, check_input
 
 __all__ = ["EXP_CLIP", "OdePlant", "rhs", "jacobian", "ode_forces", "energy"]
 
@@ -456,12 +456,7 @@ class OdePlant(Plant):
         matrix is diagonal in these coordinates); it leaves the Jacobian unchanged.
         """
         x = self._require()
-        u_arr = np.asarray(u, dtype=float).reshape(-1)
-        if u_arr.shape != (NU,):
-            raise ValueError(f"u must have shape ({NU},), got {u_arr.shape}")
-        if not np.isfinite(u_arr).all():
-            raise SimulationDiverged(f"OdePlant.step: input u = {u_arr} has NaN/Inf",
-                                     t=self._t, q=x[:NQ].copy(), qd=x[NQ:].copy())
+        u_arr = check_input(u, self._t)
         self._u = u_arr.tolist()
         self._box_acc = None if f_box is None else check_box_force(f_box, self._t) * self._box_inv_mass
         t1 = self._t + self.params.sim.dt

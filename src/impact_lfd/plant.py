@@ -14,14 +14,16 @@ same geometry as the ODE plant (:func:`impact_lfd.kinematics.indentations`).
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
 from impact_lfd.errors import ParameterError, SimulationDiverged
-from impact_lfd.kinematics import R_AB, ee_alongside, indentations
+from impact_lfd.kinematics import contact_geometry
 from impact_lfd.model import ACTUATOR_NAMES, build_model, dof_adr, qpos_adr
 from impact_lfd.params import Params
-from impact_lfd.state import BOX, BOX_POS, NQ, NU, THETA, Contacts, Plant, State, check_box_force
+from impact_lfd.state import BOX, NQ, THETA, Contacts, Plant, State, check_box_force, check_input
 
 
 class MujocoPlant(Plant):
@@ -40,6 +42,7 @@ class MujocoPlant(Plant):
         self.data = mujoco.MjData(self.model)
         self._qadr = qpos_adr(self.model)
         self._vadr = dof_adr(self.model)
+        self._vadr_box = self._vadr[BOX]
         self._act = np.array([mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, n)
                               for n in ACTUATOR_NAMES])
         m = self.model
@@ -47,7 +50,6 @@ class MujocoPlant(Plant):
         self._ee_geoms = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("ee1", "ee2")]
         self._surface_geoms = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("floor", "shelf")}
         self._substeps = self.params.sim.mj_substeps
-        self._f6 = np.zeros(6)
         self._fresh = False
         key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
         mujoco.mj_resetDataKeyframe(m, self.data, key)
@@ -69,22 +71,21 @@ class MujocoPlant(Plant):
         self._fresh = True
 
     def step(self, u: np.ndarray, f_box: np.ndarray | None = None) -> None:
-        u = np.asarray(u, dtype=float)
-        if u.shape != (NU,) or not np.all(np.isfinite(u)):
-            raise SimulationDiverged(f"input u must be 4 finite numbers, got {u!r}", t=self.data.time)
         d = self.data
+        u = check_input(u, d.time)
         d.ctrl[self._act] = u
         # the box joints are x_b, y_b (slides) and theta_b (hinge at the centre): qfrc_applied
         # on them is the generalized force [f_x, f_y, tau] of the thesis's coordinates
-        d.qfrc_applied[self._vadr[BOX]] = 0.0 if f_box is None else check_box_force(f_box, d.time)
+        d.qfrc_applied[self._vadr_box] = 0.0 if f_box is None else check_box_force(f_box, d.time)
+        m = self.model
         for _ in range(self._substeps):
-            mujoco.mj_step(self.model, d)
+            mujoco.mj_step(m, d)
         self._fresh = False
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        # one reduction per array: a NaN/Inf anywhere makes the sum non-finite
+        if not (math.isfinite(d.qpos.sum()) and math.isfinite(d.qvel.sum())):
             raise SimulationDiverged("MuJoCo state became NaN/Inf", t=d.time)
-        warn = [int(w.number) for w in d.warning]
-        if any(warn):
-            names = [mujoco.mjtWarning(i).name for i, n in enumerate(warn) if n]
+        if d.warning.number.any():
+            names = [mujoco.mjtWarning(i).name for i, k in enumerate(d.warning.number) if k]
             raise SimulationDiverged(f"MuJoCo warnings {names}", t=d.time,
                                      q=d.qpos[self._qadr].copy(), qd=d.qvel[self._vadr].copy())
 
@@ -93,46 +94,70 @@ class MujocoPlant(Plant):
         d = self.data
         return State(d.qpos[self._qadr].copy(), d.qvel[self._vadr].copy(), float(d.time))
 
-    @property
-    def time(self) -> float:
-        return float(self.data.time)
+    def read_state(self, q_out: np.ndarray, qd_out: np.ndarray) -> float:
+        d = self.data
+        np.take(d.qpos, self._qadr, out=q_out)
+        np.take(d.qvel, self._vadr, out=qd_out)
+        return float(d.time)
 
     def contacts(self) -> Contacts:
-        """Contact readout at the current state (see module docstring)."""
+        """Contact readout at the current state (see module docstring).
+
+        One pass over ``d.contact``: with the elliptic cone, contact c's force
+        in its own frame is ``efc_force[efc_address[c]:][:3]`` (what
+        ``mj_contactForce`` copies), normal first.
+        """
         m, d = self.model, self.data
         if not self._fresh:
             # contacts and forces consistent with the current qpos/qvel and ctrl
             mujoco.mj_forward(m, d)
             self._fresh = True
-        q = d.qpos[self._qadr]
-        qd = d.qvel[self._vadr]
-        delta, delta_dot, on_shelf = indentations(q, qd, self.params.model)
-        lam_N = np.zeros(4)
-        lam_T = np.zeros(4)
-        R = R_AB(q[THETA])
-        o = q[BOX_POS]
-        f6 = self._f6
-        for c in range(d.ncon):
-            con = d.contact[c]
-            if con.geom2 != self._box_geom:
-                continue
-            mujoco.mj_contactForce(m, d, c, f6)
-            frame = con.frame.reshape(3, 3)
-            F = frame.T @ f6[:3]             # force on the box, world 3-D (x, y, z)
-            Fa = np.array([F[0], F[2]])      # thesis plane (x, y) = MuJoCo (x, z)
-            g1 = con.geom1
-            if g1 == self._ee_geoms[0]:
-                Fb = R.T @ Fa                # (4-3): ^B lambda_1 = [lambda_N1, lambda_T1]
-                lam_N[0] += Fb[0]
-                lam_T[0] += Fb[1]
-            elif g1 == self._ee_geoms[1]:
-                Fb = R.T @ Fa                # (4-3): ^B lambda_2 = [-lambda_N2, lambda_T2]
-                lam_N[1] += -Fb[0]
-                lam_T[1] += Fb[1]
-            elif g1 in self._surface_geoms:
-                pa = np.array([con.pos[0], con.pos[2]])
-                idx = 2 if (R.T @ (pa - o))[0] < 0 else 3
-                lam_N[idx] += Fa[1]          # (4-8): ^A lambda = [-lambda_T, lambda_N]
-                lam_T[idx] += -Fa[0]
-        return Contacts(delta=delta, delta_dot=delta_dot, lambda_N=lam_N, lambda_T=lam_T,
-                        on_shelf=on_shelf, ee_alongside=ee_alongside(q, self.params.model))
+        q = d.qpos[self._qadr].tolist()
+        qd = d.qvel[self._vadr].tolist()
+        mp = self.params.model
+        delta, delta_dot, on3, on4, al1, al2 = contact_geometry(q, qd, mp)
+        lam_N = [0.0, 0.0, 0.0, 0.0]
+        lam_T = [0.0, 0.0, 0.0, 0.0]
+        ncon = d.ncon
+        if ncon:
+            con = d.contact
+            geom = con.geom[:ncon].tolist()
+            adr = con.efc_address[:ncon].tolist()
+            dims = con.dim[:ncon].tolist()
+            elliptic = m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+            f6 = np.zeros(6)
+            frame = con.frame[:ncon].tolist()
+            pos = con.pos[:ncon].tolist()
+            efc = d.efc_force
+            th = q[THETA]
+            c, s = math.cos(th), math.sin(th)
+            box, ee1, ee2, surf = self._box_geom, self._ee_geoms[0], self._ee_geoms[1], self._surface_geoms
+            for k in range(ncon):
+                g1, g2 = geom[k]
+                if g2 != box or adr[k] < 0:          # not on the box, or not an active constraint
+                    continue
+                if elliptic:
+                    a, dim = adr[k], dims[k]
+                    f0 = float(efc[a])
+                    f1, f2 = (float(efc[a + 1]), float(efc[a + 2])) if dim >= 3 else (0.0, 0.0)
+                else:                                # pyramidal: let MuJoCo convert
+                    mujoco.mj_contactForce(m, d, k, f6)
+                    f0, f1, f2 = float(f6[0]), float(f6[1]), float(f6[2])
+                fr = frame[k]
+                # force on the box in world 3-D: frame^T f; the thesis plane (x, y) is MuJoCo's (x, z)
+                Fx = fr[0] * f0 + fr[3] * f1 + fr[6] * f2
+                Fz = fr[2] * f0 + fr[5] * f1 + fr[8] * f2
+                if g1 == ee1:                        # (4-3): ^B lambda_1 = R^T F = [lambda_N1, lambda_T1]
+                    lam_N[0] += c * Fx + s * Fz
+                    lam_T[0] += -s * Fx + c * Fz
+                elif g1 == ee2:                      # (4-3): ^B lambda_2 = [-lambda_N2, lambda_T2]
+                    lam_N[1] += -(c * Fx + s * Fz)
+                    lam_T[1] += -s * Fx + c * Fz
+                elif g1 in surf:                     # (4-8): ^A lambda = [-lambda_T, lambda_N]
+                    px, pz = pos[k][0] - q[0], pos[k][2] - q[1]
+                    idx = 2 if c * px + s * pz < 0 else 3
+                    lam_N[idx] += Fz
+                    lam_T[idx] += -Fx
+        return Contacts(delta=np.array(delta), delta_dot=np.array(delta_dot), lambda_N=np.array(lam_N),
+                        lambda_T=np.array(lam_T), on_shelf=np.array([False, False, on3, on4]),
+                        ee_alongside=np.array([al1, al2]))

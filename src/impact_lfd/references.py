@@ -294,7 +294,12 @@ class DemoReference:
 
     # -- mode 1 -------------------------------------------------------------
     def lift_reference(self, t_start: float, qb, qbd, qbdd, lambda0=0.0) -> LiftReference:
-        """Build (and keep in ``self.lift``) the mode-1 references.
+        """Build (and keep in ``self.lift``) the mode-1 references; see :meth:`make_lift_reference`."""
+        self.lift = self.make_lift_reference(t_start, qb, qbd, qbdd, lambda0)
+        return self.lift
+
+    def make_lift_reference(self, t_start: float, qb, qbd, qbdd, lambda0=0.0) -> LiftReference:
+        """The mode-1 references from the measured box state at ``grasp_complete`` (this object is unchanged).
 
         Args:
             t_start: the ``grasp_complete`` event time t_1^0 [s].
@@ -321,8 +326,7 @@ class DemoReference:
         zero = np.zeros(2)
         force = QuinticSpline([t_start, t_start + self.force_ramp_time], np.vstack([lam0, lam1]),
                               np.vstack([zero, zero]), np.vstack([zero, zero]))
-        self.lift = LiftReference(t_start, box, force)
-        return self.lift
+        return LiftReference(t_start, box, force)
 
     def _need_lift(self) -> LiftReference:
         if self.lift is None:

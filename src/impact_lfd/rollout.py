@@ -20,111 +20,59 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 
+from impact_lfd.control.controllers import StepTimer  # noqa: F401  (re-exported)
 from impact_lfd.errors import ImpactLfdError, SimulationDiverged
-from impact_lfd.log import DONE, EVENTS, FREE, LIFT, RolloutLog
+from impact_lfd.log import DONE, EVENTS, RolloutLog
 from impact_lfd.params import Params
-from impact_lfd.qp import QPWorkspace, build_free_qp, build_lift_qp, solve_qp
-from impact_lfd.state import BOX, C_CORNER, C_EE, EE, NQ, NU, Q_NAMES, Contacts, Plant, State
-
-#: External generalized force of a scenario: (t, contacts) -> (7,) [N, N, N m, N, N, N, N] on
-#: q = [x_b, y_b, theta_b, x_1, y_1, x_2, y_2]. The end-effector part is added to u on the plant
-#: (and logged in ``u``), the box part is applied to the box (``Plant.step(u, f_box)``).
-Disturbance = Callable[[float, Contacts], np.ndarray]
+from impact_lfd.scenarios import Disturbance
+from impact_lfd.state import BOX, C_CORNER, C_EE, EE, NQ, NU, Q_NAMES, Plant, State
 
 
-@dataclass
-class StepTimer:
-    """Wall time per control step [s], split by part (medians in :meth:`medians`)."""
-
-    parts: dict[str, list[float]] = field(default_factory=dict)
-
-    def add(self, part: str, dt: float) -> None:
-        self.parts.setdefault(part, []).append(dt)
-
-    def medians(self) -> dict[str, float]:
-        return {k: float(np.median(v)) for k, v in self.parts.items() if v}
-
-
-class Controller:
-    """Maps (t, state, contacts, tracker) to the input u, shape (4,) [N]."""
-
-    name = "controller"
-
-    def __init__(self, params: Params):
-        self.params = params
-        self.workspace = QPWorkspace(params)
-        self.timer = StepTimer()
-        self.last_u = np.zeros(NU)
-
-    def __call__(self, t: float, s: State, c: Contacts, tracker) -> np.ndarray:
-        raise NotImplementedError
-
-    def _solve_free(self, t, s, ref_pos, ref_vel, ref_acc) -> np.ndarray:
-        t0 = time.perf_counter()
-        built = build_free_qp(s.q, s.qd, ref_pos, ref_vel, ref_acc, self.params, workspace=self.workspace)
-        t1 = time.perf_counter()
-        sol = solve_qp(built, t=t, mode=FREE, q=s.q, qd=s.qd, backend="piqp-direct")
-        self.timer.add("qp_build", t1 - t0)
-        self.timer.add("qp_solve", time.perf_counter() - t1)
-        return np.array(sol.u)
-
-    def _solve_lift(self, t, s, ref_pos, ref_vel, ref_acc, lam_ref, t_grasp) -> np.ndarray:
-        t0 = time.perf_counter()
-        built = build_lift_qp(s.q, s.qd, ref_pos, ref_vel, ref_acc, lam_ref, self.params,
-                              t=t, t_grasp=t_grasp, workspace=self.workspace)
-        t1 = time.perf_counter()
-        sol = solve_qp(built, t=t, mode=LIFT, q=s.q, qd=s.qd, backend="piqp-direct")
-        self.timer.add("qp_build", t1 - t0)
-        self.timer.add("qp_solve", time.perf_counter() - t1)
-        return np.array(sol.u)
-
-
-class DemoController(Controller):
-    """Demonstration controller (section 4-4, Appendix C).
+def DemoController(params: Params, reference, solver: str | None = None):
+    """Demonstration controller (section 4-4, Appendix C): the quintic references, the same QPs.
 
     Free motion and lifting track the quintic references with the QPs of
-    section 4-3, using the quintic's acceleration as feedforward acceleration
-    (3-18); the impact phases hold the last input of the previous mode
-    (C-2, C-4). The lifting reference starts from the measured box pose and
-    velocity at ``grasp_complete`` (zero acceleration: right after the
-    impacts the measured acceleration is impulsive).
+    section 4-3 (the quintic's acceleration as feedforward acceleration, 3-18);
+    the impact phases hold the last input of the previous mode (C-2, C-4). The
+    lifting reference starts from the measured box pose and velocity at
+    ``grasp_complete`` (:class:`~impact_lfd.control.controllers.DemoReferences`).
     """
+    from impact_lfd.control.controllers import Controller, DemoPhases, DemoReferences
 
-    name = "demo"
-
-    def __init__(self, params: Params, reference):
-        super().__init__(params)
-        self.ref = reference
-
-    def __call__(self, t, s, c, tracker):
-        mode = tracker.mode
-        if mode == FREE:
-            p, v, a = self.ref.ee_ref(t)
-            self.last_u = self._solve_free(t, s, p, v, a)
-        elif mode == LIFT:
-            t_grasp = tracker.events["grasp_complete"]
-            if self.ref.lift is None:
-                self.ref.lift_reference(t_grasp, s.q[BOX], s.qd[BOX], np.zeros(3),
-                                        lambda0=float(np.mean(c.lambda_N[C_EE])))
-            p, v, a = self.ref.box_ref(t)
-            self.last_u = self._solve_lift(t, s, p, v, a, self.ref.force_ref(t), t_grasp)
-        # IMPACT1, IMPACT2, DONE: hold the last input (C-2, C-4)
-        return self.last_u
+    return Controller(params, DemoReferences(reference), DemoPhases(), "demo", solver)
 
 
-def rollout(plant: Plant, controller: Controller, params: Params, q0: np.ndarray, qd0: np.ndarray | None = None,
+class _Buffers:
+    """The log's arrays, preallocated for ``n_max`` samples."""
+
+    def __init__(self, n_max: int):
+        self.T = np.full(n_max, np.nan)
+        self.Q = np.full((n_max, NQ), np.nan)
+        self.QD = np.full((n_max, NQ), np.nan)
+        self.U = np.full((n_max, NU), np.nan)
+        self.LN = np.full((n_max, 4), np.nan)
+        self.LT = np.full((n_max, 4), np.nan)
+        self.DE = np.full((n_max, 4), np.nan)
+        self.MO = np.zeros((n_max, 2), dtype=np.int64)
+
+    def log(self, n: int, detector) -> RolloutLog:
+        k = slice(0, n)
+        return RolloutLog(t=self.T[k], q=self.Q[k], qd=self.QD[k], u=self.U[k], lambda_N=self.LN[k],
+                          lambda_T=self.LT[k], delta=self.DE[k], mode=self.MO[k], events=dict(detector.events),
+                          first_ee=detector.first_ee, first_corner=detector.first_corner)
+
+
+def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.ndarray | None = None,
             *, t_end: float | None = None, disturbance: Disturbance | None = None,
-            meta: dict | None = None) -> RolloutLog:
+            meta: dict | None = None, detector=None, timer=None) -> RolloutLog:
     """Run one closed loop and return its log (see the module docstring).
 
     Args:
         plant: a fresh or reusable plant; it is reset to (q0, qd0) at t = 0.
-        controller: maps the state to u.
+        controller: a :class:`~impact_lfd.control.controllers.Controller`; it is reset first.
         params: run parameters (``sim.dt``, ``sim.settle_time``, ``demo.duration``).
         q0, qd0: initial state, shape (7,) each (qd0 defaults to zero).
         t_end: longest rollout [s] (default ``params.demo.duration``).
@@ -132,69 +80,79 @@ def rollout(plant: Plant, controller: Controller, params: Params, q0: np.ndarray
             (its end-effector part is logged in ``u`` as applied; the box part in
             ``meta["box_disturbance_impulse_Ns"]``).
         meta: extra information stored in ``log.meta``.
+        detector: the impact detector (:class:`~impact_lfd.detectors.ImpactDetector`;
+            default the ``contact`` detector); it is reset first.
+        timer: a :class:`~impact_lfd.control.controllers.StepTimer` to time the
+            parts of each step (physics, readout, reference, qp_build, qp_solve);
+            None (default) times nothing.
     """
-    from impact_lfd.modes import ModeTracker
+    from impact_lfd.registry import DETECTORS
 
     dt = params.sim.dt
     t_end = params.demo.duration if t_end is None else t_end
     n_max = int(round(t_end / dt)) + 1
     qd0 = np.zeros(NQ) if qd0 is None else qd0
     plant.reset(State(np.asarray(q0, float), np.asarray(qd0, float), 0.0))
-    tracker = ModeTracker(params)
-    T = np.full(n_max, np.nan)
-    Q = np.full((n_max, NQ), np.nan)
-    QD = np.full((n_max, NQ), np.nan)
-    U = np.full((n_max, NU), np.nan)
-    LN = np.full((n_max, 4), np.nan)
-    LT = np.full((n_max, 4), np.nan)
-    DE = np.full((n_max, 4), np.nan)
-    MO = np.zeros((n_max, 2), dtype=np.int64)
-    timer = controller.timer
+    detector = DETECTORS.get("contact")(params) if detector is None else detector
+    detector.reset()
+    controller.reset()
+    controller.timer = timer
+    ctx = controller.new_context()
+    robot = controller.robot
+    B = _Buffers(n_max)
     failure = None
     box_impulse = np.zeros(3)
+    settle, lim = params.sim.settle_time, params.sim.workspace_limit
+    pc = time.perf_counter
+    u = None
     n = 0
     try:
         for n in range(n_max):
-            s = plant.state
-            t0 = time.perf_counter()
+            q, qd = B.Q[n], B.QD[n]
+            t0 = pc() if timer is not None else 0.0
+            t = plant.read_state(q, qd)
             c = plant.contacts()
-            timer.add("contacts", time.perf_counter() - t0)
-            mode = tracker.update(s.t, c)
-            T[n], Q[n], QD[n] = s.t, s.q, s.qd
-            LN[n], LT[n], DE[n] = c.lambda_N, c.lambda_T, c.delta
-            MO[n] = mode
-            _check_workspace(s, params)
-            if mode == DONE and s.t >= tracker.events["placed"] + params.sim.settle_time:
+            if timer is not None:
+                timer.add("readout", pc() - t0)
+            B.T[n] = t
+            B.LN[n], B.LT[n], B.DE[n] = c.lambda_N, c.lambda_T, c.delta
+            mode = detector.observe(t, q, qd, c, u)
+            B.MO[n] = mode
+            if not _inside(q, lim):
+                _diverged(t, q, qd, lim)
+            if mode == DONE and t >= detector.events["placed"] + settle:
                 n += 1
                 break
-            u = controller(s.t, s, c, tracker)
+            robot.update(ctx, t, q, qd, c)
+            u = controller(ctx, detector, mode)
             f_box = None
             if disturbance is not None:
-                f = np.asarray(disturbance(s.t, c), dtype=float)
+                f = np.asarray(disturbance(t, c), dtype=float)
                 if f.shape != (NQ,):
                     raise ValueError(f"a disturbance must return a (7,) generalized force, got shape {f.shape}")
                 u = u + f[EE]
                 if np.any(f[BOX]):
                     f_box = f[BOX]
                     box_impulse += f_box * dt
-            U[n] = u
+            B.U[n] = u
             if n == n_max - 1:
                 n += 1
                 break
-            t0 = time.perf_counter()
-            plant.step(u, f_box)
-            timer.add("physics", time.perf_counter() - t0)
+            if timer is not None:
+                t0 = pc()
+                plant.step(u, f_box)
+                timer.add("physics", pc() - t0)
+            else:
+                plant.step(u, f_box)
     except ImpactLfdError as e:
         failure = f"{type(e).__name__}: {e}"
         n += 1  # keep the sample whose step failed
-    keep = slice(0, n)
-    U[n - 1] = np.where(np.isnan(U[n - 1]), controller.last_u, U[n - 1])
-    log = RolloutLog(t=T[keep], q=Q[keep], qd=QD[keep], u=U[keep], lambda_N=LN[keep], lambda_T=LT[keep],
-                     delta=DE[keep], mode=MO[keep], events=dict(tracker.events), first_ee=tracker.first_ee,
-                     first_corner=tracker.first_corner)
+    B.U[n - 1] = np.where(np.isnan(B.U[n - 1]), controller.last_u, B.U[n - 1])
+    log = B.log(n, detector)
     log.meta = dict(meta or {})
-    log.meta.update({"plant": plant.name, "controller": controller.name,
-                     "timing_median_s": timer.medians()})
+    log.meta.update({"plant": plant.name, "controller": controller.name, "detector": detector.name})
+    if timer is not None:
+        log.meta["timing_median_s"] = timer.medians()
     if np.any(box_impulse):
         log.meta["box_disturbance_impulse_Ns"] = box_impulse.tolist()
     log.success, log.failure = evaluate_success(log, params, failure)
@@ -205,16 +163,18 @@ def rollout(plant: Plant, controller: Controller, params: Params, q0: np.ndarray
 _XY = np.array([i for i, n in enumerate(Q_NAMES) if n != "theta_b"])
 
 
-def _check_workspace(s: State, params: Params) -> None:
-    """Raise :class:`SimulationDiverged` once a body has left the workspace (``sim.workspace_limit``)."""
-    lim = params.sim.workspace_limit
-    xy = s.q[_XY]
-    if np.all(np.abs(xy) <= lim):
-        return
+def _inside(q: np.ndarray, lim: float) -> bool:
+    """Are x, y of the box and both end effectors inside [-lim, lim]?"""
+    xb, yb, _, x1, y1, x2, y2 = q.tolist()
+    return max(abs(xb), abs(yb), abs(x1), abs(y1), abs(x2), abs(y2)) <= lim
+
+
+def _diverged(t: float, q: np.ndarray, qd: np.ndarray, lim: float) -> None:
+    """Raise :class:`SimulationDiverged`: a body has left the workspace (``sim.workspace_limit``)."""
+    xy = q[_XY]
     j = int(np.argmax(np.abs(xy)))
     raise SimulationDiverged(f"{Q_NAMES[_XY[j]]} = {xy[j]:.2f} m left the workspace [-{lim:g}, {lim:g}] m "
-                             "(sim.workspace_limit): the closed loop ran away", t=s.t, q=s.q.copy(),
-                             qd=s.qd.copy())
+                             "(sim.workspace_limit): the closed loop ran away", t=t, q=q.copy(), qd=qd.copy())
 
 
 def ee_touching(log: RolloutLog, params: Params) -> np.ndarray:

@@ -97,6 +97,23 @@ def check_box_force(f_box, t: float) -> np.ndarray:
     return f
 
 
+def check_input(u, t: float) -> np.ndarray:
+    """``u`` of ``Plant.step`` as a (4,) float array.
+
+    Raises:
+        InputError: u is not 4 numbers (a caller's mistake).
+        SimulationDiverged: u holds NaN/Inf (a numerical failure upstream).
+    """
+    from impact_lfd.errors import InputError, SimulationDiverged
+
+    a = np.asarray(u, dtype=float)
+    if a.shape != (NU,):
+        raise InputError(f"input u must have shape ({NU},) [u_1x, u_1y, u_2x, u_2y] in N, got shape {a.shape}")
+    if not (np.isfinite(a).all()):
+        raise SimulationDiverged(f"input u = {a.tolist()} has NaN/Inf", t=t)
+    return a
+
+
 class Plant:
     """Interface of a plant: MuJoCo (:class:`impact_lfd.plant.MujocoPlant`) or
     the thesis's ODE model (:class:`impact_lfd.ode.OdePlant`).
@@ -118,6 +135,13 @@ class Plant:
     @property
     def state(self) -> State:
         raise NotImplementedError
+
+    def read_state(self, q_out: np.ndarray, qd_out: np.ndarray) -> float:
+        """Write q, qd into the given (7,) arrays and return t (the rollout's per-step read)."""
+        s = self.state
+        q_out[...] = s.q
+        qd_out[...] = s.qd
+        return float(s.t)
 
     def contacts(self) -> Contacts:
         raise NotImplementedError

@@ -1,0 +1,371 @@
+"""Controllers: a reference provider plus a map from the detected mode to an action.
+
+A controller is two parts, both visible in its definition:
+
+* a **reference provider** -- the error definition. :class:`SpreadReference`
+  gives reference spreading's extended references of the *detected* mode,
+  q_ref(t, i) (3-19), with zero reference acceleration (4-30);
+  :class:`TimeIndexedReference` gives the classical time-indexed alpha(t) of
+  one ProMP over whole demonstrations (2-3); :class:`DemoReferences` the
+  quintic via-point references of a demonstration (section 4-4, App. C).
+* a **phase map** -- what runs in each detected mode: a mode QP
+  (:mod:`impact_lfd.control.modeqp`), the learned feedforward u_ff of an
+  impact phase (3-16, 4-14, 4-24), or holding the last input.
+  :class:`ImpactAwarePhases` has the thesis's impact phases;
+  :class:`DemoPhases` holds the last input in them (C-2, C-4);
+  :class:`NoImpactPhases` is the textbook tracker of fig. 2-1a, which feeds
+  back through the impacts and switches its task set when both end
+  effectors touch the box at the same sample.
+
+The registered controllers (:data:`impact_lfd.registry.CONTROLLERS`):
+
+==================  ========================  =====================
+name                reference provider        phase map
+==================  ========================  =====================
+rs                  SpreadReference           ImpactAwarePhases
+classical_interim   TimeIndexedReference      ImpactAwarePhases
+classical           TimeIndexedReference      NoImpactPhases
+==================  ========================  =====================
+
+``rs`` and ``classical_interim`` differ in the error provider only;
+``classical`` (the textbook baseline that the thesis's fig. 2-1a shows
+peaking) also has no impact phase.
+
+Per step the rollout fills a :class:`~impact_lfd.control.context.ControlContext`
+and calls ``controller(ctx, detector)``. ``reset()`` returns a controller to
+its initial state, so that a reused controller gives an identical log.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from impact_lfd.control.context import PlanarModel
+from impact_lfd.control.modeqp import QPWorkspace, build_qp, free_motion_qp, lifting_qp
+from impact_lfd.control.solvers import make_solver
+from impact_lfd.log import DONE, FREE, IMPACT1, IMPACT2, LIFT
+from impact_lfd.params import Params
+from impact_lfd.state import BOX, C_EE, EE, NU
+
+__all__ = ["Controller", "SpreadReference", "TimeIndexedReference", "DemoReferences", "ImpactAwarePhases",
+           "DemoPhases", "NoImpactPhases", "QP_EE", "QP_BOX", "FEEDFORWARD", "HOLD"]
+
+#: actions of a phase map
+QP_EE, QP_BOX, FEEDFORWARD, HOLD = "ee", "box", "feedforward", "hold"
+
+_Z3, _Z4 = np.zeros(3), np.zeros(4)
+_Z3.setflags(write=False)
+_Z4.setflags(write=False)
+
+
+# --------------------------------------------------------------------------
+# reference providers: the error definition
+
+
+class SpreadReference:
+    """Reference spreading (3-19): each task tracks the extended reference of its own mode.
+
+    The end-effector task tracks mode 0's q_ref(t, 0), the box task mode 1's
+    q_ref(t, 1), with the analytic derivative of the ProMP mean and zero
+    reference acceleration (4-30); the impact phases apply u_ff(t, i).
+    """
+
+    name = "reference spreading"
+
+    def __init__(self, learned):
+        self.learned = learned
+
+    def reset(self) -> None:
+        pass
+
+    def ee(self, ctx):
+        r = self.learned
+        return r.q_ref(ctx.t, 0), r.qd_ref(ctx.t, 0), _Z4
+
+    def box(self, ctx):
+        r = self.learned
+        return r.q_ref(ctx.t, 1), r.qd_ref(ctx.t, 1), _Z3
+
+    def force(self, ctx):
+        return self.learned.lambda_ref(ctx.t, 1)
+
+    def feedforward(self, t: float, i: int) -> np.ndarray:
+        return self.learned.u_ff(t, i)                  # (3-16), (4-14), (4-24)
+
+    def tracking(self, t: float, task: str):
+        i = 0 if task == QP_EE else 1
+        return self.learned.q_ref(t, i), self.learned.qd_ref(t, i)
+
+
+class TimeIndexedReference:
+    """The classical time-indexed reference alpha(t) (2-3): one ProMP over whole demonstrations.
+
+    Past the end of its domain (the shortest demonstration) alpha holds its
+    last value; the impact phases of a phase map that has them apply u(t).
+    """
+
+    name = "time-indexed"
+
+    def __init__(self, classical):
+        self.classical = classical
+        self._lo, self._hi = classical.domain
+
+    def reset(self) -> None:
+        pass
+
+    def _t(self, t: float) -> float:
+        return min(max(t, self._lo), self._hi)
+
+    def ee(self, ctx):
+        tt = self._t(ctx.t)
+        return self.classical.q_ref(tt)[EE], self.classical.qd_ref(tt)[EE], _Z4
+
+    def box(self, ctx):
+        tt = self._t(ctx.t)
+        return self.classical.q_ref(tt)[BOX], self.classical.qd_ref(tt)[BOX], _Z3
+
+    def force(self, ctx):
+        return self.classical.lambda_ref(self._t(ctx.t))
+
+    def feedforward(self, t: float, i: int) -> np.ndarray:
+        return self.classical.u_ff(self._t(t))
+
+    def tracking(self, t: float, task: str):
+        tt = self._t(t)
+        sl = EE if task == QP_EE else BOX
+        return self.classical.q_ref(tt)[sl], self.classical.qd_ref(tt)[sl]
+
+
+class DemoReferences:
+    """A demonstration's quintic references (section 4-4, Appendix C).
+
+    Free motion tracks the end-effector quintics with their acceleration as
+    feedforward (3-18). The lifting reference starts from the measured box
+    pose and velocity at its first lifting step (``grasp_complete``), with
+    zero acceleration (the measured one is impulsive right after the impacts)
+    and a normal-force ramp from the measured mean normal force. It is built
+    here, not stored in the :class:`~impact_lfd.references.DemoReference`.
+    """
+
+    name = "demonstration"
+
+    def __init__(self, reference):
+        self.ref = reference
+        self.lift = None
+
+    def reset(self) -> None:
+        self.lift = None
+
+    def ee(self, ctx):
+        return self.ref.ee_ref(ctx.t)
+
+    def _lift(self, ctx):
+        if self.lift is None:
+            lam0 = float(np.mean(ctx.contacts.lambda_N[C_EE])) if ctx.contacts is not None else 0.0
+            self.lift = self.ref.make_lift_reference(ctx.t_grasp, ctx.q[BOX], ctx.qd[BOX], np.zeros(3),
+                                                     lambda0=lam0)
+        return self.lift
+
+    def box(self, ctx):
+        return self._lift(ctx).box(ctx.t)
+
+    def force(self, ctx):
+        return self._lift(ctx).force(ctx.t)[0]
+
+    def feedforward(self, t: float, i: int) -> np.ndarray:   # pragma: no cover - DemoPhases never asks
+        raise NotImplementedError("demonstrations hold the last input in the impact phases")
+
+    def tracking(self, t: float, task: str):
+        if task == QP_EE:
+            p, v, _ = self.ref.ee_ref(t)
+            return p, v
+        if self.lift is None:
+            return None
+        p, v, _ = self.lift.box(t)
+        return p, v
+
+
+# --------------------------------------------------------------------------
+# phase maps: what runs in each detected mode
+
+
+class ImpactAwarePhases:
+    """The thesis's hybrid controller: a QP per mode, the learned feedforward in the impact phases.
+
+    FREE: end-effector QP (4-12); IMPACT1: u_ff(t, 0) (4-14); LIFT: box and
+    force QP (4-17) with the force ramp from ``grasp_complete``; IMPACT2:
+    u_ff(t, 1) (4-24); DONE (after ``placed``, where the thesis ends the
+    simulation): hold the last input.
+    """
+
+    name = "impact phases"
+    ACTIONS = {FREE: (QP_EE, 0), IMPACT1: (FEEDFORWARD, 0), LIFT: (QP_BOX, 1), IMPACT2: (FEEDFORWARD, 1),
+               DONE: (HOLD, None)}
+
+    def reset(self) -> None:
+        pass
+
+    def action(self, mode, ctx, detector):
+        return self.ACTIONS[mode]
+
+    def t_grasp(self, detector) -> float:
+        return detector.events["grasp_complete"]
+
+    def task_for(self, mode, grasped: bool = False) -> str | None:
+        """The task set fed back in ``mode`` (``"ee"``, ``"box"`` or None), for reading a log back."""
+        a = self.ACTIONS[mode][0]
+        return a if a in (QP_EE, QP_BOX) else None
+
+
+class DemoPhases(ImpactAwarePhases):
+    """Demonstrations: the same QPs; the impact phases hold the last input (C-2, C-4)."""
+
+    name = "demonstration phases"
+    ACTIONS = {FREE: (QP_EE, 0), IMPACT1: (HOLD, None), LIFT: (QP_BOX, 1), IMPACT2: (HOLD, None),
+               DONE: (HOLD, None)}
+
+
+class NoImpactPhases:
+    """The textbook time-indexed tracker of fig. 2-1a: feedback at every instant, no impact phase.
+
+    End-effector tasks until both end effectors touch the box at the same
+    sample (latched; ``Contacts.ee_touching``), box and force tasks from that
+    sample, where the force ramp (4-23) starts, until ``placed``; then hold.
+    """
+
+    name = "no impact phase"
+
+    def __init__(self):
+        self.t_latch = math.nan
+
+    def reset(self) -> None:
+        self.t_latch = math.nan
+
+    def action(self, mode, ctx, detector):
+        if mode == DONE:
+            return HOLD, None
+        if math.isnan(self.t_latch) and ctx.contacts is not None and bool(np.all(ctx.contacts.ee_touching())):
+            self.t_latch = float(ctx.t)
+        if mode in (FREE, IMPACT1) and math.isnan(self.t_latch):
+            return QP_EE, 0
+        return QP_BOX, 1
+
+    def t_grasp(self, detector) -> float:
+        return self.t_latch
+
+    def task_for(self, mode, grasped: bool = False) -> str | None:
+        if mode == DONE:
+            return None
+        if mode in (FREE, IMPACT1) and not grasped:
+            return QP_EE
+        return QP_BOX
+
+
+# --------------------------------------------------------------------------
+# the controller
+
+
+class StepTimer:
+    """Wall time per control step [s], split by part (medians in :meth:`medians`)."""
+
+    def __init__(self):
+        self.parts: dict[str, list[float]] = {}
+
+    def add(self, part: str, dt: float) -> None:
+        self.parts.setdefault(part, []).append(dt)
+
+    def medians(self) -> dict[str, float]:
+        return {k: float(np.median(v)) for k, v in self.parts.items() if v}
+
+
+class Controller:
+    """A reference provider and a phase map over the mode QPs of a robot model.
+
+    Args:
+        params: run parameters (gains, weights, departures).
+        reference: the reference provider (the error definition).
+        phases: the phase map.
+        name: the registry name.
+        solver: QP solver name (default ``params.controller.qp_solver``; see
+            :func:`impact_lfd.control.solvers.solver_names`).
+        robot: the robot model that fills the context (default the planar task's).
+    """
+
+    def __init__(self, params: Params, reference, phases, name: str = "controller", solver: str | None = None,
+                 robot=None):
+        self.params = params
+        self.reference = reference
+        self.phases = phases
+        self.name = name
+        self.robot = robot or PlanarModel(params)
+        self.solver = make_solver(solver or params.controller.qp_solver)
+        self.mode_qps = {QP_EE: free_motion_qp(params, self.robot), QP_BOX: lifting_qp(params, self.robot)}
+        self._tasks = {QP_EE: (self.mode_qps[QP_EE].task("ee_position"), None),
+                       QP_BOX: (self.mode_qps[QP_BOX].task("box_pose"), self.mode_qps[QP_BOX].task("normal_force"))}
+        self._u_slice = {k: qp.layout["u"] for k, qp in self.mode_qps.items()}
+        self.timer: StepTimer | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the initial state: fresh QP workspaces and solver state, no latch, no input."""
+        self.workspaces = {k: QPWorkspace(qp) for k, qp in self.mode_qps.items()}
+        self.reference.reset()
+        self.phases.reset()
+        self.last_u = np.zeros(NU)
+        self.last_x: np.ndarray | None = None
+
+    def new_context(self):
+        return self.robot.new_context()
+
+    def __call__(self, ctx, detector, mode=None) -> np.ndarray:
+        """The input u (4,) [N] at ``ctx`` in the detector's mode."""
+        mode = detector.mode if mode is None else mode
+        action, i = self.phases.action(mode, ctx, detector)
+        if action == HOLD:
+            return self.last_u
+        if action == FEEDFORWARD:
+            self.last_u = self.reference.feedforward(ctx.t, i)
+            return self.last_u
+        timer = self.timer
+        t0 = time.perf_counter() if timer is not None else 0.0
+        task, force = self._tasks[action]
+        if action == QP_EE:
+            task.set_target(*self.reference.ee(ctx))
+        else:
+            ctx.set_grasp(self.phases.t_grasp(detector))
+            task.set_target(*self.reference.box(ctx))
+            force.set_target(self.reference.force(ctx))
+        ws = self.workspaces[action]
+        if timer is not None:
+            t1 = time.perf_counter()
+            build_qp(ws.mode_qp, ctx, ws)
+            t2 = time.perf_counter()
+            x = self.solver.solve(ws, ctx, mode)
+            t3 = time.perf_counter()
+            timer.add("reference", t1 - t0)
+            timer.add("qp_build", t2 - t1)
+            timer.add("qp_solve", t3 - t2)
+        else:
+            build_qp(ws.mode_qp, ctx, ws)
+            x = self.solver.solve(ws, ctx, mode)
+        self.last_x = x
+        self.last_u = x[self._u_slice[action]]
+        return self.last_u
+
+    # -- reading a log back ---------------------------------------------------
+    def tracking_reference(self, t: float, mode, grasped: bool = False):
+        """(reference, its derivative) of the task coordinates fed back in ``mode`` at t, or None.
+
+        ``grasped``: whether both end effectors have touched the box at one
+        sample yet (the latch of :class:`NoImpactPhases`; others ignore it).
+        """
+        task = self.phases.task_for(mode, grasped)
+        if task is None:
+            return None
+        return self.reference.tracking(t, task)
+
+    def __repr__(self) -> str:
+        return f"Controller({self.name!r}, reference={self.reference.name!r}, phases={self.phases.name!r})"
