@@ -110,6 +110,7 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
         for n in range(n_max):
             q, qd = B.Q[n], B.QD[n]
             t0 = pc() if timer is not None else 0.0
+            t_step = t0
             t = plant.read_state(q, qd)
             c = plant.contacts()
             if timer is not None:
@@ -141,7 +142,9 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
             if timer is not None:
                 t0 = pc()
                 plant.step(u, f_box)
-                timer.add("physics", pc() - t0)
+                t1 = pc()
+                timer.add("physics", t1 - t0)
+                timer.end_step(mode, t1 - t_step)
             else:
                 plant.step(u, f_box)
     except ImpactLfdError as e:

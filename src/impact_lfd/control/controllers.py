@@ -269,16 +269,43 @@ class NoImpactPhases:
 
 
 class StepTimer:
-    """Wall time per control step [s], split by part (medians in :meth:`medians`)."""
+    """Wall time per control step [s], split by part (medians in :meth:`medians`).
+
+    The rollout adds the parts of each step (``readout``, ``reference``,
+    ``qp_build``, ``qp_solve``, ``physics``) and closes it with
+    :meth:`end_step`, which files the step's parts and its total under the
+    step's mode; :meth:`by_mode` gives per-mode medians.
+    """
 
     def __init__(self):
         self.parts: dict[str, list[float]] = {}
+        self._step: dict[str, float] = {}
+        self.steps: list[tuple[tuple[int, int], float, dict[str, float]]] = []
 
     def add(self, part: str, dt: float) -> None:
         self.parts.setdefault(part, []).append(dt)
+        self._step[part] = self._step.get(part, 0.0) + dt
+
+    def end_step(self, mode, total: float) -> None:
+        self.steps.append((tuple(mode), total, self._step))
+        self._step = {}
 
     def medians(self) -> dict[str, float]:
         return {k: float(np.median(v)) for k, v in self.parts.items() if v}
+
+    def by_mode(self, mode) -> dict[str, float]:
+        """Medians [s] over the steps in ``mode`` of the total and each part (0 where a step lacks it);
+        ``other`` is the total minus the parts."""
+        rows = [(tot, p) for m, tot, p in self.steps if m == tuple(mode)]
+        if not rows:
+            return {}
+        names = sorted({k for _, p in rows for k in p})
+        out = {"median": float(np.median([tot for tot, _ in rows]))}
+        for k in names:
+            out[k] = float(np.median([p.get(k, 0.0) for _, p in rows]))
+        out["other"] = float(np.median([tot - sum(p.values()) for tot, p in rows]))
+        out["steps"] = len(rows)
+        return out
 
 
 class Controller:

@@ -21,6 +21,7 @@ the next step. Never a silent zero input.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -64,11 +65,17 @@ def _fail(message: str, ws, answer, ctx, mode) -> QPError:
 
 
 class PiqpSolver:
-    """``piqp.DenseSolver`` on the workspace buffers: set up once, then ``update`` + ``solve``."""
+    """``piqp.DenseSolver`` on the workspace buffers: set up once, then ``update`` + ``solve``.
+
+    piqp's ``PIQP_SOLVED`` status already guarantees its residuals within
+    ``eps_abs``/``eps_rel``; ``check=True`` recomputes them here as well
+    (``check_solution``, ~8 us per step).
+    """
 
     name = "piqp"
 
-    def __init__(self, **settings: Any):
+    def __init__(self, check: bool = False, **settings: Any):
+        self.check = check
         self.settings = settings
 
     def solve(self, ws, ctx=None, mode=None) -> np.ndarray:
@@ -95,12 +102,13 @@ class PiqpSolver:
             ws.solver_state = None
             raise _fail(f"{ws.mode_qp.name} QP: piqp raised {type(exc).__name__}: {exc}", ws, None, ctx, mode) \
                 from exc
-        x = s.result.x
-        try:
-            return check_solution(ws, np.array(x), status == piqp.PIQP_SOLVED, status, ctx, mode, s.result)
-        except QPError:
+        x = np.array(s.result.x)
+        if status != piqp.PIQP_SOLVED or not math.isfinite(x.sum()):
             ws.solver_state = None
-            raise
+            check_solution(ws, x, status == piqp.PIQP_SOLVED, status, ctx, mode, s.result)
+        if self.check:
+            check_solution(ws, x, True, status, ctx, mode, s.result)
+        return x
 
 
 class DaqpSolver:
@@ -108,7 +116,8 @@ class DaqpSolver:
 
     name = "daqp"
 
-    def __init__(self, **settings: Any):
+    def __init__(self, check: bool = False, **settings: Any):
+        self.check = check
         self.settings = settings
 
     def _state(self, ws):
@@ -139,7 +148,10 @@ class DaqpSolver:
         except Exception as exc:
             raise _fail(f"{ws.mode_qp.name} QP: daqp raised {type(exc).__name__}: {exc}", ws, None, ctx, mode) \
                 from exc
-        return check_solution(ws, np.asarray(x), exitflag > 0, exitflag, ctx, mode, info)
+        x = np.asarray(x)
+        if exitflag <= 0 or not math.isfinite(x.sum()) or self.check:
+            check_solution(ws, x, exitflag > 0, exitflag, ctx, mode, info)
+        return x
 
 
 class QpsolversSolver:

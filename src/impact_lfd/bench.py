@@ -1,0 +1,280 @@
+"""``impact-lfd bench``: where a control step's time goes, against the floor MuJoCo and the solver allow.
+
+Every figure is a median over repeated runs, measured in one process so
+that ratios are side by side:
+
+* ``step_us``: per mode (free motion, lifting), the median step of an RS
+  execution of ``nominal`` and its parts (physics = ``mj_step`` x substeps,
+  readout = state and contacts, reference, qp_build, qp_solve, other);
+* ``floor_us``: the same run's floor: the bare ``mj_step`` x substeps on the
+  states the rollout visited, plus the bare solver ``update`` + ``solve`` on
+  the QP matrices the loop built at those steps;
+* ``rollout_s``: one RS execution's rollout on MuJoCo and on the ODE plant;
+* ``realtime_factor_mujoco``: simulated time / wall time of the MuJoCo rollout;
+* ``learn_s``: learning from the 5 demonstrations;
+* ``workers``: executions per second with 1 and 2 spawned worker processes;
+* ``reproduce_no_video_s``: ``impact-lfd reproduce --no-video`` as a
+  subprocess (skipped with ``--quick``).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Any
+
+import numpy as np
+
+from impact_lfd.log import FREE, LIFT
+
+MODES = {"free_motion": FREE, "lifting": LIFT}
+
+
+def _median(xs) -> float:
+    return float(statistics.median(xs))
+
+
+def _machine() -> dict[str, Any]:
+    info: dict[str, Any] = {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+                            "python": platform.python_version()}
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    info["cpu"] = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    try:
+        from threadpoolctl import threadpool_info
+
+        pools = threadpool_info()
+        info["blas"] = ", ".join(sorted({f"{p.get('internal_api')} {p.get('version')}" for p in pools}))
+        info["threads"] = max((p.get("num_threads", 1) for p in pools), default=1)
+    except ImportError:
+        info["blas"], info["threads"] = "unknown (threadpoolctl missing)", None
+    return info
+
+
+def _model(seed: int = 0):
+    from impact_lfd.demos import generate_demos, task_statistics
+    from impact_lfd.learning import fit_classical, learn
+    from impact_lfd.params import Params
+    from impact_lfd.pipeline import N_DEMOS
+
+    params = Params()
+    logs = generate_demos(N_DEMOS, seed, params, "mujoco", progress=False)
+    t0 = time.perf_counter()
+    model = learn(logs, params, provenance={"task": task_statistics(logs, params)})
+    model.classical = fit_classical(logs, params)
+    return params, logs, model, time.perf_counter() - t0
+
+
+def _floor(log, params, controller, n_states: int = 200) -> dict[str, float]:
+    """Bare ``mj_step`` x substeps and bare solver update + solve on the logged states' QPs."""
+    import mujoco
+
+    from impact_lfd.control.context import PlanarModel
+    from impact_lfd.control.modeqp import build_qp
+    from impact_lfd.plant import MujocoPlant
+    from impact_lfd.state import State
+
+    plant = MujocoPlant(params)
+    m, d = plant.model, plant.data
+    robot = PlanarModel(params)
+    ctx = robot.new_context()
+    out = {}
+    for key, mode in MODES.items():
+        idx = np.flatnonzero(log.mode_mask(mode))[:-1]
+        if idx.size == 0:
+            continue
+        idx = idx[np.linspace(0, idx.size - 1, min(n_states, idx.size)).astype(int)]
+        phys, solve = [], []
+        ctrl = controller
+        ctrl.reset()
+        task = "ee" if mode == FREE else "box"
+        ws = ctrl.workspaces[task]
+        for k in idx:
+            plant.reset(State(log.q[k], log.qd[k], float(log.t[k])))
+            d.ctrl[plant._act] = log.u[k]
+            t0 = time.perf_counter()
+            for _ in range(params.sim.mj_substeps):
+                mujoco.mj_step(m, d)
+            phys.append(time.perf_counter() - t0)
+            # the QP the loop built at this sample, then the bare solve on it
+            robot.update(ctx, float(log.t[k]), log.q[k].copy(), log.qd[k].copy(), None)
+            tk, fk = ctrl._tasks[task]
+            if mode == FREE:
+                tk.set_target(*ctrl.reference.ee(ctx))
+            else:
+                ctx.set_grasp(float(log.events["grasp_complete"]))
+                tk.set_target(*ctrl.reference.box(ctx))
+                fk.set_target(ctrl.reference.force(ctx))
+            build_qp(ws.mode_qp, ctx, ws)
+            ctrl.solver.solve(ws)                  # sets the solver up (first) / warm like the loop
+            solve.append(_bare_solve(ctrl.solver, ws))
+        out[key] = {"physics": _median(phys) * 1e6, "solver": _median(solve) * 1e6}
+        out[key]["total"] = out[key]["physics"] + out[key]["solver"]
+    return out
+
+
+def _bare_solve(solver, ws, repeats: int = 3) -> float:
+    """Median wall time of the solver's own update + solve (no checks, no copies)."""
+    ts = []
+    if solver.name == "piqp":
+        s = ws.solver_state
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            if ws.G is None:
+                s.update(c=ws.q, A=ws.A, b=ws.b)
+            else:
+                s.update(c=ws.q, A=ws.A, b=ws.b, h_u=ws.h)
+            s.solve()
+            ts.append(time.perf_counter() - t0)
+    elif solver.name == "daqp":
+        import daqp
+
+        C, up, lo, sense, m_in, P = solver._state(ws)
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            daqp.solve(P, ws.q, C, up, lo, sense)
+            ts.append(time.perf_counter() - t0)
+    else:
+        import qpsolvers
+
+        prob = ws.problem()
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            qpsolvers.solve_problem(prob, solver=solver.backend)
+            ts.append(time.perf_counter() - t0)
+    return _median(ts)
+
+
+def _throughput(model_path: str, solver: str, n_jobs: int) -> dict[str, float]:
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    out = {}
+    for workers in (1, 2):
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                 initializer=_pin) as pool:
+            list(pool.map(_warm, range(workers)))             # start the workers before timing
+            t0 = time.perf_counter()
+            list(pool.map(_run_one, [(model_path, solver)] * n_jobs))
+            out[f"runs_per_s_{workers}"] = n_jobs / (time.perf_counter() - t0)
+    out["speedup_2_over_1"] = out["runs_per_s_2"] / out["runs_per_s_1"]
+    return out
+
+
+def _pin() -> None:
+    for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(k, "1")
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:
+        pass
+
+
+def _warm(_):
+    import impact_lfd.execution  # noqa: F401
+    import impact_lfd.plant  # noqa: F401
+
+    return os.getpid()
+
+
+def _run_one(args) -> float:
+    from impact_lfd.execution import run_execution
+    from impact_lfd.learning import load_model
+
+    path, solver = args
+    t0 = time.perf_counter()
+    run_execution(load_model(path), "nominal", "rs", solver=solver)
+    return time.perf_counter() - t0
+
+
+def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str, Any]:
+    """Run the benchmark (see module docstring); returns the JSON-able result."""
+    from impact_lfd.control.controllers import StepTimer
+    from impact_lfd.execution import make_controller
+    from impact_lfd.learning import learn
+    from impact_lfd.rollout import rollout
+    from impact_lfd.scenarios import scenario_setup
+
+    say = progress or (lambda s: None)
+    reps = 3 if quick else 7
+    say("demonstrations and learning ...")
+    params, logs, model, _ = _model()
+    learn_s = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        learn(logs, params)
+        learn_s.append(time.perf_counter() - t0)
+    task = model.provenance["task"]
+    say("step timing ...")
+    setup = scenario_setup("nominal", task, model.reference(), params)
+    per_mode: dict[str, list[dict[str, float]]] = {k: [] for k in MODES}
+    wall = {"mujoco": [], "ode": []}
+    log = None
+    from impact_lfd.registry import PLANTS
+
+    for _ in range(reps):
+        timer = StepTimer()
+        ctrl = make_controller("rs", model, params, solver)
+        log = rollout(PLANTS.get("mujoco")(params), ctrl, params, setup.q0, timer=timer)
+        for k, mode in MODES.items():
+            per_mode[k].append(timer.by_mode(mode))
+        ctrl = make_controller("rs", model, params, solver)
+        plant = PLANTS.get("mujoco")(params)
+        t0 = time.perf_counter()
+        log = rollout(plant, ctrl, params, setup.q0)
+        wall["mujoco"].append(time.perf_counter() - t0)
+    step_us = {k: {p: _median([r[p] for r in rows if p in r]) * (1 if p == "steps" else 1e6)
+                   for p in rows[0]} for k, rows in per_mode.items() if rows and rows[0]}
+    say("floor ...")
+    floor = _floor(log, params, make_controller("rs", model, params, solver), n_states=60 if quick else 200)
+    say("ODE rollout ...")
+    for _ in range(1 if quick else 3):
+        ctrl = make_controller("rs", model, params, solver)
+        t0 = time.perf_counter()
+        rollout(PLANTS.get("ode")(params), ctrl, params, setup.q0)
+        wall["ode"].append(time.perf_counter() - t0)
+    sim_t = float(log.t[-1] - log.t[0])
+    res: dict[str, Any] = {
+        "step_us": step_us,
+        "floor_us": {k: v["total"] for k, v in floor.items()},
+        "floor_parts_us": floor,
+        "step_over_floor": {k: step_us[k]["median"] / floor[k]["total"] for k in floor if k in step_us},
+        "rollout_s": {"mujoco": _median(wall["mujoco"]), "ode": _median(wall["ode"]),
+                      "ode_over_mujoco": _median(wall["ode"]) / _median(wall["mujoco"])},
+        "realtime_factor_mujoco": sim_t / _median(wall["mujoco"]),
+        "simulated_s": sim_t,
+        "learn_s": _median(learn_s),
+        "solver": solver,
+        "repeats": reps,
+        "machine": _machine(),
+    }
+    say("worker throughput ...")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "model.npz")
+        model.save(path)
+        res["workers"] = _throughput(path, solver, 4 if quick else 12)
+    res["reproduce_no_video_s"] = None
+    if not quick:
+        say("reproduce --no-video ...")
+        ts = []
+        for _ in range(3):
+            with tempfile.TemporaryDirectory() as tmp:
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "impact_lfd", "reproduce", "--no-video", "--out",
+                                os.path.join(tmp, "r")], check=True, capture_output=True)
+                ts.append(time.perf_counter() - t0)
+        res["reproduce_no_video_s"] = _median(ts)
+        res["reproduce_no_video_runs_s"] = ts
+    return res
