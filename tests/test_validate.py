@@ -53,3 +53,29 @@ def test_validate_command_writes_json_and_plots(tmp_path):
     assert all((out / f"validate_{c}.png").stat().st_size > 10_000 for c in ("drop", "squeeze", "push"))
     # an existing run is not overwritten without --force
     assert main(["validate", "--out", str(out)]) == 2
+
+
+def _fake_validation(rel_err: float):
+    """A ``write_validation`` stand-in whose drop case has ``rel_err`` on every drop tolerance."""
+
+    def write_validation(out, params, cases, progress=None):
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "validate.json").write_text("{}")
+        return {"drop": {"relative_error": {k: rel_err for k in TOLERANCES["drop"]}}}
+
+    return write_validation
+
+
+@pytest.mark.parametrize("rel_err, code", [(0.0, 0), (1.0, 1)])
+def test_validate_command_exits_1_when_a_check_is_out_of_tolerance(tmp_path, monkeypatch, capsys,
+                                                                   rel_err, code):
+    import impact_lfd.validate as validate
+
+    monkeypatch.setattr(validate, "write_validation", _fake_validation(rel_err))
+    assert main(["validate", "--out", str(tmp_path / "v"), "--cases", "drop"]) == code
+    cap = capsys.readouterr()
+    # every check is still printed, and the json is still written
+    assert all(k in cap.out for k in TOLERANCES["drop"])
+    assert (tmp_path / "v" / "validate.json").exists()
+    assert ("OUT OF TOLERANCE" in cap.out) == (code == 1)
+    assert ("out of tolerance" in cap.err) == (code == 1)

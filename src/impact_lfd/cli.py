@@ -122,6 +122,10 @@ def cmd_validate(args) -> int:
         line = ", ".join(f"{k} {'ok' if v else 'OUT OF TOLERANCE'}" for k, v in checks.items())
         print(f"{case}: {line}")
     print(f"wrote {out / 'validate.json'} ({time.perf_counter() - t0:.1f} s)")
+    failed = [f"{case}.{k}" for case, checks in ok.items() for k, v in checks.items() if not v]
+    if failed:
+        print(f"impact-lfd: {len(failed)} check(s) out of tolerance: {', '.join(failed)}", file=sys.stderr)
+        return EXIT_FAILURE
     return 0
 
 
