@@ -113,3 +113,20 @@ def test_a_runaway_closed_loop_stops_with_a_typed_failure_and_keeps_its_log():
     # the joint damping caps the speed at 2000 N / b (20 m/s): 5.2 m takes ~0.3 s, not the 2 s asked for
     assert log.t[-1] < 0.5 and len(log) == round(log.t[-1] / p.sim.dt) + 1
     assert abs(log.q[-1, 3]) > p.sim.workspace_limit and np.all(np.isfinite(log.q))
+
+
+def test_task_contact_times_ignore_an_end_effector_past_the_side_line(demo):
+    """delta_1 > 0 above the box is no contact (rollout.ee_touching): the contact time stays put."""
+    import dataclasses
+
+    from impact_lfd.demos import ee_contact_times, task_statistics
+    from impact_lfd.state import BOX_POS, EE1
+
+    p = Params()
+    t_true = ee_contact_times(demo, p)
+    assert t_true[0] == pytest.approx(task_statistics([demo])["ee_contact_time_mean"][0])
+    fake = dataclasses.replace(demo, q=demo.q.copy(), delta=demo.delta.copy())
+    fake.q[:10, EE1.start + 1] = fake.q[:10, BOX_POS.start + 1] + 10 * p.model.h_b  # far above the box ...
+    fake.delta[:10, 0] = 1e-3                                         # ... beyond the side's line
+    assert ee_contact_times(fake, p) == t_true
+    assert task_statistics([fake], p)["ee_contact_time_mean"] == task_statistics([demo], p)["ee_contact_time_mean"]

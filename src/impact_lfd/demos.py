@@ -15,7 +15,7 @@ import numpy as np
 
 from impact_lfd.log import EVENTS, RolloutLog, save_rollouts
 from impact_lfd.params import Params
-from impact_lfd.rollout import DemoController, rollout
+from impact_lfd.rollout import DemoController, ee_touching, rollout
 
 
 def make_plant(name: str, params: Params):
@@ -100,28 +100,37 @@ def demo_statistics(logs: list[RolloutLog]) -> dict[str, Any]:
             "events": ev}
 
 
-def task_statistics(logs: list[RolloutLog]) -> dict[str, Any]:
-    """What executions need from the demonstrations: mean initial state, mean final
-    box pose, per-end-effector contact times and the majority corner order."""
-    from impact_lfd.state import C_EE
+def _mean(x) -> float:
+    """Mean over the demonstrations that have the value (NaN where none has it)."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(x.mean()) if x.size else math.nan
 
+
+def ee_contact_times(log: RolloutLog, params: Params) -> list[float]:
+    """Per end effector, the first time it touches the box (NaN if never).
+
+    "Touching" is :func:`impact_lfd.rollout.ee_touching`: delta_j > 0 (4-6,
+    4-7) while level with its side, the readout the controllers saw.
+    """
+    on = ee_touching(log, params)
+    return [float(log.t[np.argmax(on[:, j])]) if on[:, j].any() else math.nan for j in range(2)]
+
+
+def task_statistics(logs: list[RolloutLog], params: Params | None = None) -> dict[str, Any]:
+    """What executions need from the demonstrations: mean initial state, mean final
+    box pose, per-end-effector contact times and the majority corner order.
+
+    ``params`` gives the geometry of the contact readout (default ``Params()``;
+    both physics variants share it).
+    """
+    params = params or Params()
     q0 = np.mean([lg.q[0] for lg in logs], axis=0)
     qf = np.mean([lg.q[-1] for lg in logs], axis=0)
-
-    contact = []
-    for lg in logs:
-        on = lg.delta[:, C_EE] > 0
-        contact.append([float(lg.t[np.argmax(on[:, j])]) if on[:, j].any() else math.nan for j in range(2)])
+    contact = np.array([ee_contact_times(lg, params) for lg in logs])
     corners = [lg.first_corner for lg in logs if lg.first_corner]
     majority = max(("left", "right"), key=corners.count) if corners else None
-    def _mean(x) -> float:
-        """Mean over the demonstrations that have the value (NaN where none has it)."""
-        x = np.asarray(x, dtype=float)
-        x = x[np.isfinite(x)]
-        return float(x.mean()) if x.size else math.nan
-
     ev = {k: _mean([lg.events[k] for lg in logs]) for k in EVENTS}
-    contact = np.array(contact)
     return {"q0_mean": q0.tolist(), "final_box_pose_mean": qf[:3].tolist(),
             "ee_contact_time_mean": [_mean(contact[:, j]) for j in range(2)],
             "first_corner_majority": majority, "events_mean": ev}

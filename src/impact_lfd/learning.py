@@ -891,7 +891,7 @@ def learn_command(demos_path, out_path) -> dict[str, Any]:
                                                        if k not in ("rollouts", "params")}}
     from impact_lfd.demos import task_statistics
 
-    prov["task"] = task_statistics(logs)
+    prov["task"] = task_statistics(logs, params)
     model = learn(logs, params, source=demos_path, provenance=prov)
     model.classical = fit_classical(logs, params, source=demos_path)
     diag = diagnostics(model, logs, source=demos_path)
