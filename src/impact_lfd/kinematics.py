@@ -46,11 +46,6 @@ def box_point_jacobian(q: np.ndarray, r: np.ndarray) -> np.ndarray:
     return J
 
 
-def box_point_jdot_qd(q: np.ndarray, qd: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Jdot @ qd of the box-fixed point r: the centripetal term -theta_dot^2 R r, shape (2,)."""
-    return -qd[THETA] ** 2 * (R_AB(q[THETA]) @ r)
-
-
 def ee_in_box(q: np.ndarray) -> np.ndarray:
     """End-effector positions in frame B, rows ^B p_1, ^B p_2, shape (2, 2) [m]."""
     Rt = R_AB(q[THETA]).T

@@ -498,10 +498,6 @@ class LearnedReference:
             raise LearningError(f"mode i = {i}: only mode 1 (box lifted) has a normal-force reference")
         return self._get(t, 1, "mean", (None, self._lam))
 
-    def xi_ref(self, t, i: int) -> np.ndarray:
-        """All signals of mode i (order of ``promps[i].names``)."""
-        return self._get(t, i, "mean", (slice(None), slice(None)))
-
 
 class ClassicalReference:
     """The classical baseline: one ProMP over whole demonstrations, indexed by time only.
@@ -641,10 +637,6 @@ class LearnedModel:
         except (KeyError, TypeError, ValueError, LearningError) as e:
             raise DataFileError(path, "incomplete or inconsistent learned model "
                                       f"({type(e).__name__}: {e})") from None
-
-
-def save_model(model: LearnedModel, path) -> Path:
-    return model.save(path)
 
 
 def load_model(path) -> LearnedModel:

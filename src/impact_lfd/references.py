@@ -164,10 +164,6 @@ class QuinticSpline:
 
     evaluate = __call__
 
-    def position(self, t: float) -> np.ndarray:
-        """Position only at scalar t, shape (n,)."""
-        return self(t)[0]
-
     def sample(self, ts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vectorized evaluation at many times ts, shape (N,); returns three (N, n) arrays."""
         ts = np.asarray(ts, dtype=float).reshape(-1)
