@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from impact_lfd.errors import MissingEventError, ParameterError
-from impact_lfd.params import Params
+from impact_lfd.params import DemoParams, ModelParams, Params
 from impact_lfd.state import BOX, EE, NQ
 
 # coordinate order of the references
@@ -383,7 +383,19 @@ def sample_demo_reference(params: Params, rng: np.random.Generator) -> DemoRefer
         :meth:`DemoReference.lift_reference`).
     """
     dp, mp = params.demo, params.model
-    # 1-7, in this order
+    e_box, e_q0, e_vf, e_x, e_y, e_th, sign = _draw_demo_noise(dp, rng)
+    q0 = _demo_initial_state(dp, mp, e_box, e_q0)
+    ee = _demo_ee_spline(dp, mp, q0, e_vf)
+    lift_p, lift_v, lift_a = _demo_lift_via_points(dp, e_x, e_y, e_th, sign)
+    noise = {"box_x0": [e_box], "ee_q0": e_q0.tolist(), "ee_vf": e_vf.tolist(), "lift_x": e_x.tolist(),
+             "lift_y": e_y.tolist(), "lift_theta": e_th.tolist(), "theta_sign": [sign]}
+    return DemoReference(q0=q0, ee=ee, lift_tau=np.asarray(dp.lift_tau, dtype=float), lift_p=lift_p,
+                         lift_v=lift_v, lift_a=lift_a, theta_sign=sign, force_level=float(dp.force_ref),
+                         force_ramp_time=float(dp.force_ramp_time), noise=noise)
+
+
+def _draw_demo_noise(dp: DemoParams, rng: np.random.Generator):
+    """Draws 1-7 of :func:`sample_demo_reference`, in this order."""
     e_box = float(rng.standard_normal()) * dp.box_x0_std
     e_q0 = rng.standard_normal(4) * np.asarray(dp.ee_q0_std)
     e_vf = rng.standard_normal(4) * np.asarray(dp.ee_vf_std)
@@ -391,22 +403,30 @@ def sample_demo_reference(params: Params, rng: np.random.Generator) -> DemoRefer
     e_y = rng.standard_normal(4) * np.asarray(dp.lift_y_std)
     e_th = rng.standard_normal(4) * np.asarray(dp.lift_theta_std)
     sign = -1.0 if float(rng.random()) < dp.p_theta_negative else 1.0
+    return e_box, e_q0, e_vf, e_x, e_y, e_th, sign
 
-    # initial state: box on the floor at rest, y_b = h_b / 2, theta_b = 0
+
+def _demo_initial_state(dp: DemoParams, mp: ModelParams, e_box: float, e_q0: np.ndarray) -> np.ndarray:
+    """Initial state: box on the floor at rest, y_b = h_b / 2, theta_b = 0; noisy end effectors."""
     q0 = np.zeros(NQ)
     q0[BOX] = (dp.box_x0 + e_box, 0.5 * mp.h_b, 0.0)
     q0[EE] = np.asarray(dp.ee_q0) + e_q0
+    return q0
 
-    # mode 0: one quintic per coordinate, rest -> slightly inside the box
+
+def _demo_ee_spline(dp: DemoParams, mp: ModelParams, q0: np.ndarray, e_vf: np.ndarray) -> QuinticSpline:
+    """Mode 0: one quintic (4-29) per coordinate, rest -> slightly inside the nominal box."""
     y_f = 0.5 * mp.h_b + dp.ee_y_final
     p_f = np.array([dp.box_x0 - 0.5 * mp.w_b + dp.ee_inset, y_f,
                     dp.box_x0 + 0.5 * mp.w_b - dp.ee_inset, y_f])
     v_f = np.asarray(dp.ee_vf) + e_vf
     zero = np.zeros(4)
-    ee = QuinticSpline([0.0, dp.ee_t_end], np.vstack([q0[EE], p_f]), np.vstack([zero, v_f]),
-                       np.vstack([zero, zero]))
+    return QuinticSpline([0.0, dp.ee_t_end], np.vstack([q0[EE], p_f]), np.vstack([zero, v_f]),
+                         np.vstack([zero, zero]))
 
-    # mode 1: via points 2..5 of [x_b, y_b, theta_b]
+
+def _demo_lift_via_points(dp: DemoParams, e_x: np.ndarray, e_y: np.ndarray, e_th: np.ndarray, sign: float):
+    """Mode 1: via points 2..5 of [x_b, y_b, theta_b], positions, velocities, accelerations (4, 3) each."""
     signed = np.asarray(dp.lift_theta_signed, dtype=bool)
     th = np.asarray(dp.lift_theta) + e_th
     th = np.where(signed, sign * th, th)
@@ -415,9 +435,4 @@ def sample_demo_reference(params: Params, rng: np.random.Generator) -> DemoRefer
     lift_p = np.column_stack([np.asarray(dp.lift_x) + e_x, np.asarray(dp.lift_y) + e_y, th])
     lift_v = np.column_stack([dp.lift_vx, dp.lift_vy, th_v])
     lift_a = np.column_stack([dp.lift_ax, dp.lift_ay, th_a])
-
-    noise = {"box_x0": [e_box], "ee_q0": e_q0.tolist(), "ee_vf": e_vf.tolist(), "lift_x": e_x.tolist(),
-             "lift_y": e_y.tolist(), "lift_theta": e_th.tolist(), "theta_sign": [sign]}
-    return DemoReference(q0=q0, ee=ee, lift_tau=np.asarray(dp.lift_tau, dtype=float), lift_p=lift_p,
-                         lift_v=lift_v, lift_a=lift_a, theta_sign=sign, force_level=float(dp.force_ref),
-                         force_ramp_time=float(dp.force_ramp_time), noise=noise)
+    return lift_p, lift_v, lift_a

@@ -181,6 +181,13 @@ def validate_log(log: RolloutLog, d: int | None = None, source=None, *,
     if mode.shape != (N, 2):
         raise LearningError(f"{w}mode has shape {mode.shape}, expected ({N}, 2)")
     dt = _sampling_step(log, w)
+    _check_events(events, w)
+    _check_mode_blocks(mode, modes, w)
+    return dt
+
+
+def _check_events(events: dict, w: str) -> None:
+    """The events that bound the learned modes are present and in order."""
     for ev in REQUIRED_EVENTS:
         v = events.get(ev, math.nan)
         if v is None or not math.isfinite(float(v)):
@@ -190,6 +197,10 @@ def validate_log(log: RolloutLog, d: int | None = None, source=None, *,
         raise LearningError(f"{w}events out of order: first_ee_contact = {events['first_ee_contact']}, "
                             f"grasp_complete = {events['grasp_complete']}, "
                             f"first_shelf_contact = {events['first_shelf_contact']}")
+
+
+def _check_mode_blocks(mode: np.ndarray, modes: Sequence[int], w: str) -> None:
+    """Each learned mode is one contiguous block of at least 2 samples."""
     for i in modes:
         ik = MODE_OF[i]
         idx = np.flatnonzero((mode[:, 0] == ik[0]) & (mode[:, 1] == ik[1]))
@@ -201,7 +212,6 @@ def validate_log(log: RolloutLog, d: int | None = None, source=None, *,
         if idx[-1] - idx[0] + 1 != idx.size:
             raise LearningError(f"{w}the samples of mode {ik} (i = {i}) are not one contiguous block "
                                 f"(samples {idx[0]}..{idx[-1]} with gaps)")
-    return dt
 
 
 def _check_logs(logs, source) -> list[float]:
