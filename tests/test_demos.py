@@ -91,11 +91,12 @@ class _PushAway:
     name = "push_away"
 
     def __init__(self, params):
-        from impact_lfd.rollout import StepTimer
+        self.last_u = np.zeros(4)
 
-        self.timer, self.last_u = StepTimer(), np.zeros(4)
+    def reset(self):
+        self.last_u = np.zeros(4)
 
-    def __call__(self, t, s, c, tracker):
+    def __call__(self, ctx, detector, mode):
         self.last_u = np.array([-2000.0, 0.0, 0.0, 0.0])
         return self.last_u
 

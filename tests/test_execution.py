@@ -5,23 +5,40 @@ import math
 import numpy as np
 import pytest
 
-from impact_lfd.demos import generate_demos, task_statistics
-from impact_lfd.execution import ClassicalController, RSController, run_execution, tracking_error
-from impact_lfd.learning import diagnostics, fit_classical, learn
+from impact_lfd.control.controllers import (
+    Controller,
+    ImpactAwarePhases,
+    NoImpactPhases,
+    SpreadReference,
+    TimeIndexedReference,
+)
+from impact_lfd.execution import run_execution, tracking_error
+from impact_lfd.learning import diagnostics
 from impact_lfd.log import FREE, IMPACT1, IMPACT2, LIFT, RolloutLog
 from impact_lfd.params import Params
 
 
-@pytest.fixture(scope="module")
-def demos():
-    return generate_demos(5, 0, Params(), progress=False)
+def RSController(p, ref):
+    return Controller(p, SpreadReference(ref), ImpactAwarePhases(), "rs")
+
+
+def ClassicalInterimController(p, ref):
+    return Controller(p, TimeIndexedReference(ref), ImpactAwarePhases(), "classical_interim")
+
+
+def ClassicalController(p, ref):
+    """The textbook time-indexed tracker (fig. 2-1a)."""
+    return Controller(p, TimeIndexedReference(ref), NoImpactPhases(), "classical")
 
 
 @pytest.fixture(scope="module")
-def model(demos):
-    m = learn(demos, Params(), provenance={"task": task_statistics(demos)})
-    m.classical = fit_classical(demos, Params())
-    return m
+def demos(seed0_demos):
+    return seed0_demos
+
+
+@pytest.fixture(scope="module")
+def model(seed0_model):
+    return seed0_model
 
 
 @pytest.mark.slow
@@ -108,7 +125,7 @@ def test_rs_error_does_not_peak_where_the_classical_error_does():
     log = _ee1_log(t, t_imp, v, x0)
     p = Params()
     _, ep_rs, ev_rs = tracking_error(log, RSController(p, _Extended(tau, v, x0)))
-    _, ep_cl, ev_cl = tracking_error(log, ClassicalController(p, _Classical(tau, v, x0)))
+    _, ep_cl, ev_cl = tracking_error(log, ClassicalInterimController(p, _Classical(tau, v, x0)))
     free = t < t_imp
     assert np.nanmax(ev_rs[free]) < 1e-12 and np.nanmax(ep_rs[free]) < 1e-12
     assert np.nanmax(ev_cl[free]) == pytest.approx(v)
@@ -132,16 +149,14 @@ def test_execute_refuses_a_model_of_another_schema(tmp_path, capsys):
 
 
 def test_no_interim_error_runs_through_the_impact_phase():
-    """classical_no_interim compares alpha(t) with the state in the impact phase too (fig. 2-1a)."""
-    from impact_lfd.execution import ClassicalNoInterimController
-
+    """classical compares alpha(t) with the state in the impact phase too (fig. 2-1a)."""
     tau, shift, v, dt = 0.3, -0.03, 0.4, 1e-3       # impact 30 ms EARLY: the EE stops, alpha goes on
     t = np.arange(0.0, 0.5, dt)
     t_imp = tau + shift
     log = _ee1_log(t, t_imp, v)
     p = Params()
-    _, _, ev_cl = tracking_error(log, ClassicalController(p, _Classical(tau, v, 0.0)))
-    _, _, ev_ni = tracking_error(log, ClassicalNoInterimController(p, _Classical(tau, v, 0.0)))
+    _, _, ev_cl = tracking_error(log, ClassicalInterimController(p, _Classical(tau, v, 0.0)))
+    _, _, ev_ni = tracking_error(log, ClassicalController(p, _Classical(tau, v, 0.0)))
     imp = (t >= t_imp) & (t < tau)
     assert np.all(np.isnan(ev_cl[imp]))                 # the interim mode hides the early impact
     np.testing.assert_allclose(ev_ni[imp], v)           # without it the error is the whole jump
@@ -150,21 +165,21 @@ def test_no_interim_error_runs_through_the_impact_phase():
 
 @pytest.mark.slow
 def test_no_interim_baseline_feeds_back_in_the_impact_phase(model):
-    """In the first impact phase classical_no_interim solves a QP, never u(t).
+    """In the first impact phase classical solves a QP, never u(t).
 
     End-effector tasks until both end effectors touch at one sample, then the
     lifting QP (box and force tasks) with the force ramp starting there.
     """
     from impact_lfd.execution import ee_grasp_mask, make_controller
-    from impact_lfd.qp import build_free_qp, build_lift_qp, solve_qp
+    from qp_helpers import free_qp, lift_qp, solve
     from impact_lfd.state import BOX, EE
 
-    log, m = run_execution(model, "nominal", "classical_no_interim")
+    log, m = run_execution(model, "nominal", "classical")
     idx = np.flatnonzero(log.mode_mask(IMPACT1))
     grasped = ee_grasp_mask(log, Params())
     pre, post = idx[~grasped[idx]], idx[grasped[idx]]
     assert pre.size >= 2 and post.size >= 5
-    ctrl = make_controller("classical_no_interim", model, Params())
+    ctrl = make_controller("classical", model, Params())
     _, _, ev = tracking_error(log, ctrl)
     assert np.all(np.isfinite(ev[idx]))
     lo, hi = model.classical.domain
@@ -174,16 +189,16 @@ def test_no_interim_baseline_feeds_back_in_the_impact_phase(model):
     k = int(pre[-1])
     tt = float(log.t[k])
     alpha, alphad = model.classical.q_ref(tt)[EE], model.classical.qd_ref(tt)[EE]
-    built = build_free_qp(log.q[k], log.qd[k], alpha, alphad, np.zeros(4), Params())
-    u = solve_qp(built, t=tt, mode=FREE, q=log.q[k], qd=log.qd[k], backend="piqp-direct").u
+    mq, ctx, ws = free_qp(log.q[k], log.qd[k], alpha, alphad, np.zeros(4), Params(), t=tt)
+    u = solve(ws, ctx)[mq.layout["u"]]
     np.testing.assert_allclose(log.u[k], u, atol=1e-6)
     # ... and lifting after it, with the force ramp from the first sample with both contacts
     k, t_both = int(post[len(post) // 2]), float(log.t[post[0]])
     tt = float(log.t[k])
     alpha, alphad = model.classical.q_ref(tt)[BOX], model.classical.qd_ref(tt)[BOX]
-    built = build_lift_qp(log.q[k], log.qd[k], alpha, alphad, np.zeros(3), model.classical.lambda_ref(tt),
+    mq, ctx, ws = lift_qp(log.q[k], log.qd[k], alpha, alphad, np.zeros(3), model.classical.lambda_ref(tt),
                           Params(), t=tt, t_grasp=t_both)
-    u = solve_qp(built, t=tt, mode=LIFT, q=log.q[k], qd=log.qd[k], backend="piqp-direct").u
+    u = solve(ws, ctx)[mq.layout["u"]]
     np.testing.assert_allclose(log.u[k], u, atol=1e-5)
     assert m["success"]                                  # switching on detected contact closes the grasp
 
@@ -203,7 +218,7 @@ def test_peak_near_demonstrated_impacts_sees_a_run_that_never_gets_there():
     log = RolloutLog(t=t, q=q, qd=qd, u=z, lambda_N=z, lambda_T=z, delta=z - 1.0,
                      mode=np.array([FREE] * t.size))
     task = {"events_mean": {"first_ee_contact": tau + 0.02}, "final_box_pose_mean": [0.0, 0.0, 0.0]}
-    m = metrics(log, ClassicalController(Params(), _Classical(tau, v, 0.0)), task, Params())
+    m = metrics(log, ClassicalInterimController(Params(), _Classical(tau, v, 0.0)), task, Params())
     assert m["peak_error_near_impacts"]["velocity"] is None          # no event, no window
     assert m["peak_error_near_demonstrated_impacts"]["velocity"] == pytest.approx(v)
     m_rs = metrics(log, RSController(Params(), _Extended(tau, v, 0.0)), task, Params())
@@ -211,8 +226,8 @@ def test_peak_near_demonstrated_impacts_sees_a_run_that_never_gets_there():
 
 
 def test_no_interim_task_set_switches_when_both_end_effectors_touch():
-    """classical_no_interim: end-effector tasks until delta_1, delta_2 > 0 at one sample, box tasks from then."""
-    from impact_lfd.execution import ClassicalNoInterimController, ee_grasp_mask
+    """classical: end-effector tasks until delta_1, delta_2 > 0 at one sample, box tasks from then."""
+    from impact_lfd.execution import ee_grasp_mask
     from impact_lfd.log import DONE
 
     t = np.arange(0.0, 0.01, 1e-3)
@@ -224,10 +239,10 @@ def test_no_interim_task_set_switches_when_both_end_effectors_touch():
     log = RolloutLog(t=t, q=z, qd=z, u=d, lambda_N=d, lambda_T=d, delta=d, mode=mode)
     g = ee_grasp_mask(log, Params())
     assert g.tolist() == [False] * 5 + [True] * 5          # latched: the bounce does not undo it
-    ctrl = ClassicalNoInterimController(Params(), _Classical(0.3, 0.4, 0.0))
-    tasks = [ctrl.task_set(tuple(int(x) for x in mode[k]), bool(g[k])) for k in range(t.size)]
+    ctrl = ClassicalController(Params(), _Classical(0.3, 0.4, 0.0))
+    tasks = [ctrl.phases.task_for(tuple(int(x) for x in mode[k]), bool(g[k])) for k in range(t.size)]
     assert tasks == ["ee"] * 5 + ["box"] * 4 + [None]
-    assert ClassicalController(Params(), _Classical(0.3, 0.4, 0.0)).task_set(IMPACT1, True) is None
+    assert ClassicalInterimController(Params(), _Classical(0.3, 0.4, 0.0)).phases.task_for(IMPACT1, True) is None
     _, _, ev = tracking_error(log, ctrl)
     assert np.all(np.isfinite(ev[:-1])) and math.isnan(ev[-1])
     np.testing.assert_allclose(ev[:5], 0.4)                # x_1 rests, alpha moves at v

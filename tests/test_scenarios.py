@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from impact_lfd import execution, learning
+from impact_lfd import execution
+from impact_lfd.registry import SCENARIOS, learning
 
 pytestmark = pytest.mark.slow
 
@@ -73,7 +74,7 @@ def test_disturbed_timing(model, nominal):
     shift = [a - b for a, b in zip(m["ee_contact_times"], nominal["ee_contact_times"], strict=True)]
     assert shift[1] <= -0.02 and shift[0] > 0.0     # pushed towards EE 2: EE 2 early, EE 1 late
     np.testing.assert_allclose(log.meta["box_disturbance_impulse_Ns"],
-                               [execution.DISTURB_BOX_FORCE * execution.DISTURB_DURATION, 0.0, 0.0], rtol=0.03)
+                               [SCENARIOS.get("disturbed").force * SCENARIOS.get("disturbed").duration, 0.0, 0.0], rtol=0.03)
     # the box is not tracked in free motion: the push does not show in RS's error
     assert _first_contact_peak(m) <= 1.25 * _first_contact_peak(nominal)
 

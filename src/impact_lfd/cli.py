@@ -6,6 +6,7 @@ Commands:
     learn      segment, extend and fit one ProMP per mode (chapter 3)
     execute    run one execution with the RS or a classical controller
     reproduce  the whole pipeline: demos, learning, executions, report, videos
+    bench      time a control step against its floor (mj_step + the bare QP solve)
 
 Bad input prints one line ``impact-lfd: error: ...`` and exits with code 2;
 a numerical failure exits with code 1 after saving what was produced.
@@ -20,6 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from impact_lfd.errors import ImpactLfdError, InputError
+from impact_lfd.registry import CONTROLLERS, PLANTS, SCENARIOS
 
 EXIT_INPUT = 2
 EXIT_FAILURE = 1
@@ -63,6 +65,24 @@ def _add_variant(p: argparse.ArgumentParser) -> None:
                         "departures that make the closed loop settle (default; see README)")
 
 
+def _add_plant(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--plant", choices=PLANTS.names(), default="mujoco",
+                   help="physics (default mujoco): " + ", ".join(PLANTS.names()))
+
+
+def _solver(text: str) -> str:
+    from impact_lfd.control.solvers import solver_names
+
+    if text not in solver_names():
+        raise argparse.ArgumentTypeError(f"unknown QP solver {text!r}; valid solvers: {', '.join(solver_names())}")
+    return text
+
+
+def _add_solver(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--solver", type=_solver, default="piqp",
+                   help="QP solver: piqp (default), daqp, or qpsolvers:NAME for any installed qpsolvers backend")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="impact-lfd", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -76,7 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demos", help="generate noisy demonstrations")
     p.add_argument("--n", type=_positive_int, default=5, help="number of demonstrations (default 5)")
     p.add_argument("--seed", type=_seed, default=0, help="random seed, a non-negative integer")
-    p.add_argument("--plant", choices=("mujoco", "ode"), default="mujoco")
+    _add_plant(p)
+    _add_solver(p)
     p.add_argument("--out", default="demos.npz", help="output .npz (a .json summary is written beside it)")
     _add_variant(p)
 
@@ -87,9 +108,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("execute", help="run one execution of a learned model")
     p.add_argument("model", help="learned model .npz written by 'impact-lfd learn'")
-    p.add_argument("--scenario", default="nominal")
-    p.add_argument("--controller", choices=("rs", "classical", "classical_no_interim"), default="rs")
-    p.add_argument("--plant", choices=("mujoco", "ode"), default="mujoco")
+    p.add_argument("--scenario", default="nominal", choices=SCENARIOS.names(),
+                   help="scenario (default nominal): " + ", ".join(SCENARIOS.names()))
+    p.add_argument("--controller", choices=CONTROLLERS.names(), default="rs",
+                   help="controller (default rs): " + ", ".join(CONTROLLERS.names()))
+    _add_plant(p)
+    _add_solver(p)
     p.add_argument("--out", default="run.npz", help="output .npz log (metrics in a .json beside it)")
 
     p = sub.add_parser("reproduce", help="run the whole pipeline and write a report")
@@ -98,6 +122,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-video", action="store_true", help="skip rendering the MP4 videos")
     p.add_argument("--force", action="store_true", help="overwrite a previous run in --out")
     _add_variant(p)
+
+    p = sub.add_parser("bench", help="time a control step against its floor (mj_step + bare QP solve)")
+    p.add_argument("--out", default="bench.json", help="output JSON (default bench.json)")
+    p.add_argument("--quick", action="store_true", help="fewer repeats, no reproduce timing")
+    _add_solver(p)
     return ap
 
 
@@ -136,6 +165,7 @@ def cmd_demos(args) -> int:
     out = check_output_file(args.out, suffix=".npz")
     params = _params(args.variant)
     t0 = time.perf_counter()
+    params = params.replace(controller=params.controller.replace(qp_solver=args.solver))
     logs = generate_demos(args.n, args.seed, params, args.plant,
                           on_demo=lambda d, lg: print(demo_line(d, lg), flush=True))
     npz, js = save_demos(out, logs, params, args.seed, args.plant)
@@ -167,17 +197,15 @@ def cmd_learn(args) -> int:
 
 
 def cmd_execute(args) -> int:
-    from impact_lfd.execution import ALL_SCENARIOS, run_execution
+    from impact_lfd.execution import run_execution
     from impact_lfd.io import check_output_file, write_json
     from impact_lfd.learning import load_model
     from impact_lfd.log import save_rollouts
 
-    if args.scenario not in ALL_SCENARIOS:
-        raise InputError(f"unknown scenario {args.scenario!r}; valid scenarios: {', '.join(ALL_SCENARIOS)}")
     out = check_output_file(args.out, suffix=".npz")
     model = load_model(args.model)
     t0 = time.perf_counter()
-    log, m = run_execution(model, args.scenario, args.controller, args.plant)
+    log, m = run_execution(model, args.scenario, args.controller, args.plant, solver=args.solver)
     js = out.with_suffix(".json")
     save_rollouts(out, [log], kind="execution",
                   header={"model": str(args.model), "scenario": args.scenario, "controller": args.controller,
@@ -208,7 +236,7 @@ def cmd_reproduce(args) -> int:
     ok = {sc: {c: bool(m.get("success")) for c, m in d.items()} for sc, d in s.get("executions", {}).items()}
     for sc, d in ok.items():
         print(f"{sc:>20s}: " + ", ".join(f"{c} {'ok' if v else 'FAIL'}" for c, v in d.items()))
-    for b in ("classical", "classical_no_interim"):
+    for b in [c for c in CONTROLLERS.names() if c != "rs"]:
         rat, failed = peak_velocity_ratios(s, b), baseline_failed(s, b)
         print(f"peak velocity error near impacts, RS / {b}: "
               + ", ".join(f"{sc} {_fmt(r)}{' (baseline failed)' if failed.get(sc) else ''}"
@@ -222,8 +250,26 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    from impact_lfd.bench import bench
+    from impact_lfd.io import check_output_file, write_json
+
+    out = check_output_file(args.out, suffix=".json")
+    res = bench(solver=args.solver, quick=args.quick, progress=lambda s: print(f"  bench: {s}", file=sys.stderr))
+    write_json(out, res)
+    for k, v in res["step_us"].items():
+        print(f"{k:>12s} step {v['median']:6.1f} us (floor {res['floor_us'][k]:6.1f} us, "
+              f"{res['step_over_floor'][k]:.2f}x): " + ", ".join(f"{p} {v[p]:.1f}" for p in
+                                                               ("physics", "readout", "reference", "qp_build",
+                                                                "qp_solve", "other") if p in v))
+    print(f"RS rollout {res['rollout_s']['mujoco']:.3f} s on MuJoCo ({res['realtime_factor_mujoco']:.1f}x real "
+          f"time), {res['rollout_s']['ode']:.2f} s on the ODE plant; learn {res['learn_s']:.2f} s; "
+          f"2 workers {res['workers']['speedup_2_over_1']:.2f}x one; wrote {out}")
+    return 0
+
+
 COMMANDS = {"validate": cmd_validate, "demos": cmd_demos, "learn": cmd_learn, "execute": cmd_execute,
-            "reproduce": cmd_reproduce}
+            "reproduce": cmd_reproduce, "bench": cmd_bench}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

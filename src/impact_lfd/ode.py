@@ -456,7 +456,7 @@ class OdePlant(Plant):
         matrix is diagonal in these coordinates); it leaves the Jacobian unchanged.
         """
         x = self._require()
-        u_arr = check_input(u, self._t)
+        u_arr = check_input(u, self._t, x[:NQ].copy(), x[NQ:].copy())
         self._u = u_arr.tolist()
         self._box_acc = None if f_box is None else check_box_force(f_box, self._t) * self._box_inv_mass
         t1 = self._t + self.params.sim.dt

@@ -52,9 +52,23 @@ class MujocoPlant(Plant):
         self._substeps = self.params.sim.mj_substeps
         self._fresh = False
         key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
+        # views of the data's arrays (they stay valid: MjData never reallocates them)
+        self._bind_views()
+        # u is written into ctrl in the order of ACTUATOR_NAMES
+        if len(self._act) != self.model.nu:
+            raise ParameterError(f"the model has {self.model.nu} actuators; the plant drives exactly {len(self._act)}")
+        self._act_order = np.argsort(self._act)
+        self._act_in_order = bool(np.array_equal(self._act, np.arange(len(self._act))))
+        self._applied = False
         mujoco.mj_resetDataKeyframe(m, self.data, key)
         mujoco.mj_forward(m, self.data)
         self._fresh = True
+
+    def _bind_views(self) -> None:
+        d = self.data
+        self._ctrl = d.ctrl
+        self._qpos, self._qvel = d.qpos, d.qvel
+        self._warnings = d.warning.number
 
     # -- Plant interface ----------------------------------------------------
     def reset(self, state: State) -> None:
@@ -64,6 +78,7 @@ class MujocoPlant(Plant):
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
             raise ParameterError("initial state holds NaN or Inf")
         mujoco.mj_resetData(self.model, self.data)
+        self._applied = False
         self.data.qpos[self._qadr] = q
         self.data.qvel[self._vadr] = qd
         self.data.time = float(state.t)
@@ -72,19 +87,25 @@ class MujocoPlant(Plant):
 
     def step(self, u: np.ndarray, f_box: np.ndarray | None = None) -> None:
         d = self.data
-        u = check_input(u, d.time)
-        d.ctrl[self._act] = u
+        if not (type(u) is np.ndarray and u.shape == (4,) and math.isfinite(float(u.sum()))):
+            u = check_input(u, d.time, d.qpos[self._qadr].copy(), d.qvel[self._vadr].copy())
+        self._ctrl[:] = u if self._act_in_order else u[self._act_order]
         # the box joints are x_b, y_b (slides) and theta_b (hinge at the centre): qfrc_applied
         # on them is the generalized force [f_x, f_y, tau] of the thesis's coordinates
-        d.qfrc_applied[self._vadr_box] = 0.0 if f_box is None else check_box_force(f_box, d.time)
-        m = self.model
+        if f_box is not None:
+            d.qfrc_applied[self._vadr_box] = check_box_force(f_box, d.time)
+            self._applied = True
+        elif self._applied:
+            d.qfrc_applied[self._vadr_box] = 0.0
+            self._applied = False
+        m, step = self.model, mujoco.mj_step
         for _ in range(self._substeps):
-            mujoco.mj_step(m, d)
+            step(m, d)
         self._fresh = False
         # one reduction per array: a NaN/Inf anywhere makes the sum non-finite
-        if not (math.isfinite(d.qpos.sum()) and math.isfinite(d.qvel.sum())):
+        if not (math.isfinite(float(self._qpos.sum())) and math.isfinite(float(self._qvel.sum()))):
             raise SimulationDiverged("MuJoCo state became NaN/Inf", t=d.time)
-        if d.warning.number.any():
+        if self._warnings.any():
             names = [mujoco.mjtWarning(i).name for i, k in enumerate(d.warning.number) if k]
             raise SimulationDiverged(f"MuJoCo warnings {names}", t=d.time,
                                      q=d.qpos[self._qadr].copy(), qd=d.qvel[self._vadr].copy())

@@ -72,7 +72,10 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
 
     Args:
         plant: a fresh or reusable plant; it is reset to (q0, qd0) at t = 0.
-        controller: a :class:`~impact_lfd.control.controllers.Controller`; it is reset first.
+        controller: a :class:`~impact_lfd.control.controllers.Controller`, or any object with
+            ``name``, ``last_u``, ``reset()`` and ``__call__(ctx, detector, mode) -> u`` (4,) [N]
+            (and optionally a ``robot`` model that fills the context; default the planar task's);
+            it is reset first.
         params: run parameters (``sim.dt``, ``sim.settle_time``, ``demo.duration``).
         q0, qd0: initial state, shape (7,) each (qd0 defaults to zero).
         t_end: longest rollout [s] (default ``params.demo.duration``).
@@ -97,8 +100,12 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
     detector.reset()
     controller.reset()
     controller.timer = timer
-    ctx = controller.new_context()
-    robot = controller.robot
+    robot = getattr(controller, "robot", None)
+    if robot is None:
+        from impact_lfd.control.context import PlanarModel
+
+        robot = PlanarModel(params)
+    ctx = robot.new_context()
     B = _Buffers(n_max)
     failure = None
     box_impulse = np.zeros(3)

@@ -97,7 +97,7 @@ def check_box_force(f_box, t: float) -> np.ndarray:
     return f
 
 
-def check_input(u, t: float) -> np.ndarray:
+def check_input(u, t: float, q=None, qd=None) -> np.ndarray:
     """``u`` of ``Plant.step`` as a (4,) float array.
 
     Raises:
@@ -110,7 +110,7 @@ def check_input(u, t: float) -> np.ndarray:
     if a.shape != (NU,):
         raise InputError(f"input u must have shape ({NU},) [u_1x, u_1y, u_2x, u_2y] in N, got shape {a.shape}")
     if not (np.isfinite(a).all()):
-        raise SimulationDiverged(f"input u = {a.tolist()} has NaN/Inf", t=t)
+        raise SimulationDiverged(f"input u = {a.tolist()} has NaN/Inf", t=t, q=q, qd=qd)
     return a
 
 

@@ -148,10 +148,11 @@ class QPWorkspace:
         return self.mode_qp.n
 
     def problem(self):
-        """A ``qpsolvers.Problem`` that shares the buffers (valid until the next build)."""
+        """A ``qpsolvers.Problem`` that shares the buffers (valid until the next build; P is a writable copy,
+        which some backends require)."""
         import qpsolvers
 
-        return qpsolvers.Problem(self.P, self.q, self.G, self.h, self.A, self.b)
+        return qpsolvers.Problem(np.array(self.P), self.q, self.G, self.h, self.A, self.b)
 
     def copy_problem(self):
         """A ``qpsolvers.Problem`` with copies of the buffers."""

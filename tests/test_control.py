@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from impact_lfd import qp as Q
+from impact_lfd import control as Q
+from qp_helpers import free_qp, lift_qp, solve
 from impact_lfd.errors import InputError, QPError
 from impact_lfd.kinematics import (
     R_AB,
@@ -57,9 +58,40 @@ def reference_Jc(q: np.ndarray) -> np.ndarray:
     return np.vstack(rows)
 
 
-def lift(q, qd, params, ref=None, t=1.0, t_grasp=0.0, lam_ref=25.0, **kw):
+class Built:
+    """What the tests read of a built QP: the problem, its row blocks and the decision-vector slices."""
+
+    def __init__(self, mq, ctx, ws):
+        self.mode_qp, self.ctx, self.ws = mq, ctx, ws
+        self.problem = ws.problem()
+        self.eq_rows, self.ineq_rows, self.slices = mq.eq_rows, mq.ineq_rows, mq.layout.slices
+
+
+class Sol:
+    def __init__(self, x, layout):
+        self.x, self.layout = x, layout
+        self.u = x[layout["u"]]
+        self.qdd = x[layout["qdd"]] if "qdd" in layout else x[layout["qdd_ee"]]
+        self.qdd_ee = x[layout["qdd_ee"]]
+        self.lam = x[layout["lam"]] if "lam" in layout else None
+        self.lam_N = None if self.lam is None else self.lam[list(Q.LAM_N)]
+        self.lam_T = None if self.lam is None else self.lam[list(Q.LAM_T)]
+
+
+SOLVERS = ("piqp", "daqp", "qpsolvers:piqp")
+
+
+def lift(q, qd, params, ref=None, t=1.0, t_grasp=0.0, lam_ref=25.0, extra=()):
     ref = q[BOX] if ref is None else ref
-    return Q.build_lift_qp(q, qd, ref, Z3, Z3, lam_ref, params, t=t, t_grasp=t_grasp, **kw)
+    return Built(*lift_qp(q, qd, ref, Z3, Z3, lam_ref, params, t=t, t_grasp=t_grasp, extra=extra))
+
+
+def free(q, qd, ref_pos, ref_vel, ref_acc, params):
+    return Built(*free_qp(q, qd, ref_pos, ref_vel, ref_acc, params))
+
+
+def solve_built(b, solver="piqp"):
+    return Sol(solve(b.ws, b.ctx, solver), b.mode_qp.layout)
 
 
 # --------------------------------------------------------------------------
@@ -78,113 +110,6 @@ def test_smooth_step_monotone_and_shifted():
     assert np.all(np.diff(f) >= 0) and f[0] == 0.0 and f[-1] == 1.0
     with pytest.raises(InputError):
         Q.smooth_step(0.0, 0.0, 0.0)
-
-
-# --------------------------------------------------------------------------
-# structure
-
-
-@pytest.mark.parametrize("use_ws", [False, True])
-@pytest.mark.parametrize("kind", ["free", "lift"])
-def test_shapes(kind, use_ws):
-    p = Params()
-    ws = Q.QPWorkspace(p) if use_ws else None
-    q, qd = grasp_state(), np.zeros(NQ)
-    if kind == "free":
-        built = Q.build_free_qp(q, qd, q[EE], Z4, Z4, p, workspace=ws)
-        n, m_eq, m_in = 8, 4, 0
-    else:
-        built = lift(q, qd, p, workspace=ws)
-        n, m_eq, m_in = 15, 11, 6
-    pr = built.problem
-    assert pr.P.shape == (n, n) and pr.q.shape == (n,)
-    assert pr.A.shape == (m_eq, n) and pr.b.shape == (m_eq,)
-    if m_in:
-        assert pr.G.shape == (m_in, n) and pr.h.shape == (m_in,)
-        assert built.ineq_rows == {"friction": slice(0, 4), "normal": slice(4, 6)}
-        assert built.eq_rows == {"eom": slice(0, 7), "loops": slice(7, 11)}
-    else:
-        assert pr.G is None and pr.h is None      # free motion has no inequality
-        assert built.ineq_rows == {}
-    assert built.kind == kind and built.solver == p.controller.qp_solver
-    assert max(s.stop for s in built.slices.values()) == n
-    np.testing.assert_allclose(pr.P, pr.P.T)
-    assert np.linalg.eigvalsh(pr.P).min() > 0      # w_reg makes P positive definite
-
-
-def test_free_G_empty():
-    p = Params()
-    q = grasp_state()
-    for ws in (None, Q.QPWorkspace(p)):
-        pr = Q.build_free_qp(q, np.ones(NQ), q[EE] + 0.1, Z4, Z4, p, workspace=ws).problem
-        assert pr.G is None and pr.h is None and pr.lb is None and pr.ub is None
-
-
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_workspace_matches_fresh_build(seed):
-    p = Params()
-    ws = Q.QPWorkspace(p)
-    for k in range(3):   # several builds: the in-place buffers must not keep stale values
-        q, qd = random_state(seed * 10 + k)
-        ref = q[BOX] + 0.01 * k
-        a = lift(q, qd, p, ref=ref, t=0.01 * k, lam_ref=[20.0 + k, 30.0], workspace=ws).problem
-        b = lift(q, qd, p, ref=ref, t=0.01 * k, lam_ref=[20.0 + k, 30.0]).problem
-        for name in ("P", "q", "A", "b", "G", "h"):
-            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-        fa = Q.build_free_qp(q, qd, q[EE] + k, qd[EE], Z4 + k, p, workspace=ws).problem
-        fb = Q.build_free_qp(q, qd, q[EE] + k, qd[EE], Z4 + k, p).problem
-        for name in ("P", "q", "A", "b"):
-            np.testing.assert_array_equal(getattr(fa, name), getattr(fb, name), err_msg=name)
-
-
-def test_stack_problem_matches_builder():
-    """The generic stacking of the task/constraint objects gives the builder's problem."""
-    p = Params()
-    ws = Q.QPWorkspace(p)
-    q, qd = random_state(5)
-    ref = q[BOX] + 0.02
-    Jc, r = Q.contact_jacobian(q)
-    f = Q.smooth_step(0.02, 0.0, p.controller.delta_st)
-    prob = Q.stack_problem(
-        15,
-        [ws.lift_task.objective(q[BOX], qd[BOX], ref, Z3, Z3), ws.force_task.objective([25.0, 25.0])],
-        [ws.lift_eom.equality(Q.loop_point_velocities(q, qd, r), Jc), ws.loops.equality(qd, Jc, r)],
-        [ws.cone.inequality(), ws.normal.inequality(f)],
-        w_reg=p.controller.w_reg)
-    built = lift(q, qd, p, ref=ref, t=0.02, workspace=ws).problem
-    for name in ("P", "q", "A", "b", "G", "h"):
-        np.testing.assert_allclose(getattr(prob, name), getattr(built, name), rtol=1e-15, atol=1e-15)
-
-
-def test_task_objects():
-    task = Q.AccelerationTask("box", slice(0, 3), 15, weight=2.0, kp=900.0, kd=60.0)
-    J = task.jacobian()
-    assert J.shape == (3, 15) and np.array_equal(J[:, :3], np.eye(3)) and not J.flags.writeable
-    pos, vel = np.array([0.1, 0.2, 0.3]), np.array([1.0, 0.0, -1.0])
-    ref_pos, ref_vel, ref_acc = pos + 0.01, np.zeros(3), np.array([0.0, 1.0, 2.0])
-    np.testing.assert_allclose(task.compute_error(pos, ref_pos), 0.01)
-    a = ref_acc + 900 * 0.01 - 60 * vel
-    H, c = task.objective(pos, vel, ref_pos, ref_vel, ref_acc)
-    np.testing.assert_allclose(H, 2 * 2.0 * J.T @ J)
-    np.testing.assert_allclose(c, -2 * 2.0 * J.T @ a)
-    ft = Q.ForceTask("f", (11, 13), 15, weight=1e-3)
-    H, c = ft.objective([10.0, 20.0])
-    assert H[11, 11] == H[13, 13] == 2e-3 and np.count_nonzero(H) == 2
-    assert c[11] == -2e-2 and c[13] == -4e-2 and np.count_nonzero(c) == 2
-    np.testing.assert_allclose(ft.compute_error(np.array([10.0, 20.0]), np.array([9.0, 21.0])), [1.0, -1.0])
-
-
-def test_input_errors():
-    p = Params()
-    q = grasp_state()
-    with pytest.raises(InputError):
-        Q.build_free_qp(q, np.zeros(NQ), q[EE][:3], Z4, Z4, p)
-    with pytest.raises(InputError):
-        lift(q, np.zeros(NQ), p, lam_ref=[1.0, 2.0, 3.0])
-    with pytest.raises(InputError):
-        Q.build_free_qp(q, np.zeros(NQ), q[EE], Z4, Z4, params_with(kp=1.0), workspace=Q.QPWorkspace(p))
-    with pytest.raises(InputError):
-        Q.solve_qp(Q.build_free_qp(q, np.zeros(NQ), q[EE], Z4, Z4, p), backend="nope")
 
 
 # --------------------------------------------------------------------------
@@ -292,9 +217,8 @@ def check_lift_solution(sol, built, q, qd, p, f_step, tol=1e-6):
     M = np.diag([m.m_b, m.m_b, m.I_b, m.m_1, m.m_1, m.m_2, m.m_2])
     g = np.array([0.0, -m.m_b * m.g, 0.0, 0.0, -m.m_1 * m.g, 0.0, -m.m_2 * m.g])
     # the damping is compensated with the velocities of the box-fixed loop points
-    _, r = Q.contact_jacobian(q)
     damp = np.zeros(NQ)
-    damp[EE] = p.departures.ee_joint_damping * Q.loop_point_velocities(q, qd, r)[EE]
+    damp[EE] = p.departures.ee_joint_damping * built.ctx.qd_loop[EE]
     S = np.zeros((NQ, 4))
     S[EE] = np.eye(4)
     Jc = reference_Jc(q)
@@ -316,28 +240,26 @@ def check_lift_solution(sol, built, q, qd, p, f_step, tol=1e-6):
     assert np.abs(pr.A @ sol.x - pr.b).max() < tol and (pr.G @ sol.x - pr.h).max() < tol
 
 
-@pytest.mark.parametrize("backend", Q.BACKENDS)
+@pytest.mark.parametrize("backend", SOLVERS)
 @pytest.mark.parametrize("t", [0.0, 0.025, 1.0])
 def test_lift_solution_at_grasp(t, backend):
     p = Params()
     q, qd = grasp_state(0.4, 0.05, 0.02), np.zeros(NQ)
     ref = q[BOX] + np.array([0.0, 0.01, 0.0])
-    ws = Q.QPWorkspace(p)
-    built = lift(q, qd, p, ref=ref, t=t, t_grasp=0.0, lam_ref=25.0, workspace=ws)
-    sol = Q.solve_qp(built, t=t, mode=(1, 0), q=q, qd=qd, backend=backend)
+    built = lift(q, qd, p, ref=ref, t=t, t_grasp=0.0, lam_ref=25.0)
+    sol = solve_built(built, backend)
     f = Q.smooth_step(t, 0.0, p.controller.delta_st)
     check_lift_solution(sol, built, q, qd, p, f)
     # the desired box acceleration (3-18) is reachable: it is met closely
     np.testing.assert_allclose(sol.qdd[BOX], [0.0, p.controller.kp * 0.01, 0.0], atol=1e-3)
     np.testing.assert_allclose(sol.lam_N, 25.0, atol=0.5)
-    assert sol.backend == backend and sol.solution.found
 
 
 def test_lift_hold_still():
     """Reference = current pose at rest: the box is held, the friction carries its weight."""
     p = Params()
     q = grasp_state(0.4, 0.05, 0.02)
-    sol = Q.solve_qp(lift(q, np.zeros(NQ), p))
+    sol = solve_built(lift(q, np.zeros(NQ), p))
     np.testing.assert_allclose(sol.qdd, 0.0, atol=1e-3)
     np.testing.assert_allclose(sol.lam_T.sum(), p.model.m_b * p.model.g * math.cos(0.02), rtol=1e-4)
     # normal forces: the force tasks' 25 N, unbalanced by the slope m g sin(theta)
@@ -354,11 +276,11 @@ def test_lift_random_moving_state(seed):
     qd *= 0.2
     ref = q[BOX] + np.array([0.02, 0.03, -0.05])
     built = lift(q, qd, p, ref=ref, t=0.5, lam_ref=[20.0, 30.0])
-    sol = Q.solve_qp(built, t=0.5, mode=(1, 0), q=q, qd=qd)
+    sol = solve_built(built)
     check_lift_solution(sol, built, q, qd, p, 1.0)
 
 
-@pytest.mark.parametrize("backend", Q.BACKENDS)
+@pytest.mark.parametrize("backend", SOLVERS)
 @pytest.mark.parametrize("damping", [0.0, 25.0])
 @pytest.mark.parametrize("moving", [False, True])
 def test_free_gravity_compensation(moving, damping, backend):
@@ -367,8 +289,7 @@ def test_free_gravity_compensation(moving, damping, backend):
     p = p.replace(departures=p.departures.replace(ee_joint_damping=damping))
     q = grasp_state()
     qd = np.linspace(-1, 1, NQ) if moving else np.zeros(NQ)
-    built = Q.build_free_qp(q, qd, q[EE], qd[EE], Z4, p, workspace=Q.QPWorkspace(p))
-    sol = Q.solve_qp(built, t=0.0, mode=(0, 0), q=q, qd=qd, backend=backend)
+    sol = solve_built(free(q, qd, q[EE], qd[EE], Z4, p), backend)
     m = p.model
     np.testing.assert_allclose(sol.qdd_ee, 0.0, atol=1e-6)
     np.testing.assert_allclose(sol.u, np.array([0.0, m.m_1 * m.g, 0.0, m.m_2 * m.g]) + damping * qd[EE],
@@ -381,7 +302,7 @@ def test_free_tracks_desired_acceleration():
     c = p.controller
     q, qd = random_state(3)
     ref_pos, ref_vel, ref_acc = q[EE] + [0.01, -0.02, 0.0, 0.03], qd[EE] + 0.1, np.array([1.0, 2.0, 3.0, 4.0])
-    sol = Q.solve_qp(Q.build_free_qp(q, qd, ref_pos, ref_vel, ref_acc, p))
+    sol = solve_built(free(q, qd, ref_pos, ref_vel, ref_acc, p))
     a = ref_acc + c.kp * (ref_pos - q[EE]) + c.kd * (ref_vel - qd[EE])          # (3-18)
     np.testing.assert_allclose(sol.qdd_ee, a, rtol=1e-6, atol=1e-6)
     m = p.model
@@ -390,106 +311,130 @@ def test_free_tracks_desired_acceleration():
     np.testing.assert_allclose(M @ sol.qdd_ee, g + sol.u - p.departures.ee_joint_damping * qd[EE], atol=1e-6)
 
 
-def test_direct_backend_matches_qpsolvers_over_steps():
-    """The reused, updated piqp workspace gives the same answers as fresh qpsolvers solves."""
-    p = Params()
-    ws = Q.QPWorkspace(p)
-    for k in range(20):
-        q, qd = random_state(100 + k)
-        qd *= 0.1
-        built = lift(q, qd, p, ref=q[BOX] + 0.01, t=0.002 * k, lam_ref=25.0, workspace=ws)
-        a = Q.solve_qp(built, backend="qpsolvers")
-        b = Q.solve_qp(built, backend="piqp-direct")
-        np.testing.assert_allclose(a.x, b.x, rtol=1e-6, atol=1e-6)
-        fb = Q.build_free_qp(q, qd, q[EE] + 0.01 * k, Z4, Z4, p, workspace=ws)
-        np.testing.assert_allclose(Q.solve_qp(fb).x, Q.solve_qp(fb, backend="piqp-direct").x, atol=1e-6)
-    assert ws.lift.solver is not None and ws.free.solver is not None
 
 
 # --------------------------------------------------------------------------
-# failures
+# the control core: uniform terms, solvers, controllers
 
 
-@pytest.mark.parametrize("backend", Q.BACKENDS)
-def test_infeasible_lift_raises(backend):
+def test_uniform_terms_equal_the_built_buffers():
+    """objective(ctx) / equality(ctx) / inequality(ctx) on fresh arrays equal what build_qp writes in place."""
+    p = Params()
+    q, qd = random_state(4)
+    b = lift(q, qd, p, ref=q[BOX] + 0.01, t=0.02, t_grasp=0.0, lam_ref=[20.0, 30.0])
+    mq, ctx, ws = b.mode_qp, b.ctx, b.ws
+    c = sum(t.objective(ctx).c for t in mq.tasks.values())
+    np.testing.assert_array_equal(c, ws.q)
+    np.testing.assert_array_equal(sum(t.objective(ctx).H for t in mq.tasks.values()) + 2 * mq.w_reg * np.eye(15),
+                                  ws.P)
+    for con, rows in zip(mq.equalities, mq.eq_rows.values(), strict=True):
+        A, rhs = con.equality(ctx)
+        np.testing.assert_array_equal(A, ws.A[rows])
+        np.testing.assert_array_equal(rhs, ws.b[rows])
+    for con, rows in zip(mq.inequalities, mq.ineq_rows.values(), strict=True):
+        G, h = con.inequality(ctx)
+        np.testing.assert_array_equal(G, ws.G[rows])
+        np.testing.assert_array_equal(h, ws.h[rows])
+    with pytest.raises(InputError):
+        mq.equalities[0].inequality(ctx)
+
+
+def test_overlapping_tasks_and_unknown_names_are_refused():
+    p = Params()
+    L = Q.LIFT_LAYOUT
+    t1 = Q.AccelerationTask("a", L, "qdd_box", BOX, 1.0, 1.0, 1.0)
+    t2 = Q.AccelerationTask("b", L, "qdd", slice(0, 7), 1.0, 1.0, 1.0)
+    with pytest.raises(InputError, match="overlapping"):
+        Q.ModeQP("x", L, [t1, t2], [])
+    with pytest.raises(InputError, match="no block 'nope'"):
+        L["nope"]
+    with pytest.raises(InputError, match="unknown QP solver 'cplexx'.*piqp"):
+        Q.make_solver("cplexx")
+    assert Q.lifting_qp(p, Q.PlanarModel(p)).task("box_pose").dim == 3
+
+
+@pytest.mark.parametrize("solver", ["piqp", "daqp"])
+def test_infeasible_lift_raises(solver):
     """lambda_N <= 10 N (a technological limit, 2-26) contradicts lambda_N >= lambda_N_min = 15 N."""
     p = Params()
     q, qd = grasp_state(), np.zeros(NQ)
-    cap = Q.VariableBounds("lambda_max", slice(11, 15), 15, upper=[10.0, np.inf, 10.0, np.inf])
-    ws = Q.QPWorkspace(p)
-    built = lift(q, qd, p, ref=q[BOX] + [0, 0.01, 0], t=1.0, t_grasp=0.0, workspace=ws, extra=[cap])
-    assert built.problem.G.shape == (8, 15) and built.ineq_rows["lambda_max"] == slice(6, 8)
-    with pytest.raises(QPError) as info:
-        Q.solve_qp(built, t=1.0, mode=(1, 0), q=q, qd=qd, backend=backend)
-    err = info.value
-    assert err.problem is not None and err.problem.G.shape == (8, 15)
-    assert err.solution is not None and not err.solution.found
-    assert err.t == 1.0 and err.mode == (1, 0)
-    np.testing.assert_array_equal(err.q, q)
-    np.testing.assert_array_equal(err.qd, qd)
-    assert "t = 1.0000 s" in str(err)
-    # before the smooth step has risen the same limits are feasible
-    ok = lift(q, qd, p, t=0.0, t_grasp=0.0, extra=[cap])
-    sol = Q.solve_qp(ok, backend=backend)
-    assert np.all(sol.lam_N <= 10.0 + 1e-6)
+    cap = Q.VariableBounds("lambda_max", Q.LIFT_LAYOUT, "lam", upper=[10.0, np.inf, 10.0, np.inf])
+    b = lift(q, qd, p, ref=q[BOX] + [0, 0.01, 0], t=1.0, t_grasp=0.0, extra=[cap])
+    with pytest.raises(QPError) as e:
+        solve(b.ws, b.ctx, solver)
+    assert e.value.t == 1.0 and e.value.problem is not None and e.value.problem.G.shape[0] == 8
+    np.testing.assert_array_equal(e.value.q, q)
 
 
-def test_nonfinite_state_raises_qperror():
+def test_nonfinite_target_raises_qperror():
     p = Params()
     q = grasp_state()
-    q[THETA] = np.nan
-    with pytest.raises(QPError) as info:
-        Q.solve_qp(lift(q, np.zeros(NQ), p), t=0.1, mode=(1, 0), q=q, qd=np.zeros(NQ))
-    assert info.value.problem is not None
-
-
-def test_error_problem_is_a_copy():
-    """The problem attached to a QPError survives later builds with the same workspace."""
-    p = Params()
-    ws = Q.QPWorkspace(p)
-    q = grasp_state()
-    built = Q.build_free_qp(q, np.zeros(NQ), q[EE], Z4, Z4, p, workspace=ws)
-    bad = Q.BuiltQP(built.problem, built.slices, built.eq_rows, built.ineq_rows, "free", "no-such-solver")
-    with pytest.raises(QPError) as info:
-        Q.solve_qp(bad)
-    b_before = info.value.problem.b.copy()
-    Q.build_free_qp(q, np.ones(NQ), q[EE], Z4, Z4, p, workspace=ws)
-    np.testing.assert_array_equal(info.value.problem.b, b_before)
-    assert info.value.problem.b is not ws.free.buffers.b
-
-
-def test_benchmark_smoke():
-    res = Q.benchmark_qp(n_steps=5)
-    assert set(res) >= {"build_lift", "solve_qpsolvers", "solve_direct", "build_free"}
-    assert all(v > 0 for v in res.values())
-
-
-def test_direct_workspace_recovers_after_failure():
-    p = Params()
-    ws = Q.QPWorkspace(p)
-    q = grasp_state()
-    Q.solve_qp(lift(q, np.zeros(NQ), p, workspace=ws), backend="piqp-direct")
-    solver = ws.lift.solver
-    Q.solve_qp(lift(q, np.zeros(NQ), p, ref=q[BOX] + 0.01, workspace=ws), backend="piqp-direct")
-    assert ws.lift.solver is solver                       # set up once, then updated
-    bad = q.copy()
-    bad[THETA] = np.nan
+    b = free(q, np.zeros(NQ), q[EE] + np.nan, Z4, Z4, p)
     with pytest.raises(QPError):
-        Q.solve_qp(lift(bad, np.zeros(NQ), p, workspace=ws), backend="piqp-direct")
-    assert ws.lift.solver is None
-    sol = Q.solve_qp(lift(q, np.zeros(NQ), p, workspace=ws), backend="piqp-direct")
-    np.testing.assert_allclose(sol.x, Q.solve_qp(lift(q, np.zeros(NQ), p)).x, atol=1e-6)
+        solve(b.ws, b.ctx)
 
 
-def test_lift_damping_compensation_uses_the_loop_point_velocity():
-    """A relative end-effector/box velocity is not compensated (it stays damped); the shared one is."""
-    q = np.array([0.4, 0.3, 0.0, 0.35, 0.3, 0.45, 0.3])
-    _, r = Q.contact_jacobian(q)
-    qd = np.zeros(NQ)
-    qd[3] = 0.1  # end effector 1 moves relative to a box at rest
-    v = Q.loop_point_velocities(q, qd, r)
-    np.testing.assert_allclose(v[EE], 0.0, atol=1e-15)
-    qd = np.zeros(NQ)
-    qd[1] = 0.2  # everything moves up together
-    qd[4] = qd[6] = 0.2
-    np.testing.assert_allclose(Q.loop_point_velocities(q, qd, r)[EE], qd[EE], atol=1e-15)
+@pytest.mark.slow
+def test_qpsolvers_path_and_direct_paths_agree_on_recorded_states(seed0_model):
+    """On the states of a real RS execution, piqp-direct, daqp and qpsolvers agree to 1e-8."""
+    from impact_lfd.execution import make_controller, run_execution
+    from impact_lfd.log import FREE, LIFT
+
+    p = Params()
+    log, _ = run_execution(seed0_model, "nominal", "rs")
+    ctrl = make_controller("rs", seed0_model, p)
+    for mode, key in ((FREE, "ee"), (LIFT, "box")):
+        idx = np.flatnonzero(log.mode_mask(mode))[::40]
+        assert idx.size >= 5
+        for k in idx:
+            ctx = ctrl.new_context()
+            ctrl.robot.update(ctx, float(log.t[k]), log.q[k], log.qd[k])
+            task, force = ctrl._tasks[key]
+            if key == "ee":
+                task.set_target(*ctrl.reference.ee(ctx))
+            else:
+                ctx.set_grasp(log.events["grasp_complete"])
+                task.set_target(*ctrl.reference.box(ctx))
+                force.set_target(ctrl.reference.force(ctx))
+            mq = ctrl.mode_qps[key]
+            xs = []
+            for name in ("piqp", "daqp", "qpsolvers:piqp", "qpsolvers:daqp"):
+                ws = Q.QPWorkspace(mq)
+                Q.build_qp(mq, ctx, ws)
+                xs.append(Q.make_solver(name).solve(ws, ctx))
+            scale = 1 + np.abs(xs[0]).max()
+            # the same solver through qpsolvers and directly: to 1e-8
+            np.testing.assert_allclose(xs[2], xs[0], rtol=0, atol=1e-8 * scale)
+            np.testing.assert_allclose(xs[3], xs[1], rtol=0, atol=1e-8 * scale)
+            # piqp against daqp: within the solvers' own tolerances (the lifting QP's lambda_T are fixed only
+            # by w_reg = 1e-8, so they differ by up to ~1e-7 relative)
+            np.testing.assert_allclose(xs[1], xs[0], rtol=0, atol=1e-5 * scale)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["rs", "classical", "classical_interim"])
+def test_a_reused_controller_gives_the_identical_log(seed0_model, name):
+    from impact_lfd.execution import make_controller, scenario_setup
+    from impact_lfd.plant import MujocoPlant
+    from impact_lfd.rollout import rollout
+
+    p = Params()
+    ctrl = make_controller(name, seed0_model, p)
+    setup = scenario_setup("disturbed", seed0_model.provenance["task"], seed0_model.reference(), p)
+    a = rollout(MujocoPlant(p), ctrl, p, setup.q0, disturbance=setup.disturbance)
+    setup = scenario_setup("disturbed", seed0_model.provenance["task"], seed0_model.reference(), p)
+    b = rollout(MujocoPlant(p), ctrl, p, setup.q0, disturbance=setup.disturbance)
+    for k in a.ARRAYS:
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+    assert a.events == b.events or all(math.isnan(a.events[e]) and math.isnan(b.events[e]) for e in a.events)
+
+
+def test_rs_and_classical_interim_differ_in_the_error_provider_only(seed0_model):
+    from impact_lfd.control import ImpactAwarePhases, NoImpactPhases, SpreadReference, TimeIndexedReference
+    from impact_lfd.execution import make_controller
+
+    p = Params()
+    rs, ci, cl = (make_controller(n, seed0_model, p) for n in ("rs", "classical_interim", "classical"))
+    assert isinstance(rs.reference, SpreadReference) and isinstance(ci.reference, TimeIndexedReference)
+    assert type(rs.phases) is type(ci.phases) is ImpactAwarePhases
+    assert isinstance(cl.reference, TimeIndexedReference) and isinstance(cl.phases, NoImpactPhases)

@@ -1,0 +1,22 @@
+"""Shared fixtures: the seed-0 demonstrations and the model learned from them (built once per session)."""
+
+import pytest
+
+from impact_lfd.params import Params
+
+
+@pytest.fixture(scope="session")
+def seed0_demos():
+    from impact_lfd.demos import generate_demos
+
+    return generate_demos(5, 0, Params(), progress=False)
+
+
+@pytest.fixture(scope="session")
+def seed0_model(seed0_demos):
+    from impact_lfd.demos import task_statistics
+    from impact_lfd.learning import fit_classical, learn
+
+    m = learn(seed0_demos, Params(), provenance={"task": task_statistics(seed0_demos, Params())})
+    m.classical = fit_classical(seed0_demos, Params())
+    return m
