@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from impact_lfd import execution
-from impact_lfd.registry import SCENARIOS, learning
+from impact_lfd import execution, learning
+from impact_lfd.registry import SCENARIOS
 
 pytestmark = pytest.mark.slow
 
