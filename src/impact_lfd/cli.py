@@ -223,10 +223,16 @@ COMMANDS = {"validate": cmd_validate, "demos": cmd_demos, "learn": cmd_learn, "e
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from impact_lfd import _blas
+
+    # one BLAS thread per process: the environment before numpy is first imported (the console
+    # entry imports nothing that imports numpy before this), threadpoolctl where it already is
+    _blas.pin_env()
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return COMMANDS[args.command](args)
+        with _blas.limited():
+            return COMMANDS[args.command](args)
     except InputError as e:
         print(f"impact-lfd: error: {e}", file=sys.stderr)
         return EXIT_INPUT
