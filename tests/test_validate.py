@@ -53,3 +53,22 @@ def test_validate_command_writes_json_and_plots(tmp_path):
     assert all((out / f"validate_{c}.png").stat().st_size > 10_000 for c in ("drop", "squeeze", "push"))
     # an existing run is not overwritten without --force
     assert main(["validate", "--out", str(out)]) == 2
+
+
+def test_one_job_per_case_writes_the_same_validate_json(tmp_path):
+    """validate_case per case (as the pipeline's pool runs them, here in reverse order) and
+    assemble_validation give write_validation's validate.json, byte for byte."""
+    from impact_lfd.validate import assemble_validation, validate_case, write_validation
+
+    cases = ("corner_drop", "push")
+    one, split = tmp_path / "one", tmp_path / "split"
+    one.mkdir()
+    split.mkdir()
+    write_validation(one, Params(), cases=cases)
+    done = {c: validate_case(split, Params(), c) for c in reversed(cases)}
+    assemble_validation(split, Params(), [(c, *done[c]) for c in cases])
+    a = (one / "validate.json").read_text().replace(str(one), "DIR")
+    b = (split / "validate.json").read_text().replace(str(split), "DIR")
+    assert '"push"' in a and "validate_push.png" in a
+    assert a == b
+    assert sorted(p.name for p in split.glob("*.png")) == sorted(p.name for p in one.glob("*.png"))

@@ -25,7 +25,7 @@ Cases (all with the end effectors held against gravity unless they take part):
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -245,28 +245,37 @@ def relative_errors(mj: dict[str, Any], ode: dict[str, Any]) -> dict[str, float]
     return out
 
 
+def run_case(case: str, params: Params, plants=("ode", "mujoco"),
+             progress: Callable[[str], None] | None = None
+             ) -> tuple[dict[str, Any], dict[str, dict[str, Trace]]]:
+    """Run one case on each plant; returns (results[plant] plus the comparison, traces[plant][name])."""
+    from impact_lfd.ode import OdePlant
+    from impact_lfd.plant import MujocoPlant
+
+    makers = {"ode": lambda: OdePlant(params), "mujoco": lambda: MujocoPlant(params)}
+    results: dict[str, Any] = {}
+    traces: dict[str, Any] = {}
+    for pl in plants:
+        if progress:
+            progress(f"{case} on {pl}")
+        results[pl], traces[pl] = CASE_FUNCS[case](makers[pl], params)
+    if "ode" in results and "mujoco" in results:
+        if case == "task":
+            results["agreement"] = task_agreement(results)
+        else:
+            results["relative_error"] = relative_errors(results["mujoco"], results["ode"])
+    return results, traces
+
+
 def run_validation(params: Params | None = None, cases=CASES, plants=("ode", "mujoco"),
                    progress: Callable[[str], None] | None = None
                    ) -> tuple[dict[str, Any], dict[str, dict[str, dict[str, Trace]]]]:
     """Run each case on each plant; returns (results, traces[case][plant][name])."""
-    from impact_lfd.ode import OdePlant
-    from impact_lfd.plant import MujocoPlant
-
     params = params or Params()
-    makers = {"ode": lambda: OdePlant(params), "mujoco": lambda: MujocoPlant(params)}
     results: dict[str, Any] = {}
     traces: dict[str, Any] = {}
     for case in cases:
-        results[case], traces[case] = {}, {}
-        for pl in plants:
-            if progress:
-                progress(f"{case} on {pl}")
-            results[case][pl], traces[case][pl] = CASE_FUNCS[case](makers[pl], params)
-        if "ode" in results[case] and "mujoco" in results[case]:
-            if case == "task":
-                results[case]["agreement"] = task_agreement(results[case])
-            else:
-                results[case]["relative_error"] = relative_errors(results[case]["mujoco"], results[case]["ode"])
+        results[case], traces[case] = run_case(case, params, plants, progress)
     return results, traces
 
 
@@ -290,6 +299,14 @@ def check_tolerances(results: dict[str, Any]) -> dict[str, dict[str, bool]]:
     return out
 
 
+def _summary(results: dict[str, Any], params: Params) -> dict[str, Any]:
+    """The per-case results plus the variant, the tolerances and which of them hold."""
+    results["variant"] = params.departures.name
+    results["tolerances"] = TOLERANCES
+    results["within_tolerance"] = check_tolerances(results)
+    return results
+
+
 def write_validation(out_dir, params: Params | None = None, cases=CASES,
                      progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run :func:`run_validation`, write ``validate.json`` and comparison PNGs to ``out_dir``."""
@@ -301,10 +318,34 @@ def write_validation(out_dir, params: Params | None = None, cases=CASES,
     params = params or Params()
     out_dir = Path(out_dir)
     results, traces = run_validation(params, cases=cases, progress=progress)
-    results["variant"] = params.departures.name
-    results["tolerances"] = TOLERANCES
-    results["within_tolerance"] = check_tolerances(results)
+    _summary(results, params)
     write_json(out_dir / "validate.json", results)
     results["figures"] = [str(p) for p in plot_validation(traces, out_dir)]
     write_json(out_dir / "validate.json", results)
+    return results
+
+
+def validate_case(out_dir, params: Params, case: str) -> tuple[dict[str, Any], list[str]]:
+    """One case of :func:`write_validation` on its own (results, comparison PNGs), for one
+    process per case; :func:`assemble_validation` joins the cases."""
+    from pathlib import Path
+
+    from impact_lfd.plots import plot_validation
+
+    results, traces = run_case(case, params)
+    return results, [str(p) for p in plot_validation({case: traces}, Path(out_dir))]
+
+
+def assemble_validation(out_dir, params: Params, per_case: Sequence[tuple[str, dict[str, Any], list[str]]]
+                        ) -> dict[str, Any]:
+    """``validate.json`` from the ``(case, results, figures)`` of :func:`validate_case`, in the
+    order given: the same file as :func:`write_validation` over those cases."""
+    from pathlib import Path
+
+    from impact_lfd.io import write_json
+
+    results: dict[str, Any] = {case: r for case, r, _ in per_case}
+    _summary(results, params)
+    results["figures"] = [f for _, _, figs in per_case for f in figs]
+    write_json(Path(out_dir) / "validate.json", results)
     return results
