@@ -253,13 +253,31 @@ def fig_4_16(model, log: RolloutLog, params, out_dir: Path, scenario="nominal") 
     return [_save(fig, out_dir, f"fig4-16_snapshots_xy_{scenario}.png")]
 
 
-def fig_peaking(model, runs: dict[str, RolloutLog], params, out_dir: Path, scenario: str) -> list[Path]:
-    """RS vs the classical baselines: tracking-error norms and |u| over time, events as vertical lines."""
+def run_tracking_error(model, log: RolloutLog, controller: str, params) -> tuple[np.ndarray, np.ndarray]:
+    """(e_pos, e_vel) of :func:`impact_lfd.execution.tracking_error` for a run of ``controller``
+    (a fresh controller, as the figures use); the pipeline computes it once per run, in the
+    run's worker, and passes it to :func:`fig_peaking`."""
     from impact_lfd.execution import make_controller, tracking_error
+
+    _, ep, ev = tracking_error(log, make_controller(controller, model, params))
+    return ep, ev
+
+
+def fig_peaking(model, runs: dict[str, RolloutLog], params, out_dir: Path, scenario: str,
+                errors: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> list[Path]:
+    """RS vs the classical baselines: tracking-error norms and |u| over time, events as vertical lines.
+
+    ``errors``: ``{controller: (e_pos, e_vel)}`` of :func:`run_tracking_error` where already
+    computed; the others are computed here (once per run).
+    """
+    errors = dict(errors or {})
+    for ctl, lg in runs.items():
+        if errors.get(ctl) is None:
+            errors[ctl] = run_tracking_error(model, lg, ctl, params)
 
     fig, ax = _new(3, 1, size=(10, 8))
     for ctl, lg in runs.items():
-        t, ep, ev = tracking_error(lg, make_controller(ctl, model, params))
+        t, (ep, ev) = lg.t, errors[ctl]
         col = C_CTRL[ctl]
         ax[0, 0].plot(t, ep * 1e3, color=col, label=L_CTRL[ctl])
         ax[1, 0].plot(t, ev, color=col, label=L_CTRL[ctl])
@@ -290,7 +308,7 @@ def fig_peaking(model, runs: dict[str, RolloutLog], params, out_dir: Path, scena
                                lambda g, e, v: np.linalg.norm(g.u, axis=1))):
             ymax = 0.0
             for ctl, g in runs.items():
-                t, ep, ev = tracking_error(g, make_controller(ctl, model, params))
+                t, (ep, ev) = g.t, errors[ctl]
                 y = f(g, ep, ev)
                 k = (t >= te - 0.1) & (t <= t_hi) & np.isfinite(y)
                 if k.any():
@@ -310,11 +328,22 @@ def fig_peaking(model, runs: dict[str, RolloutLog], params, out_dir: Path, scena
 # --------------------------------------------------------------------------
 
 
-def plot_executions(model, demos: Sequence[RolloutLog], logs: dict[tuple[str, str, str], RolloutLog],
-                    params, out_dir) -> list[Path]:
-    """Every demonstration/execution figure that the available runs allow; returns the paths."""
+#: the scenarios of the peaking figures (RS vs every baseline)
+PEAKING_SCENARIOS = ("disturbed", "impact_timing_late", "impact_timing_early")
+
+
+def figure_jobs(model, demos: Sequence[RolloutLog], logs: dict[tuple[str, str, str], RolloutLog],
+                params, out_dir, errors: dict[tuple[str, str, str], tuple[np.ndarray, np.ndarray]] | None = None
+                ) -> list[tuple]:
+    """Every figure of :func:`plot_executions` as ``(function, args, kwargs)``, in its order; each
+    writes its PNGs and returns their paths. The functions are top-level and the arguments
+    picklable: the pipeline draws them in a process pool.
+
+    ``errors`` maps a run's key to its :func:`run_tracking_error`, where already computed.
+    """
     out_dir = Path(out_dir)
-    paths: list[Path] = []
+    errors = errors or {}
+    jobs: list[tuple] = []
 
     def get(sc, ctl="rs", pl="mujoco"):
         return logs.get((sc, ctl, pl))
@@ -325,26 +354,39 @@ def plot_executions(model, demos: Sequence[RolloutLog], logs: dict[tuple[str, st
     def every(sc):
         return {c: get(sc, c) for c in C_CTRL if get(sc, c) is not None}
 
-    paths += fig_4_5(demos, out_dir)
-    paths += fig_4_6(demos, out_dir)
+    jobs.append((fig_4_5, (demos, out_dir), {}))
+    jobs.append((fig_4_6, (demos, out_dir), {}))
     off = "offset" if get("offset") is not None else "nominal"
     if get(off) is not None:
-        paths += fig_4_11(model, get(off), params, out_dir, off)
-        paths += fig_4_13(model, get(off), params, out_dir, off)
+        jobs.append((fig_4_11, (model, get(off), params, out_dir, off), {}))
+        jobs.append((fig_4_13, (model, get(off), params, out_dir, off), {}))
     if pair("disturbed"):
-        paths += fig_4_12(pair("disturbed"), out_dir, "disturbed")
+        jobs.append((fig_4_12, (pair("disturbed"), out_dir, "disturbed"), {}))
     if pair("nominal"):
-        paths += fig_4_14(pair("nominal"), out_dir, "nominal", "4-14")
+        jobs.append((fig_4_14, (pair("nominal"), out_dir, "nominal", "4-14"), {}))
     if pair("reversed"):
-        paths += fig_4_14(pair("reversed"), out_dir, "reversed", "4-15")
+        jobs.append((fig_4_14, (pair("reversed"), out_dir, "reversed", "4-15"), {}))
     if get("nominal") is not None:
-        paths += fig_4_16(model, get("nominal"), params, out_dir, "nominal")
-    for sc in ("disturbed", "impact_timing_late", "impact_timing_early"):
+        jobs.append((fig_4_16, (model, get("nominal"), params, out_dir, "nominal"), {}))
+    for sc in PEAKING_SCENARIOS:
         if every(sc):
-            paths += fig_peaking(model, every(sc), params, out_dir, sc)
+            err = {c: errors.get((sc, c, "mujoco")) for c in every(sc)}
+            jobs.append((fig_peaking, (model, every(sc), params, out_dir, sc), {"errors": err}))
+    return jobs
+
+
+def plot_executions(model, demos: Sequence[RolloutLog], logs: dict[tuple[str, str, str], RolloutLog],
+                    params, out_dir, errors=None) -> list[Path]:
+    """Every demonstration/execution figure that the available runs allow; returns the paths.
+
+    ``errors``: as in :func:`figure_jobs` (optional).
+    """
+    paths: list[Path] = []
+    for f, args, kw in figure_jobs(model, demos, logs, params, out_dir, errors):
+        paths += f(*args, **kw)
     return paths
 
 
-__all__ = ["plot_executions", "fig_4_5", "fig_4_6", "fig_4_11", "fig_4_12", "fig_4_13", "fig_4_14",
-           "fig_4_16", "fig_peaking"]
+__all__ = ["plot_executions", "figure_jobs", "run_tracking_error", "PEAKING_SCENARIOS", "fig_4_5", "fig_4_6",
+           "fig_4_11", "fig_4_12", "fig_4_13", "fig_4_14", "fig_4_16", "fig_peaking"]
 

@@ -306,29 +306,45 @@ def _grid_fig(model, logs, ext, i: int, names: Sequence[str], every: int, fname:
     return _save(fig, Path(out_dir), fname)
 
 
-def fig_D(model, logs, out_dir) -> list[Path]:
-    """Figs. D-1 .. D-4: every learned signal of both modes with its distribution."""
+#: figs. D-1 .. D-4: (mode, signal kind: "input" or "state", samples per marker, file, title)
+FIG_D_PARTS = ((0, "input", 10, "figD-1_inputs_mode0.png", "Inputs u"),
+               (0, "state", 10, "figD-2_positions_mode0.png", "End-effector positions"),
+               (1, "input", 40, "figD-3_inputs_mode1.png", "Inputs u"),
+               (1, "state", 40, "figD-4_box_forces_mode1.png", "Box position, orientation and normal forces"))
+
+
+def fig_D(model, logs, out_dir, *, parts: Sequence[int] | None = None) -> list[Path]:
+    """Figs. D-1 .. D-4: every learned signal of both modes with its distribution.
+
+    ``parts``: indices into :data:`FIG_D_PARTS` (default all), so that the four figures
+    can be drawn by separate processes.
+    """
     ext = L.extended_data(logs, model.promp_params)
-    u = [s.name for s in L.MODE_SIGNALS[0] if s.kind == "input"]
-    q0 = [s.name for s in L.MODE_SIGNALS[0] if s.kind != "input"]
-    q1 = [s.name for s in L.MODE_SIGNALS[1] if s.kind != "input"]
-    return [
-        _grid_fig(model, logs, ext, 0, u, 10, "figD-1_inputs_mode0.png", "Inputs u", out_dir),
-        _grid_fig(model, logs, ext, 0, q0, 10, "figD-2_positions_mode0.png", "End-effector positions",
-                  out_dir),
-        _grid_fig(model, logs, ext, 1, u, 40, "figD-3_inputs_mode1.png", "Inputs u", out_dir),
-        _grid_fig(model, logs, ext, 1, q1, 40, "figD-4_box_forces_mode1.png",
-                  "Box position, orientation and normal forces", out_dir),
-    ]
+    out = []
+    for k in range(len(FIG_D_PARTS)) if parts is None else parts:
+        i, kind, every, fname, what = FIG_D_PARTS[k]
+        names = [s.name for s in L.MODE_SIGNALS[i] if (s.kind == "input") == (kind == "input")]
+        out.append(_grid_fig(model, logs, ext, i, names, every, fname, what, out_dir))
+    return out
+
+
+def figure_jobs(model, logs, out_dir) -> list[tuple]:
+    """Every learning figure as ``(function, args, kwargs)``, in the order of :func:`plot_all`;
+    each writes its PNGs and returns their paths. The functions are top-level and the
+    arguments picklable: the pipeline draws them in a process pool."""
+    jobs: list[tuple] = [(f, (model, logs, out_dir), {})
+                         for f in (fig_3_2, fig_3_3, fig_3_7, fig_4_7, fig_4_8, fig_4_9, fig_4_10)]
+    jobs += [(fig_D, (model, logs, out_dir), {"parts": (k,)}) for k in range(len(FIG_D_PARTS))]
+    return jobs
 
 
 def plot_all(model, logs, out_dir) -> list[Path]:
     """Every learning figure; returns the written paths."""
     out: list[Path] = []
-    for f in (fig_3_2, fig_3_3, fig_3_7, fig_4_7, fig_4_8, fig_4_9, fig_4_10, fig_D):
-        out += f(model, logs, out_dir)
+    for f, args, kw in figure_jobs(model, logs, out_dir):
+        out += f(*args, **kw)
     return out
 
 
-__all__ = ["fig_3_2", "fig_3_3", "fig_3_7", "fig_4_7", "fig_4_8", "fig_4_9", "fig_4_10", "fig_D", "plot_all",
-           "label"]
+__all__ = ["fig_3_2", "fig_3_3", "fig_3_7", "fig_4_7", "fig_4_8", "fig_4_9", "fig_4_10", "fig_D", "FIG_D_PARTS",
+           "figure_jobs", "plot_all", "label"]

@@ -1,0 +1,65 @@
+"""The execution figures as pool jobs, and the tracking errors computed once per run."""
+
+from __future__ import annotations
+
+import pickle
+
+import pytest
+
+from impact_lfd import execution, plots_exec
+from impact_lfd.demos import generate_demos, task_statistics
+from impact_lfd.learning import fit_classical, learn
+from impact_lfd.params import Params
+
+
+@pytest.fixture(scope="module")
+def setup():
+    p = Params()
+    demos = generate_demos(3, 0, p, progress=False)
+    model = learn(demos, p, provenance={"task": task_statistics(demos)})
+    model.classical = fit_classical(demos, p)
+    logs = {("disturbed", c, "mujoco"): execution.run_execution(model, "disturbed", c, "mujoco", p)[0]
+            for c in ("rs", "classical")}
+    return p, demos, model, logs
+
+
+@pytest.fixture
+def counted(monkeypatch):
+    """Counts the calls of execution.tracking_error."""
+    calls = []
+    real = execution.tracking_error
+
+    def counting(log, controller, **kw):
+        calls.append(type(controller).__name__)
+        return real(log, controller, **kw)
+
+    monkeypatch.setattr(execution, "tracking_error", counting)
+    monkeypatch.setattr(plots_exec, "DPI", 40)
+    return calls
+
+
+@pytest.mark.slow
+def test_peaking_figure_computes_each_runs_error_once_and_takes_precomputed_ones(setup, counted, tmp_path):
+    p, _, model, logs = setup
+    runs = {c: logs[("disturbed", c, "mujoco")] for c in ("rs", "classical")}
+    fresh = plots_exec.fig_peaking(model, runs, p, tmp_path / "a", "disturbed")
+    assert len(counted) == len(runs)              # once per run (the zoom reuses it)
+    errors = {c: plots_exec.run_tracking_error(model, lg, c, p) for c, lg in runs.items()}
+    del counted[:]
+    given = plots_exec.fig_peaking(model, runs, p, tmp_path / "b", "disturbed", errors=errors)
+    assert counted == []
+    assert [f.name for f in fresh] == [f.name for f in given] == [
+        "peaking_rs_vs_classical_disturbed.png", "peaking_rs_vs_classical_disturbed_zoom.png"]
+    for a, b in zip(fresh, given):
+        assert a.read_bytes() == b.read_bytes()
+
+
+@pytest.mark.slow
+def test_figure_jobs_are_picklable_and_in_the_order_of_plot_executions(setup, counted, tmp_path):
+    p, demos, model, logs = setup
+    jobs = plots_exec.figure_jobs(model, demos, logs, p, tmp_path / "jobs")
+    jobs = pickle.loads(pickle.dumps(jobs))        # what a spawned worker receives
+    from_jobs = [f for fn, args, kw in jobs for f in fn(*args, **kw)]
+    direct = plots_exec.plot_executions(model, demos, logs, p, tmp_path / "direct")
+    assert [f.name for f in from_jobs] == [f.name for f in direct]
+    assert {f.name.split("_")[0] for f in direct} >= {"fig4-5", "fig4-6", "fig4-12", "peaking"}
