@@ -50,7 +50,7 @@ def test_peaking_figure_computes_each_runs_error_once_and_takes_precomputed_ones
     assert counted == []
     assert [f.name for f in fresh] == [f.name for f in given] == [
         "peaking_rs_vs_classical_disturbed.png", "peaking_rs_vs_classical_disturbed_zoom.png"]
-    for a, b in zip(fresh, given):
+    for a, b in zip(fresh, given, strict=True):
         assert a.read_bytes() == b.read_bytes()
 
 
