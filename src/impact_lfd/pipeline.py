@@ -69,44 +69,87 @@ def executions_plan(scenarios=None) -> list[tuple[str, str, str]]:
     return plan
 
 
-def _validation_job(out_dir, params_dict, cases):
-    """Worker: the cross-validation, run in a separate process beside the main pipeline."""
+def make_pool(workers: int):
+    """A process pool of ``workers`` spawned processes (no fork: macOS and Windows have none,
+    and nothing is inherited but the environment), each with one BLAS thread."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from impact_lfd._blas import worker_init
+
+    return ProcessPoolExecutor(max_workers=max(1, workers), mp_context=mp.get_context("spawn"),
+                               initializer=worker_init)
+
+
+def _validation_case_job(out_dir, params_dict, case):
+    """Worker: one cross-validation case on both plants and its figure (see
+    :func:`impact_lfd.validate.validate_case`); returns (results, figures, wall time)."""
     from impact_lfd.params import Params
-    from impact_lfd.validate import write_validation
+    from impact_lfd.validate import validate_case
 
     t0 = time.perf_counter()
-    res = write_validation(out_dir, Params.from_dict(params_dict), cases=cases)
-    return res, time.perf_counter() - t0
+    res, figs = validate_case(out_dir, Params.from_dict(params_dict), case)
+    return res, figs, time.perf_counter() - t0
 
 
-def _execution_job(model_path, scenario, controller, plant, params_dict):
-    """Worker: one execution; returns (log or None, metrics)."""
+def _execution_job(model_path, scenario, controller, plant, params_dict, errors: bool = False):
+    """Worker: one execution; returns (log or None, metrics, tracking error or None).
+
+    With ``errors``, also the run's (e_pos, e_vel) of
+    :func:`impact_lfd.plots_exec.run_tracking_error`, for the figures (computed once, here).
+    """
     from impact_lfd.execution import run_execution
     from impact_lfd.learning import load_model
     from impact_lfd.params import Params
 
     t0 = time.perf_counter()
+    params = Params.from_dict(params_dict)
+    model = load_model(model_path)
     try:
-        log, m = run_execution(load_model(model_path), scenario, controller, plant, Params.from_dict(params_dict))
+        log, m = run_execution(model, scenario, controller, plant, params)
     except ImpactLfdError as e:
         log, m = None, _failed_metrics(scenario, controller, plant, e)
     m["wall_time_s"] = time.perf_counter() - t0
-    return log, m
+    err = None
+    if errors and log is not None:
+        from impact_lfd.plots_exec import run_tracking_error
+
+        err = run_tracking_error(model, log, controller, params)
+    return log, m, err
+
+
+def _figure_job(fn, args, kwargs):
+    """Worker: one figure function (top-level, of plots_learning / plots_exec); returns its paths."""
+    return fn(*args, **kwargs)
 
 
 def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bool = False,
               progress: bool = True, scenarios=None, validation_cases=None, workers: int = 2) -> dict[str, Any]:
     """Run the whole pipeline into ``out_dir``; returns the summary (also in ``DIR/summary.json``).
 
+    The demonstrations and the learning run in this process; the cross-validation (one job
+    per case), the executions and the figures run in a pool of ``workers`` spawned processes
+    beside it (stage wall times therefore overlap). BLAS is limited to one thread here and in
+    every worker.
+
     Args:
         scenarios: subset of :data:`impact_lfd.execution.SCENARIOS` (default all; for tests).
         validation_cases: subset of :data:`impact_lfd.validate.CASES` (default all; for tests).
-        workers: processes for the cross-validation and the executions, which run
-            beside the main process (stage wall times therefore overlap).
+        workers: processes of the pool.
 
     Raises:
         InputError: ``out_dir`` holds a previous run and not ``force``.
     """
+    from impact_lfd import _blas
+
+    with _blas.limited():
+        return _reproduce(out_dir, seed, params, video, force, progress, scenarios, validation_cases, workers)
+
+
+def _reproduce(out_dir, seed, params, video, force, progress, scenarios, validation_cases, workers
+               ) -> dict[str, Any]:
+    from concurrent.futures import as_completed
+
     from tqdm import tqdm
 
     from impact_lfd.demos import generate_demos, save_demos
@@ -148,18 +191,20 @@ def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bo
         return _Stage()
 
     save()
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
+    from impact_lfd.plots_exec import PEAKING_SCENARIOS
     from impact_lfd.validate import CASES
 
-    pool = ProcessPoolExecutor(max_workers=max(1, workers), mp_context=mp.get_context("fork"))
+    pool = make_pool(workers)
+    logs: dict[tuple[str, str, str], Any] = {}
+    errors: dict[tuple[str, str, str], Any] = {}
     try:
-        # the cross-validation needs only the parameters: start it at once, beside the demos
+        # the cross-validation needs only the parameters: start it at once, one job per case, the
+        # longest (the closed-loop task) first
         (out / "validation").mkdir(exist_ok=True)
         t_cv = time.perf_counter()
-        fut_cv = pool.submit(_validation_job, out / "validation", params.to_dict(),
-                             tuple(validation_cases or CASES))
+        cases = tuple(validation_cases or CASES)
+        fut_cv = {case: pool.submit(_validation_case_job, out / "validation", params.to_dict(), case)
+                  for case in sorted(cases, key=lambda c: c != "task")}
         # ------------------------------------------------------------ demos
         with stage("demos", fatal=True):
             demo_logs = generate_demos(N_DEMOS, seed, params, "mujoco", progress=progress)
@@ -170,36 +215,35 @@ def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bo
             summary["learning"] = learn_command(out / "demos.npz", out / "model.npz")
             model = load_model(out / "model.npz")
         # ------------------------------------------------------------ executions (in the pool)
-        logs: dict[tuple[str, str, str], Any] = {}
         (out / "runs").mkdir(exist_ok=True)
         summary["executions"], summary["executions_ode"] = {}, {}
         plan = executions_plan(scenarios)
         t_ex = time.perf_counter()
-        futs = {pool.submit(_execution_job, out / "model.npz", sc, ctl, pl, params.to_dict()): (sc, ctl, pl)
-                for sc, ctl, pl in plan}
-        # learning figures in the main process while the pool works
-        with stage("learning_figures"):
-            import matplotlib.pyplot as plt
+        # the ODE runs (the longest) first; the results are reported in the plan's order
+        futs = {pool.submit(_execution_job, out / "model.npz", sc, ctl, pl, params.to_dict(),
+                            pl == "mujoco" and sc in PEAKING_SCENARIOS): (sc, ctl, pl)
+                for sc, ctl, pl in sorted(plan, key=lambda r: r[2] != "ode")}
+        # the learning figures queue behind them
+        from impact_lfd import plots_exec, plots_learning
 
-            from impact_lfd.plots_learning import plot_all
-
-            figs = plot_all(model, demo_logs, out / "figures")
-            plt.close("all")
-            summary["figures_learning"] = [str(p.relative_to(out)) for p in figs]
+        fut_lf = [pool.submit(_figure_job, *job)
+                  for job in plots_learning.figure_jobs(model, demo_logs, out / "figures")]
         with stage("executions"):
             for fut in tqdm(as_completed(futs), total=len(futs), desc="executions", unit="run",
                             disable=not progress, leave=False):
                 sc, ctl, pl = futs[fut]
                 name = run_name(sc, ctl, pl)
                 try:
-                    log, m = fut.result()
+                    log, m, err = fut.result()
                 except Exception as e:  # a worker died: record it, keep the rest
-                    log, m = None, _failed_metrics(sc, ctl, pl, e)
+                    log, m, err = None, _failed_metrics(sc, ctl, pl, e), None
                 if log is not None:
                     logs[(sc, ctl, pl)] = log
                     save_rollouts(out / "runs" / f"{name}.npz", [log], kind="execution",
                                   header={"params": params.to_dict(), "seed": seed, "scenario": sc,
                                           "controller": ctl, "plant": pl})
+                if err is not None:
+                    errors[(sc, ctl, pl)] = err
                 write_json(out / "runs" / f"{name}.json", m)
                 key = "executions" if pl == "mujoco" else "executions_ode"
                 summary[key].setdefault(sc, {})[ctl] = m
@@ -213,20 +257,39 @@ def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bo
                 summary[key] = {sc: {c: summary[key][sc][c] for _, c, _ in plan if c in summary[key][sc]}
                                 for sc in dict.fromkeys(order)}
             summary["wall_time_s"]["executions_since_submit"] = time.perf_counter() - t_ex
+        # the execution figures, in the pool too, behind the learning figures
+        t_fig = time.perf_counter()
+        try:
+            fut_ef: Any = [pool.submit(_figure_job, *job)
+                           for job in plots_exec.figure_jobs(model, demo_logs, logs, params, out / "figures",
+                                                             errors)]
+        except Exception as e:  # recorded as the failure of the figures stage below
+            fut_ef = e
+        # ------------------------------------------------------------ learning figures
+        with stage("learning_figures"):
+            figs = [p for f in fut_lf for p in f.result()]
+            summary["figures_learning"] = [str(p.relative_to(out)) for p in figs]
         # ------------------------------------------------------------ cross-validation
         with stage("cross_validation"):
-            cv, dt_cv = fut_cv.result()
-            summary["cross_validation"] = cv
+            from impact_lfd.validate import assemble_validation
+
+            per_case, dt_cv = [], 0.0
+            for case in cases:
+                res, cv_figs, dt = fut_cv[case].result()
+                per_case.append((case, res, cv_figs))
+                dt_cv += dt
+            summary["cross_validation"] = assemble_validation(out / "validation", params, per_case)
             summary["wall_time_s"]["cross_validation_worker"] = dt_cv
             summary["wall_time_s"]["cross_validation_since_start"] = time.perf_counter() - t_cv
+        # ------------------------------------------------------------ execution figures
+        with stage("figures"):
+            if isinstance(fut_ef, Exception):
+                raise fut_ef
+            figs = [p for f in fut_ef for p in f.result()]
+            summary["figures_execution"] = [str(p.relative_to(out)) for p in figs]
+            summary["wall_time_s"]["figures_since_submit"] = time.perf_counter() - t_fig
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
-    # ---------------------------------------------------------------- figures
-    with stage("figures"):
-        from impact_lfd.plots_exec import plot_executions
-
-        figs = plot_executions(model, demo_logs, logs, params, out / "figures")
-        summary["figures_execution"] = [str(p.relative_to(out)) for p in figs]
     # ---------------------------------------------------------------- videos
     if video:
         with stage("videos"):
@@ -682,16 +745,13 @@ def seed_sweep(seeds, params=None, workers: int = 2, scenarios=None, progress: b
 
     Returns ``{"seeds": [...], "per_seed": [...], "table": {scenario: {controller: n_success}}}``.
     """
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
     from tqdm import tqdm
 
     from impact_lfd.params import Params
 
     params = params or Params()
     seeds = list(seeds)
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=mp.get_context("fork")) as pool:
+    with make_pool(workers) as pool:
         futs = [pool.submit(_seed_job, s, params.to_dict(), scenarios) for s in seeds]
         per_seed = [f.result() for f in tqdm(futs, desc="seeds", unit="seed", disable=not progress)]
     table: dict[str, dict[str, int]] = {}
