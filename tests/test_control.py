@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from impact_lfd import control as Q
-from qp_helpers import free_qp, lift_qp, solve
 from impact_lfd.errors import InputError, QPError
 from impact_lfd.kinematics import (
     R_AB,
@@ -20,6 +19,7 @@ from impact_lfd.kinematics import (
 )
 from impact_lfd.params import Params
 from impact_lfd.state import BOX, EE, EE1, EE2, NQ, THETA
+from qp_helpers import free_qp, lift_qp, solve
 
 D = (np.diag([1.0, 1.0]), np.diag([-1.0, 1.0]))   # ^B lambda_z = D_z [lambda_N,z, lambda_T,z] (4-3)
 EE_SL = (EE1, EE2)

@@ -14,7 +14,7 @@ from impact_lfd.control.controllers import (
 )
 from impact_lfd.execution import run_execution, tracking_error
 from impact_lfd.learning import diagnostics
-from impact_lfd.log import FREE, IMPACT1, IMPACT2, LIFT, RolloutLog
+from impact_lfd.log import FREE, IMPACT1, IMPACT2, RolloutLog
 from impact_lfd.params import Params
 
 
@@ -171,8 +171,8 @@ def test_no_interim_baseline_feeds_back_in_the_impact_phase(model):
     lifting QP (box and force tasks) with the force ramp starting there.
     """
     from impact_lfd.execution import ee_grasp_mask, make_controller
-    from qp_helpers import free_qp, lift_qp, solve
     from impact_lfd.state import BOX, EE
+    from qp_helpers import free_qp, lift_qp, solve
 
     log, m = run_execution(model, "nominal", "classical")
     idx = np.flatnonzero(log.mode_mask(IMPACT1))

@@ -71,17 +71,17 @@ def test_report_mentions_every_scenario(tmp_path):
     cl = dict(m, peak_error_near_impacts={"position": 0.02, "velocity": 0.4})
     ni = dict(m, success=False, failure="missing event(s): placed",
               peak_error_near_impacts={"position": 0.02, "velocity": 0.8})
-    s = {"seed": 0, "executions": {sc: {"rs": m, "classical": cl, "classical_no_interim": ni} for sc in SCENARIOS},
+    s = {"seed": 0, "executions": {sc: {"rs": m, "classical_interim": cl, "classical": ni} for sc in SCENARIOS},
          "wall_time_s": {}}
     p = write_report(tmp_path / "report.md", s)
     text = p.read_text()
     for sc in SCENARIOS:
         assert sc in text
-    assert peak_velocity_ratios(s) == {sc: 0.5 for sc in SCENARIOS}
-    assert peak_velocity_ratios(s, "classical_no_interim") == {sc: 0.25 for sc in SCENARIOS}
-    # a failed baseline's ratio is marked, a successful one's is not
-    rows = [ln for ln in text.splitlines() if ln.startswith("| nominal | 0.500 |")]
-    assert rows == ["| nominal | 0.500 | -- | 0.250 (baseline failed) | -- |"]
+    assert peak_velocity_ratios(s, "classical_interim") == {sc: 0.5 for sc in SCENARIOS}
+    assert peak_velocity_ratios(s) == {sc: 0.25 for sc in SCENARIOS}          # the textbook baseline
+    # a failed baseline's ratio is marked, a successful one's is not (baselines in registry order)
+    rows = [ln for ln in text.splitlines() if ln.startswith("| nominal | 0.250")]
+    assert rows == ["| nominal | 0.250 (baseline failed) | -- | 0.500 | -- |"]
 
 
 def test_reproduce_refuses_previous_run(tmp_path, capsys):

@@ -1,4 +1,4 @@
-"""Registries: a scenario, controller or plant registered once is picked up everywhere; bad names list the valid ones."""
+"""Registries: an entry registered once is picked up everywhere; bad names list the valid ones."""
 
 from dataclasses import dataclass, replace
 from typing import ClassVar
@@ -78,7 +78,7 @@ def test_scenarios_hold_their_magnitudes():
     task = {"q0_mean": [0.4, 0.05, 0, 0.2, 0.05, 0.6, 0.05], "events_mean": {"first_ee_contact": 0.36}}
     f = stronger.setup(task).disturbance(0.31, None)
     assert f[0] == 40.0
-    with pytest.raises(Exception):
+    with pytest.raises(AttributeError):
         d.force = 1.0                                   # frozen
 
 

@@ -73,8 +73,8 @@ def test_disturbed_timing(model, nominal):
     assert m["success"], m["failure"]
     shift = [a - b for a, b in zip(m["ee_contact_times"], nominal["ee_contact_times"], strict=True)]
     assert shift[1] <= -0.02 and shift[0] > 0.0     # pushed towards EE 2: EE 2 early, EE 1 late
-    np.testing.assert_allclose(log.meta["box_disturbance_impulse_Ns"],
-                               [SCENARIOS.get("disturbed").force * SCENARIOS.get("disturbed").duration, 0.0, 0.0], rtol=0.03)
+    d = SCENARIOS.get("disturbed")
+    np.testing.assert_allclose(log.meta["box_disturbance_impulse_Ns"], [d.force * d.duration, 0.0, 0.0], rtol=0.03)
     # the box is not tracked in free motion: the push does not show in RS's error
     assert _first_contact_peak(m) <= 1.25 * _first_contact_peak(nominal)
 

@@ -55,7 +55,7 @@ def __getattr__(name: str):
 def ee_grasp_mask(log: RolloutLog, params: Params) -> np.ndarray:
     """Per sample: have both end effectors touched the box at one sample yet (:func:`ee_touching`)?
 
-    The contact-triggered switch of ``classical_no_interim``'s task set, read
+    The contact-triggered switch of ``classical``'s task set, read
     back from the log.
     """
     both = ee_touching(log, params).all(axis=1)

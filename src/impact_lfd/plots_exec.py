@@ -22,8 +22,33 @@ from impact_lfd.log import EVENTS, FREE, IMPACT1, IMPACT2, LIFT, RolloutLog
 from impact_lfd.state import BOX, Q_NAMES
 
 DPI = 120
-C_CTRL = {"rs": "tab:blue", "classical": "tab:orange", "classical_no_interim": "tab:red"}
-L_CTRL = {"rs": "RS (IA-LfD)", "classical": "classical", "classical_no_interim": "classical, no impact phases"}
+
+
+class _Styles(dict):
+    """Colour or label per controller, read from the registry (``impact_lfd.registry.CONTROLLERS``)."""
+
+    def __init__(self, key: str, fallback):
+        super().__init__()
+        self.key, self.fallback = key, fallback
+
+    def _current(self) -> dict:
+        from impact_lfd.registry import CONTROLLERS
+
+        return {n: CONTROLLERS.entry(n).style.get(self.key, self.fallback(i, n))
+                for i, n in enumerate(CONTROLLERS.names())}
+
+    def __getitem__(self, name):
+        return self._current()[name]
+
+    def __iter__(self):
+        return iter(self._current())
+
+    def __contains__(self, name):
+        return name in self._current()
+
+
+C_CTRL = _Styles("color", lambda i, n: f"C{i}")
+L_CTRL = _Styles("label", lambda i, n: n)
 EVENT_COLORS = {"first_ee_contact": "tab:green", "grasp_complete": "tab:purple",
                 "first_shelf_contact": "tab:olive", "placed": "tab:brown"}
 DEMO_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")

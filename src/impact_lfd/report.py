@@ -29,6 +29,13 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
+def _baselines() -> list[str]:
+    """Every registered controller but RS."""
+    from impact_lfd.registry import CONTROLLERS
+
+    return [c for c in CONTROLLERS.names() if c != "rs"]
+
+
 def peak_velocity_ratios(summary: dict[str, Any], baseline: str = "classical",
                          metric: str = "peak_error_near_impacts") -> dict[str, float | None]:
     """RS / ``baseline`` ratio of a peak velocity error, per scenario.
@@ -73,12 +80,12 @@ the whole, time-indexed demonstrations; near an impact it compares the state of
 one side of the impact with a reference of the other side (the reference jumps
 at the *demonstrated* impact time, the robot at its own), which produces large
 spikes of the tracking error and of the control input: the *peaking
-phenomenon*. Two classical baselines are run: `classical` has the same
-impact phases as RS (feedforward only, switched by the detected contacts) and
-differs from it in the error definition only; `classical_no_interim` is the
-textbook time-indexed tracker, which feeds the error back through the impacts
-(end-effector tasks until both end effectors touch the box, box and force tasks
-from that instant).
+phenomenon*. Two classical baselines are run: `classical` is the textbook
+time-indexed tracker of fig. 2-1a, which feeds the error back through the
+impacts (end-effector tasks until both end effectors touch the box, box and
+force tasks from that instant); `classical_interim` has the same impact phases
+as RS (feedforward only, switched by the detected contacts) and differs from it
+in the error definition only.
 
 *Impact-aware LfD* with *reference spreading* (RS, the method reproduced here)
 segments every demonstration at the detected impact events into one segment per
@@ -158,9 +165,9 @@ def _executions_intro(ex: dict[str, Any]) -> list[str]:
 
     L = ["## Executions\n",
          "Every scenario is run on MuJoCo with the RS controller and the two classical baselines "
-         "(`classical`: time-indexed error, same impact phases as RS; `classical_no_interim`: "
-         "time-indexed error fed back through the impacts, no impact phases; its task set switches "
-         "from the end effectors to the box and forces when both end effectors touch). Scenarios:\n"]
+         "(`classical`: the textbook tracker, time-indexed error fed back through the impacts, no impact "
+         "phases; its task set switches from the end effectors to the box and forces when both end "
+         "effectors touch; `classical_interim`: time-indexed error, same impact phases as RS). Scenarios:\n"]
     for sc in SCENARIOS:
         desc = next((m.get("description") for m in ex.get(sc, {}).values() if m.get("description")), "")
         if sc in ex:
@@ -231,15 +238,14 @@ def _ratio_section(summary: dict[str, Any], ex: dict[str, Any]) -> list[str]:
     rows = []
     for sc in ex:
         row = [sc]
-        for b in ("classical", "classical_no_interim"):
+        for b in _baselines():
             f = baseline_failed(summary, b).get(sc)
             for metric in ("peak_error_near_impacts", "peak_error_near_demonstrated_impacts"):
                 r = peak_velocity_ratios(summary, b, metric).get(sc)
                 row.append(_f(r, ".3f") + (" (baseline failed)" if f and metric == "peak_error_near_impacts"
                                            else ""))
         rows.append(row)
-    L.append(_table(["scenario", "RS / classical", "RS / classical, demonstrated windows",
-                     "RS / classical_no_interim", "RS / classical_no_interim, demonstrated windows"],
+    L.append(_table(["scenario"] + [h for b in _baselines() for h in (f"RS / {b}", f"RS / {b}, demonstrated windows")],
                     rows) + "\n")
     return L
 
@@ -249,7 +255,7 @@ def _per_event_section(ex: dict[str, Any]) -> list[str]:
     from impact_lfd.execution import CONTROLLERS
     from impact_lfd.log import EVENTS
 
-    L = ["### Peak velocity error per event, RS / classical / classical_no_interim [m/s]\n",
+    L = [f"### Peak velocity error per event, {' / '.join(CONTROLLERS)} [m/s]\n",
          "(within +-50 ms of each event; where a time-indexed reference, averaged over "
          "demonstrations with different event times, changes velocity before the actual event, or "
          "is tracked through an impact, its error peaks; -- where the run never reached the event.)\n"]

@@ -140,7 +140,8 @@ if __name__ == "__main__":
 
         names = json.loads(sys.argv[2]) if len(sys.argv) > 2 else {}
         meta, _ = load()
-        ctls = sorted({k.split("/")[1] for k in meta if "/" in k}, key=["rs", "classical", "classical_no_interim"].index)
+        order = ["rs", "classical", "classical_no_interim"]
+        ctls = sorted({k.split("/")[1] for k in meta if "/" in k}, key=order.index)
         ctls = [names.get(c, c) for c in ctls]
         rep = diff(run_all(ctls, list(SCENARIOS)), rename=names)
         for k, v in rep.items():
