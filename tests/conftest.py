@@ -5,6 +5,15 @@ import pytest
 from impact_lfd.params import Params
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _one_blas_thread():
+    """One BLAS thread, as the CLI and the workers run (the ODE plant's LU rounds with the thread count)."""
+    from impact_lfd._blas import limited
+
+    with limited():
+        yield
+
+
 @pytest.fixture(scope="session")
 def seed0_demos():
     from impact_lfd.demos import generate_demos

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from impact_lfd.errors import ParameterError, SimulationDiverged
-from impact_lfd.kinematics import contact_geometry
+from impact_lfd.kinematics import R_AB, contact_geometry
 from impact_lfd.model import ACTUATOR_NAMES, build_model, dof_adr, qpos_adr
 from impact_lfd.params import Params
 from impact_lfd.state import BOX, NQ, THETA, Contacts, Plant, State, check_box_force, check_input
@@ -147,38 +147,40 @@ class MujocoPlant(Plant):
             dims = con.dim[:ncon].tolist()
             elliptic = m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
             f6 = np.zeros(6)
-            frame = con.frame[:ncon].tolist()
+            frames = con.frame[:ncon]
             pos = con.pos[:ncon].tolist()
             efc = d.efc_force
-            th = q[THETA]
-            c, s = math.cos(th), math.sin(th)
+            R = R_AB(d.qpos[self._qadr[THETA]])
+            Rt = R.T
+            xb, yb = q[0], q[1]
             box, ee1, ee2, surf = self._box_geom, self._ee_geoms[0], self._ee_geoms[1], self._surface_geoms
             for k in range(ncon):
                 g1, g2 = geom[k]
                 if g2 != box or adr[k] < 0:          # not on the box, or not an active constraint
                     continue
-                if elliptic:
-                    a, dim = adr[k], dims[k]
-                    f0 = float(efc[a])
-                    f1, f2 = (float(efc[a + 1]), float(efc[a + 2])) if dim >= 3 else (0.0, 0.0)
+                if elliptic:                         # the contact-frame force, as mj_contactForce copies it
+                    f = efc[adr[k]:adr[k] + 3] if dims[k] >= 3 else np.array([efc[adr[k]], 0.0, 0.0])
                 else:                                # pyramidal: let MuJoCo convert
                     mujoco.mj_contactForce(m, d, k, f6)
-                    f0, f1, f2 = float(f6[0]), float(f6[1]), float(f6[2])
-                fr = frame[k]
-                # force on the box in world 3-D: frame^T f; the thesis plane (x, y) is MuJoCo's (x, z)
-                Fx = fr[0] * f0 + fr[3] * f1 + fr[6] * f2
-                Fz = fr[2] * f0 + fr[5] * f1 + fr[8] * f2
+                    f = f6[:3]
+                # force on the box in world 3-D: frame^T f; the thesis plane (x, y) is MuJoCo's (x, z).
+                # The 3 x 3 and 2 x 2 products stay numpy's (BLAS) so that the forces round as they
+                # always have: the demonstrations' force ramp starts from them.
+                F = frames[k].reshape(3, 3).T @ f
+                Fa = np.array([F[0], F[2]])
                 if g1 == ee1:                        # (4-3): ^B lambda_1 = R^T F = [lambda_N1, lambda_T1]
-                    lam_N[0] += c * Fx + s * Fz
-                    lam_T[0] += -s * Fx + c * Fz
+                    Fb = (Rt @ Fa).tolist()
+                    lam_N[0] += Fb[0]
+                    lam_T[0] += Fb[1]
                 elif g1 == ee2:                      # (4-3): ^B lambda_2 = [-lambda_N2, lambda_T2]
-                    lam_N[1] += -(c * Fx + s * Fz)
-                    lam_T[1] += -s * Fx + c * Fz
+                    Fb = (Rt @ Fa).tolist()
+                    lam_N[1] += -Fb[0]
+                    lam_T[1] += Fb[1]
                 elif g1 in surf:                     # (4-8): ^A lambda = [-lambda_T, lambda_N]
-                    px, pz = pos[k][0] - q[0], pos[k][2] - q[1]
-                    idx = 2 if c * px + s * pz < 0 else 3
-                    lam_N[idx] += Fz
-                    lam_T[idx] += -Fx
+                    pb = Rt @ np.array([pos[k][0] - xb, pos[k][2] - yb])
+                    idx = 2 if pb[0] < 0 else 3
+                    lam_N[idx] += float(Fa[1])
+                    lam_T[idx] += float(-Fa[0])
         return Contacts(delta=np.array(delta), delta_dot=np.array(delta_dot), lambda_N=np.array(lam_N),
                         lambda_T=np.array(lam_T), on_shelf=np.array([False, False, on3, on4]),
                         ee_alongside=np.array([al1, al2]))

@@ -29,10 +29,11 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 DEFAULT = HERE / "seed0.npz"
 DECIMATE = 10
-#: the arrays that must agree to TOL after a refactor that changed rounding (contact forces and indentations
-#: come from a stiff contact, k ~ 1e5 N/m: a 1e-11 m difference in position is 1e-6 N there; they are reported)
-TRAJECTORY = ("t", "q", "qd", "u")
-TOL = 1e-9
+#: the arrays that must stay bit for bit: the trajectory, the inputs, the contact forces and the modes
+BITWISE = ("t", "q", "qd", "u", "lambda_N", "lambda_T", "mode")
+#: the logged indentations come from a scalar readout since the control-core refactor (numpy's 2 x 2
+#: products use a fused multiply-add): they may differ in the last bit; they feed the event signs only
+DELTA_TOL = 1e-15
 ARRAYS = ("t", "q", "qd", "u", "lambda_N", "lambda_T", "delta", "mode")
 
 
@@ -122,6 +123,7 @@ def diff(logs, path=DEFAULT, rename=None):
         ev = {k: (None if not math.isfinite(v) else v) for k, v in lg.events.items()}
         report[new] = {"bitwise": bitwise, "same_length": same_len, "max_abs": max_abs if same_len else math.inf,
                        "per_array": per_array,
+                       "bitwise_arrays": {a: _digest(getattr(lg, a)) == m["sha256"][a] for a in ARRAYS},
                        "events_equal": ev == m["events"] and lg.first_ee == m["first_ee"]
                        and lg.first_corner == m["first_corner"], "success_equal": bool(lg.success) == m["success"]}
     return report
@@ -148,5 +150,6 @@ if __name__ == "__main__":
             pa = " ".join(f"{a}={x:.2g}" for a, x in v["per_array"].items() if a not in ("t", "mode"))
             print(f"{k:45s} bitwise={v['bitwise']!s:5s} events={v['events_equal']} success={v['success_equal']} {pa}")
         bad = [k for k, v in rep.items() if not (v["events_equal"] and v["same_length"]
-                                                 and max(v["per_array"][a] for a in TRAJECTORY) <= TOL)]
+                                                 and all(v["bitwise_arrays"][a] for a in BITWISE)
+                                                 and v["per_array"]["delta"] <= DELTA_TOL)]
         print("PARITY OK" if not bad and len(rep) == len(meta) else f"PARITY FAILED: {bad or 'missing logs'}")

@@ -21,7 +21,8 @@ import math
 import numpy as np
 
 from impact_lfd.params import Params
-from impact_lfd.state import BOX, EE, NQ, NU, THETA
+from impact_lfd.kinematics import box_point_velocity
+from impact_lfd.state import BOX, EE, EE1, EE2, NQ, NU, THETA
 
 __all__ = ["ControlContext", "PlanarModel", "contact_jacobian", "smooth_step"]
 
@@ -75,8 +76,8 @@ class ControlContext:
 
     Attributes:
         t: time [s].
-        q, qd: generalized positions and velocities, shape (nq,) (views of the
-            rollout's log rows: read-only by convention).
+        q, qd: generalized positions and velocities, shape (nq,) (the context's own
+            arrays, overwritten every step).
         M: mass matrix, shape (nq, nq).
         bias: generalized bias force h of ``M qdd + h = S u + J_c^T lambda``
             (gravity and Coriolis), shape (nq,).
@@ -150,23 +151,21 @@ class PlanarModel:
     def update(self, ctx: ControlContext, t: float, q: np.ndarray, qd: np.ndarray, contacts=None) -> None:
         """Fill ``ctx`` at (t, q, qd); M and the bias are constant and already set."""
         ctx.t = t
-        ctx.q = q
-        ctx.qd = qd
+        # copies in the context's own (allocator-aligned) arrays: BLAS products such as J_c qd round
+        # differently on a row view of the log at an odd 8-byte offset
+        ctx.q[...] = q
+        ctx.qd[...] = qd
+        q, qd = ctx.q, ctx.qd
         ctx.contacts = contacts
         Jc, r = contact_jacobian(q)
         ctx.Jc = Jc
         ctx.r = r
         (r1x, r1y), (r2x, r2y) = r.tolist()
-        w = float(qd[THETA])
-        w2 = w * w
+        w2 = float(qd[THETA]) ** 2             # pow, not w * w: they differ in the last bit at times
         lr = ctx.loop_rhs
         lr[0], lr[1], lr[2], lr[3] = w2 * r1x, w2 * r1y, -w2 * r2x, w2 * r2y
         ql = ctx.qd_loop
         ql[...] = qd
-        # world velocity of the box-fixed point r: v_b + theta_dot R_AB [-r_y, r_x]
-        th = float(q[THETA])
-        c, s = math.cos(th), math.sin(th)
-        vx, vy = float(qd[0]), float(qd[1])
-        for k, (rx, ry) in enumerate(((r1x, r1y), (r2x, r2y))):
-            ql[EE.start + 2 * k] = vx + w * (c * -ry - s * rx)
-            ql[EE.start + 2 * k + 1] = vy + w * (s * -ry + c * rx)
+        # world velocities of the box-fixed loop points r_z (kinematics.box_point_velocity, exactly)
+        ql[EE1] = box_point_velocity(q, qd, r[0])
+        ql[EE2] = box_point_velocity(q, qd, r[1])
