@@ -389,13 +389,7 @@ def test_qpsolvers_path_and_direct_paths_agree_on_recorded_states(seed0_model):
         for k in idx:
             ctx = ctrl.new_context()
             ctrl.robot.update(ctx, float(log.t[k]), log.q[k], log.qd[k])
-            task, force = ctrl._tasks[key]
-            if key == "ee":
-                task.set_target(*ctrl.reference.ee(ctx))
-            else:
-                ctx.set_grasp(log.events["grasp_complete"])
-                task.set_target(*ctrl.reference.box(ctx))
-                force.set_target(ctrl.reference.force(ctx))
+            ctrl.set_targets(key, ctx, log.events["grasp_complete"])
             mq = ctrl.mode_qps[key]
             xs = []
             for name in ("piqp", "daqp", "qpsolvers:piqp", "qpsolvers:daqp"):

@@ -73,13 +73,13 @@ def test_duplicate_registration_is_refused():
 
 def test_scenarios_hold_their_magnitudes():
     d = SCENARIOS.get("disturbed")
-    assert isinstance(d, Disturbed) and d.force == 30.0
-    stronger = replace(d, force=40.0)
+    assert isinstance(d, Disturbed) and d.push == 30.0
+    stronger = replace(d, push=40.0)
     task = {"q0_mean": [0.4, 0.05, 0, 0.2, 0.05, 0.6, 0.05], "events_mean": {"first_ee_contact": 0.36}}
     f = stronger.setup(task).disturbance(0.31, None)
     assert f[0] == 40.0
     with pytest.raises(AttributeError):
-        d.force = 1.0                                   # frozen
+        d.push = 1.0                                   # frozen
 
 
 @pytest.mark.parametrize("argv, needle", [

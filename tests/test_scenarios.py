@@ -74,7 +74,7 @@ def test_disturbed_timing(model, nominal):
     shift = [a - b for a, b in zip(m["ee_contact_times"], nominal["ee_contact_times"], strict=True)]
     assert shift[1] <= -0.02 and shift[0] > 0.0     # pushed towards EE 2: EE 2 early, EE 1 late
     d = SCENARIOS.get("disturbed")
-    np.testing.assert_allclose(log.meta["box_disturbance_impulse_Ns"], [d.force * d.duration, 0.0, 0.0], rtol=0.03)
+    np.testing.assert_allclose(log.meta["box_disturbance_impulse_Ns"], [d.push * d.duration, 0.0, 0.0], rtol=0.03)
     # the box is not tracked in free motion: the push does not show in RS's error
     assert _first_contact_peak(m) <= 1.25 * _first_contact_peak(nominal)
 

@@ -80,7 +80,6 @@ def _floor(log, params, controller, n_states: int = 200) -> dict[str, float]:
     import mujoco
 
     from impact_lfd.control.context import PlanarModel
-    from impact_lfd.control.modeqp import build_qp
     from impact_lfd.plant import MujocoPlant
     from impact_lfd.state import State
 
@@ -98,7 +97,6 @@ def _floor(log, params, controller, n_states: int = 200) -> dict[str, float]:
         ctrl = controller
         ctrl.reset()
         task = "ee" if mode == FREE else "box"
-        ws = ctrl.workspaces[task]
         for k in idx:
             plant.reset(State(log.q[k], log.qd[k], float(log.t[k])))
             d.ctrl[plant._act] = log.u[k]
@@ -107,15 +105,8 @@ def _floor(log, params, controller, n_states: int = 200) -> dict[str, float]:
                 mujoco.mj_step(m, d)
             phys.append(time.perf_counter() - t0)
             # the QP the loop built at this sample, then the bare solve on it
-            robot.update(ctx, float(log.t[k]), log.q[k].copy(), log.qd[k].copy(), None)
-            tk, fk = ctrl._tasks[task]
-            if mode == FREE:
-                tk.set_target(*ctrl.reference.ee(ctx))
-            else:
-                ctx.set_grasp(float(log.events["grasp_complete"]))
-                tk.set_target(*ctrl.reference.box(ctx))
-                fk.set_target(ctrl.reference.force(ctx))
-            build_qp(ws.mode_qp, ctx, ws)
+            robot.update(ctx, float(log.t[k]), log.q[k], log.qd[k], None)
+            ws = ctrl.build(task, ctx, float(log.events["grasp_complete"]))
             ctrl.solver.solve(ws)                  # sets the solver up (first) / warm like the loop
             solve.append(_bare_solve(ctrl.solver, ws))
         out[key] = {"physics": _median(phys) * 1e6, "solver": _median(solve) * 1e6}
@@ -159,27 +150,18 @@ def _throughput(model_path: str, solver: str, n_jobs: int) -> dict[str, float]:
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
+    from impact_lfd._blas import worker_init
+
     out = {}
     for workers in (1, 2):
         with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                 initializer=_pin) as pool:
+                                 initializer=worker_init) as pool:
             list(pool.map(_warm, range(workers)))             # start the workers before timing
             t0 = time.perf_counter()
             list(pool.map(_run_one, [(model_path, solver)] * n_jobs))
             out[f"runs_per_s_{workers}"] = n_jobs / (time.perf_counter() - t0)
     out["speedup_2_over_1"] = out["runs_per_s_2"] / out["runs_per_s_1"]
     return out
-
-
-def _pin() -> None:
-    for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(k, "1")
-    try:
-        from threadpoolctl import threadpool_limits
-
-        threadpool_limits(1)
-    except ImportError:
-        pass
 
 
 def _warm(_):

@@ -126,48 +126,69 @@ class Offset(Scenario):
         return ScenarioSetup(q0, None, f"end effectors start offset by {self.ee_offset} m (x_1, y_1, x_2, y_2)")
 
 
+class _ContactPulse(Scenario):
+    """A rectangular pulse of a generalized force, starting ``lead`` before the mean first contact."""
+
+    lead: float
+    duration: float
+
+    def force(self) -> np.ndarray:
+        """The (7,) generalized force of the pulse."""
+        raise NotImplementedError
+
+    def describe(self) -> str:
+        raise NotImplementedError
+
+    def setup(self, task, model_ref=None, params=None):
+        if self.needs_reference:
+            _need_reference(self, model_ref)
+        q0, t_contact = self._q0_and_contact(task)
+        return ScenarioSetup(q0, pulse(t_contact - self.lead, self.duration, self.force()), self.describe())
+
+
 @dataclass(frozen=True)
-class Disturbed(Scenario):
+class Disturbed(_ContactPulse):
     """The box is pushed towards end effector 2 before the first contact.
 
     The box is not a tracked coordinate in free motion: pushing it moves the
     contact times without adding to either controller's tracking error.
 
     Attributes:
-        force: push on the box along +x [N] (friction is 6.9 N).
+        push: push on the box along +x [N] (friction is 6.9 N).
         lead: the push starts this long before the mean first contact [s].
         duration: its duration [s].
     """
 
     name: ClassVar[str] = "disturbed"
-    force: float = 30.0
+    push: float = 30.0
     lead: float = 0.06
     duration: float = 0.04
 
-    def setup(self, task, model_ref=None, params=None):
-        q0, t_contact = self._q0_and_contact(task)
-        d = pulse(t_contact - self.lead, self.duration, generalized(box=(self.force, 0.0, 0.0)))
-        return ScenarioSetup(q0, d, f"{self.force:.0f} N push of the box towards end effector 2 for "
-                                    f"{self.duration * 1e3:.0f} ms, from {self.lead * 1e3:.0f} ms before "
-                                    "the mean first contact: end effector 2 touches clearly earlier, end "
-                                    "effector 1 later")
+    def force(self) -> np.ndarray:
+        return generalized(box=(self.push, 0.0, 0.0))
+
+    def describe(self) -> str:
+        return (f"{self.push:.0f} N push of the box towards end effector 2 for {self.duration * 1e3:.0f} ms, "
+                f"from {self.lead * 1e3:.0f} ms before the mean first contact: end effector 2 touches clearly "
+                "earlier, end effector 1 later")
 
 
 @dataclass(frozen=True)
-class DisturbedEEPush(Scenario):
+class DisturbedEEPush(_ContactPulse):
     """Both end effectors are pushed towards the box: both contacts come ~30 ms earlier."""
 
     name: ClassVar[str] = "disturbed_ee_push"
-    force: tuple[float, float, float, float] = (30.0, 0.0, -30.0, 0.0)
+    push: tuple[float, float, float, float] = (30.0, 0.0, -30.0, 0.0)
     lead: float = 0.10
     duration: float = 0.05
 
-    def setup(self, task, model_ref=None, params=None):
-        q0, t_contact = self._q0_and_contact(task)
-        d = pulse(t_contact - self.lead, self.duration, generalized(ee=self.force))
-        return ScenarioSetup(q0, d, f"{self.force[0]:.0f} N push of both end effectors towards the box for "
-                                    f"{self.duration * 1e3:.0f} ms, {self.lead * 1e3:.0f} ms before "
-                                    "the mean first contact: both contacts come clearly (~30 ms) earlier")
+    def force(self) -> np.ndarray:
+        return generalized(ee=self.push)
+
+    def describe(self) -> str:
+        return (f"{self.push[0]:.0f} N push of both end effectors towards the box for "
+                f"{self.duration * 1e3:.0f} ms, {self.lead * 1e3:.0f} ms before the mean first contact: both "
+                "contacts come clearly (~30 ms) earlier")
 
 
 @dataclass(frozen=True)
@@ -272,22 +293,22 @@ class ImpactTimingLate(Scenario):
 
 
 @dataclass(frozen=True)
-class ImpactTimingLatePulse(Scenario):
+class ImpactTimingLatePulse(_ContactPulse):
     """The earlier variant of ``impact_timing_late``: a pull of both end effectors away from the box."""
 
     name: ClassVar[str] = "impact_timing_late_pulse"
     needs_reference: ClassVar[bool] = True
-    force: tuple[float, float, float, float] = (-40.0, 0.0, 40.0, 0.0)
+    pull: tuple[float, float, float, float] = (-40.0, 0.0, 40.0, 0.0)
     lead: float = 0.08
     duration: float = 0.06
 
-    def setup(self, task, model_ref=None, params=None):
-        _need_reference(self, model_ref)
-        q0, t_contact = self._q0_and_contact(task)
-        d = pulse(t_contact - self.lead, self.duration, generalized(ee=self.force))
-        return ScenarioSetup(q0, d, f"{abs(self.force[0]):.0f} N pull of both end effectors away from the box "
-                                    f"for {self.duration * 1e3:.0f} ms, {self.lead * 1e3:.0f} ms before "
-                                    "the mean first contact: both contacts come ~30 ms later")
+    def force(self) -> np.ndarray:
+        return generalized(ee=self.pull)
+
+    def describe(self) -> str:
+        return (f"{abs(self.pull[0]):.0f} N pull of both end effectors away from the box for "
+                f"{self.duration * 1e3:.0f} ms, {self.lead * 1e3:.0f} ms before the mean first contact: both "
+                "contacts come ~30 ms later")
 
 
 def scenario_setup(scenario, task: dict[str, Any], model_ref=None, params: Params | None = None) -> ScenarioSetup:

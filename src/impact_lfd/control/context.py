@@ -20,8 +20,8 @@ import math
 
 import numpy as np
 
-from impact_lfd.params import Params
 from impact_lfd.kinematics import box_point_velocity
+from impact_lfd.params import Params
 from impact_lfd.state import BOX, EE, EE1, EE2, NQ, NU, THETA
 
 __all__ = ["ControlContext", "PlanarModel", "contact_jacobian", "smooth_step"]
@@ -81,7 +81,8 @@ class ControlContext:
         M: mass matrix, shape (nq, nq).
         bias: generalized bias force h of ``M qdd + h = S u + J_c^T lambda``
             (gravity and Coriolis), shape (nq,).
-        Jc: contact Jacobian of the grasp (4-20), shape (4, nq).
+        Jc: contact Jacobian of the grasp (4-20), shape (4, nq); this and the next three
+            are current after :meth:`grasp_terms`.
         r: box-frame loop points ^B p_z of the kinematic loops (4-19), shape (2, 2).
         qd_loop: qd with the end-effector entries replaced by the world
             velocities of the loop points (the damping compensation of the
@@ -94,9 +95,9 @@ class ControlContext:
     """
 
     __slots__ = ("t", "q", "qd", "M", "bias", "Jc", "r", "qd_loop", "loop_rhs", "t_grasp", "f_step",
-                 "contacts", "_delta_st")
+                 "contacts", "_delta_st", "_robot", "_grasp_stale")
 
-    def __init__(self, nq: int, delta_st: float):
+    def __init__(self, nq: int, delta_st: float, robot=None):
         self.t = 0.0
         self.q = np.zeros(nq)
         self.qd = np.zeros(nq)
@@ -110,6 +111,16 @@ class ControlContext:
         self.f_step = 0.0
         self.contacts = None
         self._delta_st = float(delta_st)
+        self._robot = robot
+        self._grasp_stale = True
+
+    def grasp_terms(self) -> ControlContext:
+        """Make ``Jc``, ``r``, ``qd_loop`` and ``loop_rhs`` current (computed at most once per step,
+        and only in steps that build a grasp QP); returns the context."""
+        if self._grasp_stale:
+            self._robot.update_grasp(self)
+            self._grasp_stale = False
+        return self
 
     def set_grasp(self, t_grasp: float) -> None:
         """Set t_grasp and the force ramp f_N^step(t) of (4-23)."""
@@ -143,7 +154,7 @@ class PlanarModel:
         self.gravity.setflags(write=False)
 
     def new_context(self) -> ControlContext:
-        ctx = ControlContext(NQ, self.params.controller.delta_st)
+        ctx = ControlContext(NQ, self.params.controller.delta_st, self)
         ctx.M[...] = self.M
         np.negative(self.gravity, out=ctx.bias)
         return ctx
@@ -151,12 +162,15 @@ class PlanarModel:
     def update(self, ctx: ControlContext, t: float, q: np.ndarray, qd: np.ndarray, contacts=None) -> None:
         """Fill ``ctx`` at (t, q, qd); M and the bias are constant and already set."""
         ctx.t = t
-        # copies in the context's own (allocator-aligned) arrays: BLAS products such as J_c qd round
-        # differently on a row view of the log at an odd 8-byte offset
+        # copies in the context's own arrays (the caller's may be views of a log)
         ctx.q[...] = q
         ctx.qd[...] = qd
-        q, qd = ctx.q, ctx.qd
         ctx.contacts = contacts
+        ctx._grasp_stale = True
+
+    def update_grasp(self, ctx: ControlContext) -> None:
+        """The grasp's contact kinematics at ctx.q, ctx.qd: J_c and r (4-20), the loop terms (4-19)."""
+        q, qd = ctx.q, ctx.qd
         Jc, r = contact_jacobian(q)
         ctx.Jc = Jc
         ctx.r = r

@@ -342,7 +342,6 @@ class Controller:
         self.reference.reset()
         self.phases.reset()
         self.last_u = np.zeros(NU)
-        self.last_x: np.ndarray | None = None
 
     def new_context(self):
         return self.robot.new_context()
@@ -356,17 +355,16 @@ class Controller:
         if action == FEEDFORWARD:
             self.last_u = self.reference.feedforward(ctx.t, i)
             return self.last_u
-        timer = self.timer
-        t0 = time.perf_counter() if timer is not None else 0.0
-        task, force = self._tasks[action]
-        if action == QP_EE:
-            task.set_target(*self.reference.ee(ctx))
-        else:
-            ctx.set_grasp(self.phases.t_grasp(detector))
-            task.set_target(*self.reference.box(ctx))
-            force.set_target(self.reference.force(ctx))
+        t_grasp = self.phases.t_grasp(detector)
         ws = self.workspaces[action]
-        if timer is not None:
+        timer = self.timer
+        if timer is None:
+            self.set_targets(action, ctx, t_grasp)
+            build_qp(ws.mode_qp, ctx, ws)
+            x = self.solver.solve(ws, ctx, mode)
+        else:
+            t0 = time.perf_counter()
+            self.set_targets(action, ctx, t_grasp)
             t1 = time.perf_counter()
             build_qp(ws.mode_qp, ctx, ws)
             t2 = time.perf_counter()
@@ -375,12 +373,25 @@ class Controller:
             timer.add("reference", t1 - t0)
             timer.add("qp_build", t2 - t1)
             timer.add("qp_solve", t3 - t2)
-        else:
-            build_qp(ws.mode_qp, ctx, ws)
-            x = self.solver.solve(ws, ctx, mode)
-        self.last_x = x
         self.last_u = x[self._u_slice[action]]
         return self.last_u
+
+    def set_targets(self, action: str, ctx, t_grasp: float = math.nan) -> None:
+        """Set the tasks of the ``action`` QP (``"ee"`` or ``"box"``) from the reference provider at ctx;
+        ``t_grasp`` starts the box QP's force ramp (4-23)."""
+        task, force = self._tasks[action]
+        if action == QP_EE:
+            task.set_target(*self.reference.ee(ctx))
+        else:
+            ctx.set_grasp(t_grasp)
+            task.set_target(*self.reference.box(ctx))
+            force.set_target(self.reference.force(ctx))
+
+    def build(self, action: str, ctx, t_grasp: float = math.nan) -> QPWorkspace:
+        """The ``action`` QP at ctx, built in its workspace (what a step solves)."""
+        self.set_targets(action, ctx, t_grasp)
+        ws = self.workspaces[action]
+        return build_qp(ws.mode_qp, ctx, ws)
 
     # -- reading a log back ---------------------------------------------------
     def tracking_reference(self, t: float, mode, grasped: bool = False):

@@ -150,12 +150,6 @@ class AccelerationTask:
         """The reference g_ref, gd_ref, gdd_ref of (3-18), shape (k,) each."""
         self.ref_pos, self.ref_vel, self.ref_acc = pos, vel, acc
 
-    def check_target(self) -> None:
-        for nm in ("ref_pos", "ref_vel", "ref_acc"):
-            a = np.asarray(getattr(self, nm), dtype=float)
-            if a.shape != (self.dim,) or not np.all(np.isfinite(a)):
-                raise InputError(f"{self.name}: {nm} must be {self.dim} finite numbers, got {a!r}")
-
     def error(self, ctx) -> tuple[np.ndarray, np.ndarray]:
         """The fed-back error (g_ref - g, gd_ref - gd) at ctx (3-19)."""
         return self.ref_pos - ctx.q[self.coords], self.ref_vel - ctx.qd[self.coords]
@@ -311,6 +305,7 @@ class LiftDynamics(_Term):
         if not self._robot.constant_mass:
             A[:, self._qdd] = ctx.M
             np.negative(ctx.bias, out=b)
+        ctx.grasp_terms()
         np.negative(ctx.Jc.T, out=A[:, self._lam])
         b_act = b[self.actuated]
         np.multiply(ctx.qd_loop[self.actuated], -self.damping, out=b_act)
@@ -333,6 +328,7 @@ class KinematicLoops(_Term):
         self._qdd = layout["qdd"]
 
     def write(self, ctx, out: Equality) -> None:
+        ctx.grasp_terms()
         out.A[:, self._qdd] = ctx.Jc
         b = out.b
         b[...] = ctx.loop_rhs
