@@ -20,9 +20,9 @@ import math
 
 import numpy as np
 
-from impact_lfd.kinematics import box_point_velocity
+from impact_lfd.kinematics import R_AB
 from impact_lfd.params import Params
-from impact_lfd.state import BOX, EE, EE1, EE2, NQ, NU, THETA
+from impact_lfd.state import BOX, BOX_POS, EE, EE1, EE2, NQ, NU, THETA
 
 __all__ = ["ControlContext", "PlanarModel", "contact_jacobian", "smooth_step"]
 
@@ -152,6 +152,7 @@ class PlanarModel:
         self.gravity = g
         self.M.setflags(write=False)
         self.gravity.setflags(write=False)
+        self._W = np.zeros((2, 2, 1))
 
     def new_context(self) -> ControlContext:
         ctx = ControlContext(NQ, self.params.controller.delta_st, self)
@@ -180,6 +181,10 @@ class PlanarModel:
         lr[0], lr[1], lr[2], lr[3] = w2 * r1x, w2 * r1y, -w2 * r2x, w2 * r2y
         ql = ctx.qd_loop
         ql[...] = qd
-        # world velocities of the box-fixed loop points r_z (kinematics.box_point_velocity, exactly)
-        ql[EE1] = box_point_velocity(q, qd, r[0])
-        ql[EE2] = box_point_velocity(q, qd, r[1])
+        # world velocities of the box-fixed loop points, v_b + theta_dot R_AB [-r_y, r_x]: both at once with
+        # the batched matmul, which rounds as kinematics.box_point_velocity does, bit for bit
+        W = self._W
+        W[0, 0, 0], W[0, 1, 0], W[1, 0, 0], W[1, 1, 0] = -r1y, r1x, -r2y, r2x
+        V = qd[BOX_POS] + qd[THETA] * np.matmul(R_AB(q[THETA]), W)[:, :, 0]
+        ql[EE1] = V[0]
+        ql[EE2] = V[1]
