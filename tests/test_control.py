@@ -432,3 +432,33 @@ def test_rs_and_classical_interim_differ_in_the_error_provider_only(seed0_model)
     assert isinstance(rs.reference, SpreadReference) and isinstance(ci.reference, TimeIndexedReference)
     assert type(rs.phases) is type(ci.phases) is ImpactAwarePhases
     assert isinstance(cl.reference, TimeIndexedReference) and isinstance(cl.phases, NoImpactPhases)
+
+
+def test_solver_state_is_set_up_afresh_after_a_failure():
+    """A failed piqp solve drops the workspace's solver; the next, feasible QP solves again."""
+    p = Params()
+    q, qd = grasp_state(), np.zeros(NQ)
+    b = lift(q, qd, p, ref=q[BOX] + [0, 0.01, 0], t=1.0, t_grasp=0.0)
+    s = Q.make_solver("piqp")
+    x0 = s.solve(b.ws, b.ctx)
+    first = b.ws.solver_state
+    b2 = lift(q, qd, p, ref=q[BOX] + [0, 0.02, 0], t=1.0, t_grasp=0.0)
+    b.mode_qp.task("box_pose").set_target(*(b2.mode_qp.task("box_pose").ref_pos, Z3, Z3))
+    Q.build_qp(b.mode_qp, b.ctx, b.ws)
+    s.solve(b.ws, b.ctx)
+    assert b.ws.solver_state is first                   # set up once, then updated
+    b.mode_qp.task("box_pose").set_target(q[BOX] + np.nan, Z3, Z3)    # a NaN reference
+    Q.build_qp(b.mode_qp, b.ctx, b.ws)
+    with pytest.raises(QPError):
+        s.solve(b.ws, b.ctx)
+    assert b.ws.solver_state is None
+    b.mode_qp.task("box_pose").set_target(q[BOX] + [0, 0.01, 0], Z3, Z3)
+    Q.build_qp(b.mode_qp, b.ctx, b.ws)
+    np.testing.assert_allclose(s.solve(b.ws, b.ctx), x0, atol=1e-9)
+
+
+def test_force_target_of_the_wrong_size_is_refused():
+    p = Params()
+    task = Q.lifting_qp(p, Q.PlanarModel(p)).task("normal_force")
+    with pytest.raises(InputError, match="give a scalar or 2 values"):
+        task.set_target([1.0, 2.0, 3.0])

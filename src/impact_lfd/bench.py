@@ -76,7 +76,12 @@ def _model(seed: int = 0):
 
 
 def _floor(log, params, controller, n_states: int = 200) -> dict[str, float]:
-    """Bare ``mj_step`` x substeps and bare solver update + solve on the logged states' QPs."""
+    """Bare ``mj_step`` x substeps and the bare solver update + solve on the QPs of consecutive logged steps.
+
+    The QPs are rebuilt from the logged states in the loop's order, so that each solve starts from the
+    previous step's solution, as in the loop; each is solved once (re-solving an unchanged problem is
+    not what the loop does, and piqp may then stop at its iteration limit).
+    """
     import mujoco
 
     from impact_lfd.control.context import PlanarModel
@@ -88,62 +93,62 @@ def _floor(log, params, controller, n_states: int = 200) -> dict[str, float]:
     robot = PlanarModel(params)
     ctx = robot.new_context()
     out = {}
+    t_grasp = float(log.events["grasp_complete"])
     for key, mode in MODES.items():
-        idx = np.flatnonzero(log.mode_mask(mode))[:-1]
-        if idx.size == 0:
+        idx = np.flatnonzero(log.mode_mask(mode))[:-1][:n_states + 1]
+        if idx.size < 2:
             continue
-        idx = idx[np.linspace(0, idx.size - 1, min(n_states, idx.size)).astype(int)]
         phys, solve = [], []
         ctrl = controller
         ctrl.reset()
         task = "ee" if mode == FREE else "box"
-        for k in idx:
+        for j, k in enumerate(idx):
             plant.reset(State(log.q[k], log.qd[k], float(log.t[k])))
             d.ctrl[plant._act] = log.u[k]
             t0 = time.perf_counter()
             for _ in range(params.sim.mj_substeps):
                 mujoco.mj_step(m, d)
             phys.append(time.perf_counter() - t0)
-            # the QP the loop built at this sample, then the bare solve on it
             robot.update(ctx, float(log.t[k]), log.q[k], log.qd[k], None)
-            ws = ctrl.build(task, ctx, float(log.events["grasp_complete"]))
-            ctrl.solver.solve(ws)                  # sets the solver up (first) / warm like the loop
-            solve.append(_bare_solve(ctrl.solver, ws))
-        out[key] = {"physics": _median(phys) * 1e6, "solver": _median(solve) * 1e6}
+            ws = ctrl.build(task, ctx, t_grasp)
+            if j == 0:
+                ctrl.solver.solve(ws)              # sets the solver up, as the loop's first step does
+            else:
+                solve.append(_bare_solve(ctrl.solver, ws))
+        out[key] = {"physics": _median(phys) * 1e6, "solver": _median(solve) * 1e6, "states": len(solve)}
         out[key]["total"] = out[key]["physics"] + out[key]["solver"]
     return out
 
 
-def _bare_solve(solver, ws, repeats: int = 3) -> float:
-    """Median wall time of the solver's own update + solve (no checks, no copies)."""
-    ts = []
+def _bare_solve(solver, ws) -> float:
+    """Wall time of the solver's own update + solve on the built workspace (no checks, no copies)."""
     if solver.name == "piqp":
         s = ws.solver_state
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            if ws.G is None:
-                s.update(c=ws.q, A=ws.A, b=ws.b)
-            else:
-                s.update(c=ws.q, A=ws.A, b=ws.b, h_u=ws.h)
-            s.solve()
-            ts.append(time.perf_counter() - t0)
-    elif solver.name == "daqp":
+        t0 = time.perf_counter()
+        if ws.G is None:
+            s.update(c=ws.q, A=ws.A, b=ws.b)
+        else:
+            s.update(c=ws.q, A=ws.A, b=ws.b, h_u=ws.h)
+        s.solve()
+        return time.perf_counter() - t0
+    if solver.name == "daqp":
         import daqp
 
         C, up, lo, sense, m_in, P = solver._state(ws)
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            daqp.solve(P, ws.q, C, up, lo, sense)
-            ts.append(time.perf_counter() - t0)
-    else:
-        import qpsolvers
+        t0 = time.perf_counter()
+        if m_in:
+            C[:m_in] = ws.G
+            up[:m_in] = ws.h
+        C[m_in:] = ws.A
+        up[m_in:] = ws.b
+        daqp.solve(P, ws.q, C, up, lo, sense)
+        return time.perf_counter() - t0
+    import qpsolvers
 
-        prob = ws.problem()
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            qpsolvers.solve_problem(prob, solver=solver.backend)
-            ts.append(time.perf_counter() - t0)
-    return _median(ts)
+    prob = ws.problem()
+    t0 = time.perf_counter()
+    qpsolvers.solve_problem(prob, solver=solver.backend)
+    return time.perf_counter() - t0
 
 
 def _throughput(model_path: str, solver: str, n_jobs: int) -> dict[str, float]:

@@ -15,7 +15,7 @@ import numpy as np
 
 from impact_lfd.log import EVENTS, RolloutLog, save_rollouts
 from impact_lfd.params import Params
-from impact_lfd.rollout import DemoController, ee_touching, rollout
+from impact_lfd.rollout import demo_controller, ee_touching, rollout
 
 
 def make_plant(name: str, params: Params):
@@ -37,7 +37,7 @@ def run_demo(params: Params, rng: np.random.Generator, plant_name: str = "mujoco
 
     ref = sample_demo_reference(params, rng)
     plant = plant or make_plant(plant_name, params)
-    ctrl = DemoController(params, ref)
+    ctrl = demo_controller(params, ref)
     log = rollout(plant, ctrl, params, ref.q0, ref.qd0, meta=meta)
     log.meta["reference"] = ref.to_dict()
     lift = ctrl.reference.lift

@@ -5,10 +5,11 @@ executions (learned references, section 4-6) on either plant; the controller
 never knows which plant it drives.
 
 Per control period ``dt`` (1 ms): read the state and the contact readout,
-update the mode tracker (eqs. 4-25..4-28), ask the controller for u, step the
-plant with u held. After ``placed`` the loop runs ``SimParams.settle_time``
-longer with the impact-phase feedforward, so that the success check sees the
-box at rest.
+update the impact detector (the contact-based one applies eqs. 4-25..4-28),
+fill the control context, ask the controller for u, step the plant with u
+held. After ``placed`` the loop runs ``SimParams.settle_time`` longer, the
+controller holding its last input, so that the success check sees the box at
+rest.
 
 A rollout is a pure function of its arguments and returns a picklable log:
 failures (an infeasible QP, a diverging simulation) end the rollout, are
@@ -23,7 +24,6 @@ import time
 
 import numpy as np
 
-from impact_lfd.control.controllers import StepTimer  # noqa: F401  (re-exported)
 from impact_lfd.errors import ImpactLfdError, SimulationDiverged
 from impact_lfd.log import DONE, EVENTS, RolloutLog
 from impact_lfd.params import Params
@@ -31,7 +31,7 @@ from impact_lfd.scenarios import Disturbance
 from impact_lfd.state import BOX, C_CORNER, C_EE, EE, NQ, NU, Q_NAMES, Plant, State
 
 
-def DemoController(params: Params, reference, solver: str | None = None):
+def demo_controller(params: Params, reference, solver: str | None = None):
     """Demonstration controller (section 4-4, Appendix C): the quintic references, the same QPs.
 
     Free motion and lifting track the quintic references with the QPs of
