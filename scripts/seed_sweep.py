@@ -1,4 +1,4 @@
-"""Success table of every scenario and controller over several seeds (README, issue 5).
+"""Success table of every scenario and controller over several seeds (the README's tables).
 
 Each seed generates its own 5 demonstrations, learns its own model and runs every
 MuJoCo execution; the table counts successes. Writes a JSON file.
@@ -13,11 +13,12 @@ from impact_lfd.pipeline import seed_sweep
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--seeds", type=int, default=10, help="run seeds 0..N-1 (default 10)")
+    ap.add_argument("--seeds", type=int, default=10, help="run N seeds (default 10)")
+    ap.add_argument("--first", type=int, default=0, help="first seed (default 0)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="seed_sweep.json")
     args = ap.parse_args()
-    res = seed_sweep(range(args.seeds), workers=args.workers)
+    res = seed_sweep(range(args.first, args.first + args.seeds), workers=args.workers)
     write_json(args.out, res)
     print(json.dumps({"table": res["table"], "demos": f"{res['demos_success']}/{res['demos_total']}"}, indent=1))
     print("RS / baseline peak velocity error, median [min, max] over the seeds where both runs have a value:")

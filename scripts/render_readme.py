@@ -1,0 +1,52 @@
+"""Rewrite the README's result tables from docs/results/ (and optionally refresh docs/results/ first).
+
+    python scripts/render_readme.py                      # re-render the tables
+    python scripts/render_readme.py --check              # exit 1 if the README differs
+    python scripts/render_readme.py --from-run DIR --sweeps A.json B.json
+        # slim a reproduce run (DIR/summary.json, DIR/validation/validate.json) and two
+        # seed sweeps (scripts/seed_sweep.py) into docs/results/, then re-render
+"""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from impact_lfd import results
+from impact_lfd.io import write_json
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--check", action="store_true", help="do not write; exit 1 if the README is out of date")
+    ap.add_argument("--from-run", type=Path, help="a finished 'impact-lfd reproduce' output directory")
+    ap.add_argument("--sweeps", type=Path, nargs=2, metavar=("SEEDS_0-9", "SEEDS_10-19"),
+                    help="the two seed-sweep JSON files")
+    args = ap.parse_args()
+    if args.from_run or args.sweeps:
+        RESULTS.mkdir(parents=True, exist_ok=True)
+    if args.from_run:
+        s = json.loads((args.from_run / "summary.json").read_text())
+        write_json(RESULTS / results.FILES["reproduce"], results.slim_summary(s))
+        v = json.loads((args.from_run / "validation" / "validate.json").read_text())
+        write_json(RESULTS / results.FILES["validate"], results.slim_validation(v))
+    if args.sweeps:
+        for key, path in zip(("seeds_a", "seeds_b"), args.sweeps, strict=True):
+            write_json(RESULTS / results.FILES[key], results.slim_sweep(json.loads(path.read_text())))
+    readme = (ROOT / "README.md").read_text()
+    new = results.render(readme, results.load(RESULTS))
+    if args.check:
+        if new != readme:
+            print("README.md result tables are out of date: run python scripts/render_readme.py", file=sys.stderr)
+            return 1
+        return 0
+    (ROOT / "README.md").write_text(new)
+    print(f"rendered {len(results.marked(new))} tables into README.md")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

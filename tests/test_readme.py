@@ -1,0 +1,36 @@
+"""The README's result tables are what scripts/render_readme.py makes of docs/results/ (no number typed by hand)."""
+
+from pathlib import Path
+
+import pytest
+
+from impact_lfd import results
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_readme_tables_equal_their_rendering():
+    readme = (ROOT / "README.md").read_text()
+    names = results.marked(readme)
+    assert set(names) == set(results.TABLES), names       # every table is marked, none unknown
+    rendered = results.render(readme, results.load(ROOT / "docs" / "results"))
+    assert rendered == readme, "README tables are out of date: run python scripts/render_readme.py"
+
+
+def test_a_changed_number_is_caught():
+    readme = (ROOT / "README.md").read_text()
+    data = results.load(ROOT / "docs" / "results")
+    data["validate"]["drop"]["ode"]["peak_force_N"] += 1.0
+    assert results.render(readme, data) != readme
+
+
+def test_no_table_is_wider_than_nine_columns():
+    data = results.load(ROOT / "docs" / "results")
+    for name, fn in results.TABLES.items():
+        header = fn(data).splitlines()[0]
+        assert header.count("|") - 1 <= 9, name
+
+
+def test_an_unknown_marked_table_is_an_error():
+    with pytest.raises(KeyError, match="unknown table 'nope'"):
+        results.render("<!-- table: nope -->\n<!-- end table: nope -->\n", {})
