@@ -247,3 +247,27 @@ def test_no_interim_task_set_switches_when_both_end_effectors_touch():
     assert np.all(np.isfinite(ev[:-1])) and math.isnan(ev[-1])
     np.testing.assert_allclose(ev[:5], 0.4)                # x_1 rests, alpha moves at v
     np.testing.assert_allclose(ev[5:9], 0.0)               # the box's x_b, y_b (at rest, as alpha)
+
+
+@pytest.mark.slow
+def test_promp_reference_acceleration_is_fed_forward(model):
+    """--ref-acceleration promp: the tracked acceleration is the ProMP mean's, and RS still succeeds."""
+    from impact_lfd.control import SpreadReference
+    from impact_lfd.errors import InputError, ParameterError
+    from impact_lfd.execution import make_controller
+
+    p = Params()
+    pp = p.replace(controller=p.controller.replace(ref_acceleration="promp"))
+    ctrl = make_controller("rs", model, pp)
+    ctx = ctrl.new_context()
+    ctx.t = 0.2
+    _, _, acc = ctrl.reference.ee(ctx)
+    np.testing.assert_array_equal(acc, model.reference().qdd_ref(0.2, 0))
+    assert np.abs(acc).max() > 0.1
+    assert not make_controller("rs", model, p).reference.ee(ctx)[2].any()        # the thesis's 4-30
+    log, m = run_execution(model, "nominal", "rs", params=pp)
+    assert m["success"], m["failure"]
+    with pytest.raises(ParameterError, match="ref_acceleration"):
+        p.controller.replace(ref_acceleration="quintic")
+    with pytest.raises(InputError):
+        SpreadReference(model.reference(), "quintic")

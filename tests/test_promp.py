@@ -317,3 +317,18 @@ def test_promp_construction_checks():
     with pytest.raises(LearningError, match="no signal"):
         p.index("zz")
     assert p.index("s1") == 1 and p.D == 6 and p.domain == (0.0, 1.0)
+
+
+def test_second_derivative_of_the_mean_matches_finite_differences():
+    """ProMP.acceleration (the basis's second derivative) against central differences of the velocity."""
+    from impact_lfd.promp import ProMP, rbf_centres
+
+    rng = np.random.default_rng(3)
+    c = rbf_centres(20, 0.0, 1.0)
+    W = rng.standard_normal((20, 2))
+    pm = ProMP(W, None, c, 2e-3, 0.0, 1.0, ("a", "b"), W[None])
+    t = np.linspace(0.1, 0.9, 17)
+    h = 1e-6
+    fd = (pm.velocity(t + h) - pm.velocity(t - h)) / (2 * h)
+    np.testing.assert_allclose(pm.acceleration(t), fd, rtol=1e-5, atol=1e-5 * np.abs(fd).max())
+    np.testing.assert_allclose(pm.acceleration(0.5), pm.acceleration(np.array([0.5]))[0])

@@ -27,28 +27,29 @@ def _contact(params):
 def _rs(model, params, solver=None):
     from impact_lfd.control.controllers import Controller, ImpactAwarePhases, SpreadReference
 
-    return Controller(params, SpreadReference(model.reference()), ImpactAwarePhases(), "rs", solver)
+    ref = SpreadReference(model.reference(), params.controller.ref_acceleration)
+    return Controller(params, ref, ImpactAwarePhases(), "rs", solver)
 
 
-def _classical_reference(model):
+def _classical_reference(model, params):
     from impact_lfd.control.controllers import TimeIndexedReference
     from impact_lfd.errors import InputError
 
     if model.classical is None:
         raise InputError("this model file holds no classical baseline; re-run 'impact-lfd learn'")
-    return TimeIndexedReference(model.classical)
+    return TimeIndexedReference(model.classical, params.controller.ref_acceleration)
 
 
 def _classical(model, params, solver=None):
     from impact_lfd.control.controllers import Controller, NoImpactPhases
 
-    return Controller(params, _classical_reference(model), NoImpactPhases(), "classical", solver)
+    return Controller(params, _classical_reference(model, params), NoImpactPhases(), "classical", solver)
 
 
 def _classical_interim(model, params, solver=None):
     from impact_lfd.control.controllers import Controller, ImpactAwarePhases
 
-    return Controller(params, _classical_reference(model), ImpactAwarePhases(), "classical_interim", solver)
+    return Controller(params, _classical_reference(model, params), ImpactAwarePhases(), "classical_interim", solver)
 
 
 PLANTS.register("mujoco", _mujoco, "MuJoCo with soft contacts tuned to the exponential law (2-35)")

@@ -83,6 +83,18 @@ def _add_solver(p: argparse.ArgumentParser) -> None:
                    help="QP solver: piqp (default), daqp, or qpsolvers:NAME for any installed qpsolvers backend")
 
 
+def _add_ref_acceleration(p: argparse.ArgumentParser) -> None:
+    from impact_lfd.params import REF_ACCELERATIONS
+
+    p.add_argument("--ref-acceleration", choices=REF_ACCELERATIONS, default="zero",
+                   help="reference acceleration of the tracking law (3-18) on learned references: zero "
+                        "(default, the thesis's 4-30) or promp (the ProMP mean's analytic second derivative)")
+
+
+def _with_ref_acceleration(params, args):
+    return params.replace(controller=params.controller.replace(ref_acceleration=args.ref_acceleration))
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="impact-lfd", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -114,6 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="controller (default rs): " + ", ".join(CONTROLLERS.names()))
     _add_plant(p)
     _add_solver(p)
+    _add_ref_acceleration(p)
     p.add_argument("--out", default="run.npz", help="output .npz log (metrics in a .json beside it)")
 
     p = sub.add_parser("reproduce", help="run the whole pipeline and write a report")
@@ -122,6 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-video", action="store_true", help="skip rendering the MP4 videos")
     p.add_argument("--force", action="store_true", help="overwrite a previous run in --out")
     _add_variant(p)
+    _add_ref_acceleration(p)
 
     p = sub.add_parser("bench", help="time a control step against its floor (mj_step + bare QP solve)")
     p.add_argument("--out", default="bench.json", help="output JSON (default bench.json)")
@@ -205,7 +219,10 @@ def cmd_execute(args) -> int:
     out = check_output_file(args.out, suffix=".npz")
     model = load_model(args.model)
     t0 = time.perf_counter()
-    log, m = run_execution(model, args.scenario, args.controller, args.plant, solver=args.solver)
+    from impact_lfd.params import Params
+
+    params = _with_ref_acceleration(Params.from_dict(model.params) if model.params else Params(), args)
+    log, m = run_execution(model, args.scenario, args.controller, args.plant, params, solver=args.solver)
     js = out.with_suffix(".json")
     save_rollouts(out, [log], kind="execution",
                   header={"model": str(args.model), "scenario": args.scenario, "controller": args.controller,
@@ -231,7 +248,8 @@ def _fmt(x, scale: float = 1.0) -> str:
 def cmd_reproduce(args) -> int:
     from impact_lfd.pipeline import baseline_failed, peak_velocity_ratios, reproduce
 
-    s = reproduce(args.out, seed=args.seed, params=_params(args.variant), video=not args.no_video,
+    s = reproduce(args.out, seed=args.seed, params=_with_ref_acceleration(_params(args.variant), args),
+                  video=not args.no_video,
                   force=args.force, progress=True)
     ok = {sc: {c: bool(m.get("success")) for c, m in d.items()} for sc, d in s.get("executions", {}).items()}
     for sc, d in ok.items():

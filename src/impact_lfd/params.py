@@ -187,6 +187,10 @@ class SimParams(_Validated):
             raise ParameterError(f"SimParams.ode_method = {self.ode_method!r}; use Radau, BDF or LSODA")
 
 
+#: choices of ControllerParams.ref_acceleration
+REF_ACCELERATIONS = ("zero", "promp")
+
+
 @dataclass(frozen=True)
 class ControllerParams(_Validated):
     """QP controller settings (sections 4-3, 4-6).
@@ -201,7 +205,10 @@ class ControllerParams(_Validated):
         w_reg: tiny Tikhonov weight on all QP variables, so each QP is strictly
             convex (not in the thesis; measured: accelerations change by < 1e-6
             relative, u and lambda by about w_reg / w_force = 1e-5 relative).
-        qp_solver: qpsolvers backend.
+        qp_solver: QP solver (``impact_lfd.control.solvers.solver_names``).
+        ref_acceleration: the reference acceleration gdd_ref of (3-18) when tracking a learned
+            reference: ``"zero"`` as the thesis's execution law (4-30), or ``"promp"``, the analytic
+            second derivative of the ProMP mean (beyond the thesis).
     """
 
     kp: float = 900.0
@@ -213,9 +220,15 @@ class ControllerParams(_Validated):
     delta_im: float = 0.02
     w_reg: float = 1e-8
     qp_solver: str = "piqp"
+    ref_acceleration: str = "zero"
 
     _positive = ("kp", "kd", "w_pos", "w_force", "delta_st", "delta_im")
     _nonneg = ("lambda_N_min", "w_reg")
+
+    def validate(self) -> None:
+        if self.ref_acceleration not in REF_ACCELERATIONS:
+            raise ParameterError(f"ControllerParams.ref_acceleration = {self.ref_acceleration!r}; use one of "
+                                 f"{', '.join(REF_ACCELERATIONS)}")
 
 
 @dataclass(frozen=True)

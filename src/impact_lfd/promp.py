@@ -63,18 +63,23 @@ def rbf_centres(Z: int, t_bw: float, t_fw: float) -> np.ndarray:
     return np.linspace(float(t_bw), float(t_fw), int(Z))
 
 
-def rbf_basis(t, centres: np.ndarray, h: float, *, derivative: bool = False):
-    """Normalized Gaussian basis (2-7) and optionally its time derivative (2-16).
+def rbf_basis(t, centres: np.ndarray, h: float, *, derivative: bool = False, second: bool = False):
+    """Normalized Gaussian basis (2-7) and optionally its first (2-16) and second time derivatives.
+
+    With ``g_v = (t - c_v) / h`` and ``G = sum_z phi_z g_z``: ``dphi_v = phi_v (G - g_v)``
+    (2-16) and, differentiating once more (``dg_v/dt = 1/h``),
+    ``ddphi_v = dphi_v (G - g_v) + phi_v sum_z dphi_z g_z``.
 
     Args:
         t: time(s) [s], scalar or shape (n_t,).
         centres: RBF centres c_v, shape (Z,).
         h: width parameter [s^2] (> 0).
         derivative: also return dPhi.
+        second: also return ddPhi (implies ``derivative``).
 
     Returns:
-        ``Phi`` of shape (n_t, Z) (rows sum to 1), and ``dPhi`` of shape
-        (n_t, Z) [1/s] when ``derivative``. No domain check is made here.
+        ``Phi`` of shape (n_t, Z) (rows sum to 1), and ``dPhi`` [1/s] and
+        ``ddPhi`` [1/s^2] of the same shape when asked for. No domain check is made here.
     """
     t = np.atleast_1d(np.asarray(t, dtype=float))
     c = np.asarray(centres, dtype=float)
@@ -83,11 +88,14 @@ def rbf_basis(t, centres: np.ndarray, h: float, *, derivative: bool = False):
     e -= e.max(axis=1, keepdims=True)                 # no underflow to 0/0
     b = np.exp(e)
     phi = b / b.sum(axis=1, keepdims=True)
-    if not derivative:
+    if not (derivative or second):
         return phi
     g = d / h                                         # -b'_v / b_v
     dphi = phi * (np.sum(phi * g, axis=1, keepdims=True) - g)
-    return phi, dphi
+    if not second:
+        return phi, dphi
+    ddphi = dphi * (np.sum(phi * g, axis=1, keepdims=True) - g) + phi * np.sum(dphi * g, axis=1, keepdims=True)
+    return phi, dphi, ddphi
 
 
 def _check_hyper(Z, h, t_bw, t_fw) -> None:
@@ -353,6 +361,12 @@ class ProMP:
         """d mu_xi / dt (2-15) [unit/s]: (Q,) or (n_t, Q)."""
         _, dphi = self.basis(t, derivative=True)
         return self._out(t, dphi @ self.mean_w)
+
+    def acceleration(self, t) -> np.ndarray:
+        """d^2 mu_xi / dt^2 [unit/s^2]: (Q,) or (n_t, Q) (the second derivative of the basis, :func:`rbf_basis`)."""
+        ta = self.check_domain(t)
+        _, _, ddphi = rbf_basis(ta, self.centres, self.h, second=True)
+        return self._out(t, ddphi @ self.mean_w)
 
     def _projected_factor(self, B: np.ndarray) -> np.ndarray:
         """psi(t) F for each t: (n_t, Q, r), with F F^T = Sigma_w."""

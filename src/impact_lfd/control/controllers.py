@@ -65,6 +65,17 @@ _Z4.setflags(write=False)
 # reference providers: the error definition
 
 
+def _check_acceleration(kind: str) -> bool:
+    """True for ``"promp"`` (the ProMP mean's second derivative), False for ``"zero"`` (4-30)."""
+    from impact_lfd.params import REF_ACCELERATIONS
+
+    if kind not in REF_ACCELERATIONS:
+        from impact_lfd.errors import InputError
+
+        raise InputError(f"reference acceleration {kind!r}; use one of {', '.join(REF_ACCELERATIONS)}")
+    return kind == "promp"
+
+
 class SpreadReference:
     """Reference spreading (3-19): each task tracks the extended reference of its own mode.
 
@@ -75,19 +86,22 @@ class SpreadReference:
 
     name = "reference spreading"
 
-    def __init__(self, learned):
+    def __init__(self, learned, acceleration: str = "zero"):
         self.learned = learned
+        self.promp_acceleration = _check_acceleration(acceleration)
 
     def reset(self) -> None:
         pass
 
     def ee(self, ctx):
         r = self.learned
-        return r.q_ref(ctx.t, 0), r.qd_ref(ctx.t, 0), _Z4
+        acc = r.qdd_ref(ctx.t, 0) if self.promp_acceleration else _Z4
+        return r.q_ref(ctx.t, 0), r.qd_ref(ctx.t, 0), acc
 
     def box(self, ctx):
         r = self.learned
-        return r.q_ref(ctx.t, 1), r.qd_ref(ctx.t, 1), _Z3
+        acc = r.qdd_ref(ctx.t, 1) if self.promp_acceleration else _Z3
+        return r.q_ref(ctx.t, 1), r.qd_ref(ctx.t, 1), acc
 
     def force(self, ctx):
         return self.learned.lambda_ref(ctx.t, 1)
@@ -109,9 +123,10 @@ class TimeIndexedReference:
 
     name = "time-indexed"
 
-    def __init__(self, classical):
+    def __init__(self, classical, acceleration: str = "zero"):
         self.classical = classical
         self._lo, self._hi = classical.domain
+        self.promp_acceleration = _check_acceleration(acceleration)
 
     def reset(self) -> None:
         pass
@@ -119,13 +134,19 @@ class TimeIndexedReference:
     def _t(self, t: float) -> float:
         return min(max(t, self._lo), self._hi)
 
+    def _acc(self, t: float, sl: slice, zero: np.ndarray) -> np.ndarray:
+        # alpha holds its last value outside its domain: no acceleration there
+        if not self.promp_acceleration or not (self._lo <= t <= self._hi):
+            return zero
+        return self.classical.qdd_ref(t)[sl]
+
     def ee(self, ctx):
         tt = self._t(ctx.t)
-        return self.classical.q_ref(tt)[EE], self.classical.qd_ref(tt)[EE], _Z4
+        return self.classical.q_ref(tt)[EE], self.classical.qd_ref(tt)[EE], self._acc(ctx.t, EE, _Z4)
 
     def box(self, ctx):
         tt = self._t(ctx.t)
-        return self.classical.q_ref(tt)[BOX], self.classical.qd_ref(tt)[BOX], _Z3
+        return self.classical.q_ref(tt)[BOX], self.classical.qd_ref(tt)[BOX], self._acc(ctx.t, BOX, _Z3)
 
     def force(self, ctx):
         return self.classical.lambda_ref(self._t(ctx.t))

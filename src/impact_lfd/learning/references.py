@@ -96,6 +96,11 @@ class LearnedReference:
     def qd_ref(self, t, i: int) -> np.ndarray:
         return self._get(t, i, "vel", self._q)
 
+    def qdd_ref(self, t, i: int) -> np.ndarray:
+        """The analytic second derivative of q_ref(t, i) (beyond the thesis, whose 4-30 uses 0)."""
+        idx = self._q[0] if i == 0 else self._q[1]
+        return self._mode(i).promp.acceleration(t)[..., idx]
+
     def u_ff(self, t, i: int) -> np.ndarray:
         return self._get(t, i, "mean", self._u)
 
@@ -136,6 +141,10 @@ class ClassicalReference:
 
     def qd_ref(self, t) -> np.ndarray:
         return self._get(t, "vel", self._q)
+
+    def qdd_ref(self, t) -> np.ndarray:
+        """The analytic second derivative of q_ref(t) (7,)."""
+        return self.promp.acceleration(t)[..., self._q]
 
     def u_ff(self, t) -> np.ndarray:
         return self._get(t, "mean", self._u)
