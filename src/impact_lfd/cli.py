@@ -7,6 +7,7 @@ Commands:
     execute    run one execution with the RS or a classical controller
     reproduce  the whole pipeline: demos, learning, executions, report, videos
     bench      time a control step against its floor (mj_step + the bare QP solve)
+    ablate     success and cost of each departure from the thesis over seeds
 
 Bad input prints one line ``impact-lfd: error: ...`` and exits with code 2;
 a numerical failure exits with code 1 after saving what was produced.
@@ -136,6 +137,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="overwrite a previous run in --out")
     _add_variant(p)
     _add_ref_acceleration(p)
+
+    p = sub.add_parser("ablate", help="success and cost of each departure from the thesis, over seeds")
+    p.add_argument("--seeds", required=True, help="seed range A..B (inclusive), e.g. 0..19")
+    p.add_argument("--out", required=True, help="output directory (ablation.json; rerunning resumes)")
+    p.add_argument("--departures", default=None,
+                   help="comma-separated subset of: ee_damping, corner_damping, baumgarte_kd, extension_instants")
+    p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
 
     p = sub.add_parser("bench", help="time a control step against its floor (mj_step + bare QP solve)")
     p.add_argument("--out", default="bench.json", help="output JSON (default bench.json)")
@@ -268,6 +276,20 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def cmd_ablate(args) -> int:
+    from impact_lfd.ablation import ablate, check_departures, parse_seeds
+
+    seeds = parse_seeds(args.seeds)
+    names = check_departures(args.departures.split(",") if args.departures else None)
+    res = ablate(args.out, seeds, names, workers=args.workers)
+    for name, d in res["departures"].items():
+        line = ", ".join(f"{v}: demos {_fmt(d['demo_success'][str(v)])}, RS {_fmt(d['rs_success'][str(v)])}"
+                         for v in d["values"])
+        print(f"{name} [{d['unit']}] (default {d['chosen']}): {line}")
+    print(f"wrote {Path(args.out) / 'ablation.json'}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from impact_lfd.bench import bench
     from impact_lfd.io import check_output_file, write_json
@@ -287,7 +309,8 @@ def cmd_bench(args) -> int:
 
 
 COMMANDS = {"validate": cmd_validate, "demos": cmd_demos, "learn": cmd_learn, "execute": cmd_execute,
-            "reproduce": cmd_reproduce, "bench": cmd_bench}
+            "reproduce": cmd_reproduce, "bench": cmd_bench,
+            "ablate": cmd_ablate}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

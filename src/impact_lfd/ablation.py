@@ -1,0 +1,230 @@
+"""``impact-lfd ablate``: what each departure from the thesis costs and whether it is needed.
+
+For every departure (a registered :class:`Departure`), every value of its grid
+and every seed, with all other settings at their defaults, the job generates
+that seed's demonstrations, learns the model and runs RS in every scenario that
+``reproduce`` runs. ``DIR/ablation.json``::
+
+    {"seeds": [...], "scenarios": [...], "departures": {NAME: {
+        "unit": ..., "values": [...], "chosen": <the Params default>,
+        "demo_success": {VALUE: rate}, "rs_success": {VALUE: rate},
+        "first_impact_phase_s": {VALUE: [median, max]},     # first contact -> grasp_complete, RS runs
+        "peak_input_N": {VALUE: [median, max]},             # max |u| per RS run
+        "failures": {VALUE: ["seed S scenario: reason", ...]}}}}
+
+Rows are written to ``DIR/ablation.jsonl`` as the jobs finish, and a rerun of the
+same command skips the (departure, value, seed) jobs already there, so nothing is
+lost when a run stops halfway.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from impact_lfd.errors import ImpactLfdError, InputError
+from impact_lfd.params import Params
+
+
+@dataclass(frozen=True)
+class Departure:
+    """One departure from the thesis model and the grid it is ablated over.
+
+    Attributes:
+        name: its key in ``ablation.json``.
+        unit: the unit of its values.
+        values: the grid (JSON-able; labels for composite values).
+        apply: (params, value) -> params with that value set.
+        current: params -> the value the defaults use (``chosen``).
+        doc: what it is.
+    """
+
+    name: str
+    unit: str
+    values: tuple
+    apply: Callable[[Params, Any], Params]
+    current: Callable[[Params], Any]
+    doc: str = ""
+
+
+def _departure(field: str) -> tuple[Callable, Callable]:
+    def apply(p: Params, v) -> Params:
+        return p.replace(departures=p.departures.replace(**{field: float(v)}))
+
+    def current(p: Params):
+        return getattr(p.departures, field)
+
+    return apply, current
+
+
+def _extension(p: Params, label: str) -> Params:
+    """``"t_fw0,t_fw1"`` or ``"t_fw0,t_fw1;Z0,Z1"`` -> ProMP extension instants (and basis counts)."""
+    part = label.split(";")
+    t_fw = tuple(float(x) for x in part[0].split(","))
+    kw: dict[str, Any] = {"t_fw": t_fw}
+    if len(part) > 1:
+        kw["Z"] = tuple(int(x) for x in part[1].split(","))
+    return p.replace(promp=p.promp.replace(**kw))
+
+
+def _extension_label(p: Params) -> str:
+    return ",".join(f"{x:g}" for x in p.promp.t_fw) + ";" + ",".join(str(z) for z in p.promp.Z)
+
+
+DEPARTURES: dict[str, Departure] = {}
+
+
+def register(d: Departure) -> Departure:
+    DEPARTURES[d.name] = d
+    return d
+
+
+register(Departure("ee_damping", "N s/m", (0.0, 25.0, 50.0, 75.0, 100.0), *_departure("ee_joint_damping"),
+                   doc="viscous damping on the end-effector slides, compensated in the QPs"))
+register(Departure("corner_damping", "N s/m", (0.0, 10.0, 25.0), *_departure("ground_damping"),
+                   doc="extra linear damping of each box-corner contact with floor or shelf"))
+register(Departure("baumgarte_kd", "1/s", (0.0, 25.0, 75.0), *_departure("loop_baumgarte_kd"),
+                   doc="Baumgarte velocity term on the kinematic loops (4-19)"))
+register(Departure("extension_instants", "s (t_fw of modes 0, 1; Z of modes 0, 1)",
+                   ("0.5,2;50,200", "0.6,2.2;50,200", "0.6,2.2;57,220"), _extension, _extension_label,
+                   doc="the instants t_fw the ProMPs extend to; with Z scaled to keep the thesis's basis spacing"))
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"A..B"`` (inclusive) or ``"A"`` -> the seeds; one clear error otherwise."""
+    try:
+        if ".." in text:
+            a, b = (int(x) for x in text.split("..", 1))
+        else:
+            a = b = int(text)
+    except ValueError:
+        raise InputError(f"--seeds {text!r}: give a range A..B of non-negative integers, e.g. 0..19") from None
+    if a < 0 or b < a:
+        raise InputError(f"--seeds {text!r} is an empty range; give A..B with 0 <= A <= B, e.g. 0..19")
+    return list(range(a, b + 1))
+
+
+def check_departures(names: Sequence[str] | None) -> list[str]:
+    names = list(DEPARTURES) if not names else list(names)
+    bad = [n for n in names if n not in DEPARTURES]
+    if bad:
+        raise InputError(f"unknown departure(s) {', '.join(map(repr, bad))}; valid departures: "
+                         f"{', '.join(DEPARTURES)}")
+    return names
+
+
+def _job(name: str, value, seed: int, params_dict: dict, scenarios: Sequence[str]) -> dict[str, Any]:
+    """Worker: the demonstrations, the learning and RS in every scenario for one (departure, value, seed)."""
+    from impact_lfd.demos import generate_demos, task_statistics
+    from impact_lfd.execution import run_execution
+    from impact_lfd.learning import learn
+
+    params = DEPARTURES[name].apply(Params.from_dict(params_dict), value)
+    row: dict[str, Any] = {"departure": name, "value": value, "seed": seed, "demo_success": [], "rs": {}}
+    try:
+        logs = generate_demos(5, seed, params, "mujoco", progress=False)
+        row["demo_success"] = [bool(lg.success) for lg in logs]
+        model = learn(logs, params, provenance={"task": task_statistics(logs, params)})
+    except ImpactLfdError as e:
+        row["error"] = f"{type(e).__name__}: {e}"
+        return row
+    for sc in scenarios:
+        try:
+            log, m = run_execution(model, sc, "rs", "mujoco", params)
+        except ImpactLfdError as e:
+            row["rs"][sc] = {"success": False, "failure": f"{type(e).__name__}: {e}"}
+            continue
+        ev = m["events"]
+        phase = (ev["grasp_complete"] - ev["first_ee_contact"]
+                 if ev.get("grasp_complete") is not None and ev.get("first_ee_contact") is not None else None)
+        row["rs"][sc] = {"success": m["success"], "failure": m["failure"], "first_impact_phase_s": phase,
+                         "peak_input_N": float(np.abs(log.u).max())}
+    return row
+
+
+def _key(row) -> tuple:
+    return row["departure"], json.dumps(row["value"]), row["seed"]
+
+
+def summarize(rows: list[dict[str, Any]], seeds: list[int], names: list[str], scenarios: list[str],
+              params: Params) -> dict[str, Any]:
+    """The ``ablation.json`` of the given rows (see the module docstring)."""
+    out: dict[str, Any] = {"seeds": seeds, "scenarios": scenarios, "departures": {}}
+    for name in names:
+        d = DEPARTURES[name]
+        entry: dict[str, Any] = {"unit": d.unit, "doc": d.doc, "values": list(d.values),
+                                 "chosen": d.current(params), "demo_success": {}, "rs_success": {},
+                                 "first_impact_phase_s": {}, "peak_input_N": {}, "failures": {}, "runs": {}}
+        for v in d.values:
+            k = str(v)
+            mine = [r for r in rows if r["departure"] == name and r["value"] == v and r["seed"] in seeds]
+            demos = [s for r in mine for s in r["demo_success"]]
+            rs = [(r["seed"], sc, x) for r in mine for sc, x in r["rs"].items()]
+            entry["runs"][k] = {"seeds": len(mine), "demos": len(demos), "rs": len(rs)}
+            entry["demo_success"][k] = (sum(demos) / len(demos)) if demos else None
+            entry["rs_success"][k] = (sum(x["success"] for *_, x in rs) / len(rs)) if rs else None
+            for key in ("first_impact_phase_s", "peak_input_N"):
+                vals = [x[key] for *_, x in rs if x.get(key) is not None and math.isfinite(x[key])]
+                entry[key][k] = [float(np.median(vals)), float(np.max(vals))] if vals else None
+            entry["failures"][k] = ([f"seed {r['seed']}: {r['error']}" for r in mine if "error" in r]
+                                    + [f"seed {s} {sc}: {x['failure']}" for s, sc, x in rs if not x["success"]])
+        out["departures"][name] = entry
+    return out
+
+
+def ablate(out_dir, seeds: list[int], names: Sequence[str] | None = None, params: Params | None = None,
+           workers: int = 2, scenarios: Sequence[str] | None = None, progress: bool = True) -> dict[str, Any]:
+    """Run (or resume) the ablation into ``out_dir``; returns ``ablation.json``'s content."""
+    from concurrent.futures import as_completed
+
+    from tqdm import tqdm
+
+    from impact_lfd.execution import SCENARIOS
+    from impact_lfd.io import write_json
+    from impact_lfd.pipeline import make_pool
+
+    params = params or Params()
+    names = check_departures(names)
+    scenarios = list(scenarios or SCENARIOS)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows_path = out / "ablation.jsonl"
+    rows = [json.loads(line) for line in rows_path.read_text().splitlines() if line.strip()] \
+        if rows_path.exists() else []
+    done = {_key(r) for r in rows}
+    todo = [(n, v, s) for n in names for v in DEPARTURES[n].values for s in seeds
+            if (n, json.dumps(v), s) not in done]
+    if todo:
+        with make_pool(workers) as pool, rows_path.open("a") as f:
+            futs = [pool.submit(_job, n, v, s, params.to_dict(), scenarios) for n, v, s in todo]
+            for fut in tqdm(as_completed(futs), total=len(futs), desc="ablation", unit="job",
+                            disable=not progress):
+                row = fut.result()
+                f.write(json.dumps(row) + "\n")
+                f.flush()
+                rows.append(row)
+    res = summarize(rows, seeds, names, scenarios, params)
+    write_json(out / "ablation.json", res)
+    return res
+
+
+def replace_grid(name: str, values: tuple) -> Departure:
+    """The registered departure ``name`` with another grid."""
+    from dataclasses import replace
+
+    return replace(DEPARTURES[check_departures([name])[0]], values=tuple(values))
+
+
+def replace_value(p: Params, name: str, value) -> Params:
+    """``p`` with departure ``name`` set to ``value`` (for callers outside the ablation)."""
+    return DEPARTURES[check_departures([name])[0]].apply(p, value)
+
+
+__all__ = ["DEPARTURES", "Departure", "ablate", "check_departures", "parse_seeds", "register", "replace_grid",
+           "summarize"]
