@@ -271,3 +271,30 @@ def test_promp_reference_acceleration_is_fed_forward(model):
         p.controller.replace(ref_acceleration="quintic")
     with pytest.raises(InputError):
         SpreadReference(model.reference(), "quintic")
+
+
+def test_impact_phase_contact_counts_separations():
+    """Synthetic first impact phase: EE 1 in contact, off for 3 samples, on, off for 1, on again."""
+    from impact_lfd.execution import impact_phase_contact
+
+    t = np.arange(0.0, 0.02, 1e-3)
+    n = t.size
+    d = np.full((n, 4), -1e-3)
+    on = np.zeros(n, dtype=bool)
+    on[5:20] = True
+    on[8:11] = False
+    on[14] = False
+    d[on, 0] = 1e-4
+    d[8:11, 0] = -2e-4                                    # separated by up to 0.2 mm
+    d[14, 0] = -5e-5
+    mode = np.array([FREE] * 5 + [IMPACT1] * 15)
+    q = np.zeros((n, 7))
+    q[:, 3], q[:, 5] = -0.05, 0.05                         # level with the sides of a box at the origin
+    z = np.zeros((n, 4))
+    log = RolloutLog(t=t, q=q, qd=np.zeros_like(q), u=z, lambda_N=z, lambda_T=z, delta=d, mode=mode,
+                     first_ee="left")
+    r = impact_phase_contact(log, Params())
+    f = r["first_impact"]
+    assert f["separations"] == 2 and f["longest_gap_ms"] == pytest.approx(3.0)
+    assert f["largest_separation_mm"] == pytest.approx(0.2) and f["contact_fraction"] == pytest.approx(11 / 15)
+    assert r["second_impact"] is None

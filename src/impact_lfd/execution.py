@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from impact_lfd.errors import InputError
-from impact_lfd.log import EVENTS, FREE, LIFT, RolloutLog
+from impact_lfd.log import EVENTS, FREE, IMPACT1, IMPACT2, LIFT, RolloutLog
 from impact_lfd.params import Params
 from impact_lfd.registry import CONTROLLERS as CONTROLLER_REGISTRY
 from impact_lfd.registry import SCENARIOS as SCENARIO_REGISTRY
@@ -102,6 +102,44 @@ def tracking_error(log: RolloutLog, controller, *, angle: bool = False
     return log.t, ep, ev
 
 
+def impact_phase_contact(log: RolloutLog, params: Params) -> dict[str, Any]:
+    """Does the first end effector (first corner) stay in contact through the first (second) impact phase?
+
+    Figs. 4-12 and 4-14 of the thesis show them staying in contact. Per impact
+    phase, for the contact that opened it: ``separations`` (contact -> no
+    contact transitions), ``longest_gap_ms``, ``largest_separation_mm`` (the
+    most negative indentation) and ``contact_fraction`` (of the phase's
+    samples). End-effector contact is :func:`~impact_lfd.rollout.ee_touching`;
+    a corner's is delta > 0 (4-9, 4-10). None where the phase did not happen.
+    """
+    on_ee = ee_touching(log, params)
+    out: dict[str, Any] = {}
+    for key, mode, first, base in (("first_impact", IMPACT1, log.first_ee, 0),
+                                   ("second_impact", IMPACT2, log.first_corner, 2)):
+        mask = log.mode_mask(mode)
+        if first is None or not mask.any():
+            out[key] = None
+            continue
+        j = base + (0 if first == "left" else 1)
+        on = on_ee[mask, j] if base == 0 else log.delta[mask, j] > 0.0
+        gaps, run, longest = 0, 0, 0
+        for k in range(on.size):
+            if on[k]:
+                run = 0
+            else:
+                if run == 0 and k > 0 and on[k - 1]:
+                    gaps += 1
+                run += 1
+                longest = max(longest, run)
+        dt = log.dt if len(log) > 1 else params.sim.dt
+        out[key] = {"contact": ("end effector " if base == 0 else "corner ") + first,
+                    "duration_ms": float(on.size * dt * 1e3), "separations": gaps,
+                    "longest_gap_ms": float(longest * dt * 1e3),
+                    "largest_separation_mm": float(max(0.0, -log.delta[mask, j].min()) * 1e3),
+                    "contact_fraction": float(on.mean())}
+    return out
+
+
 def metrics(log: RolloutLog, controller, task: dict[str, Any], params: Params) -> dict[str, Any]:
     """Every number reported per execution (documented in the README)."""
     t, ep, ev = tracking_error(log, controller)
@@ -158,6 +196,7 @@ def metrics(log: RolloutLog, controller, task: dict[str, Any], params: Params) -
         "peak_angle_error_near_impacts": {"angle_rad": _max(ea, near), "angle_rate_radps": _max(ew, near)},
         "peak_input_near_impacts_N": _max(np.abs(log.u).max(axis=1), near),
         "rms_tracking_error": rms,
+        "impact_phase_contact": impact_phase_contact(log, params),
     }
 
 

@@ -281,7 +281,19 @@ def executions_section(summary: dict[str, Any]) -> list[str]:
     if not ex:
         return []
     return (_executions_intro(ex) + _metrics_table(ex) + _event_times_table(ex) + _ratio_section(summary, ex)
-            + _per_event_section(ex))
+            + _per_event_section(ex) + _impact_phase_section(ex))
+
+
+def _impact_phase_section(ex: dict[str, Any]) -> list[str]:
+    """RS: the contact that opened each impact phase, through the phase (figs. 4-12, 4-14: it stays)."""
+    from impact_lfd.results import impact_phase
+
+    if not any((d.get("rs") or {}).get("impact_phase_contact") for d in ex.values()):
+        return []
+    return ["### Impact phases: does the first contact stay closed? (RS)\n",
+            "The thesis's figs. 4-12 and 4-14 show the first end effector and the first corner staying in "
+            "contact through their impact phases; here, per phase, how often and how far it separates.\n",
+            impact_phase({"reproduce": {"executions": ex}})]
 
 
 def ode_executions_section(summary: dict[str, Any]) -> list[str]:

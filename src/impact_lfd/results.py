@@ -56,7 +56,8 @@ def _seeds(sweep: dict[str, Any]) -> str:
 
 def slim_summary(summary: dict[str, Any]) -> dict[str, Any]:
     """The per-run numbers the tables use, from a ``summary.json``."""
-    keep = ("success", "failure", "first_corner", "peak_error_near_impacts", "peak_error_near_demonstrated_impacts")
+    keep = ("success", "failure", "first_corner", "peak_error_near_impacts", "peak_error_near_demonstrated_impacts",
+            "impact_phase_contact")
     ex = {sc: {c: {k: m.get(k) for k in keep} for c, m in d.items()} for sc, d in summary["executions"].items()}
     return {"seed": summary["seed"], "package_version": summary.get("package_version"), "executions": ex}
 
@@ -176,10 +177,28 @@ def validation(d: dict[str, Any]) -> str:
     return _table(["case", "quantity", "ODE", "MuJoCo", "rel. error", "target"], rows)
 
 
+def impact_phase(d: dict[str, Any]) -> str:
+    """RS, seed 0: the contact that opened each impact phase, through the phase (the thesis: it stays)."""
+    rows = []
+    for sc, runs in d["reproduce"]["executions"].items():
+        ipc = (runs.get("rs") or {}).get("impact_phase_contact") or {}
+        for key, label in (("first_impact", "first"), ("second_impact", "second")):
+            c = ipc.get(key)
+            if c is None:
+                rows.append([sc, label] + ["–"] * 6)
+                continue
+            rows.append([sc, label, c["contact"], f"{c['duration_ms']:.0f}", str(c["separations"]),
+                         f"{c['longest_gap_ms']:.0f}", f"{c['largest_separation_mm']:.2f}",
+                         f"{100 * c['contact_fraction']:.0f}"])
+    return _table(["scenario", "impact phase", "contact", "phase [ms]", "separations", "longest gap [ms]",
+                   "largest separation [mm]", "in contact [%]"], rows)
+
+
 #: table name -> renderer
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "validation": validation, "per-event": per_event, "ratios": ratios, "success": success,
     "ratios-10-19": lambda d: ratios(d, "seeds_b", seed0=False),
+    "impact-phase": impact_phase,
 }
 
 
