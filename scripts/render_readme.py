@@ -2,9 +2,9 @@
 
     python scripts/render_readme.py                      # re-render the tables
     python scripts/render_readme.py --check              # exit 1 if the README differs
-    python scripts/render_readme.py --from-run DIR --sweeps A.json B.json
-        # slim a reproduce run (DIR/summary.json, DIR/validation/validate.json) and two
-        # seed sweeps (scripts/seed_sweep.py) into docs/results/, then re-render
+    python scripts/render_readme.py --from-run DIR --sweeps A.json B.json --ablation ABL/ablation.json
+        # slim a reproduce run (DIR/summary.json, DIR/validation/validate.json), two seed
+        # sweeps (scripts/seed_sweep.py) and an ablation into docs/results/, then re-render
 """
 
 import argparse
@@ -25,8 +25,9 @@ def main() -> int:
     ap.add_argument("--from-run", type=Path, help="a finished 'impact-lfd reproduce' output directory")
     ap.add_argument("--sweeps", type=Path, nargs=2, metavar=("SEEDS_0-9", "SEEDS_10-19"),
                     help="the two seed-sweep JSON files")
+    ap.add_argument("--ablation", type=Path, help="DIR/ablation.json of 'impact-lfd ablate --seeds 0..19'")
     args = ap.parse_args()
-    if args.from_run or args.sweeps:
+    if args.from_run or args.sweeps or args.ablation:
         RESULTS.mkdir(parents=True, exist_ok=True)
     if args.from_run:
         s = json.loads((args.from_run / "summary.json").read_text())
@@ -36,6 +37,8 @@ def main() -> int:
     if args.sweeps:
         for key, path in zip(("seeds_a", "seeds_b"), args.sweeps, strict=True):
             write_json(RESULTS / results.FILES[key], results.slim_sweep(json.loads(path.read_text())))
+    if args.ablation:
+        write_json(RESULTS / results.FILES["ablation"], results.slim_ablation(json.loads(args.ablation.read_text())))
     readme = (ROOT / "README.md").read_text()
     new = results.render(readme, results.load(RESULTS))
     if args.check:

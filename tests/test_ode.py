@@ -15,6 +15,8 @@ from impact_lfd.state import BOX, EE1, EE2, NQ, THETA, Contacts, State
 
 AS_WRITTEN = Params(departures=Departures.as_written())
 STABILIZED = Params(departures=Departures.stabilized())
+#: the two settling tests below were written for 25 N s/m of corner damping (their restitution and times)
+DAMPED = Params(departures=Departures.stabilized().replace(ground_damping=25.0))
 VARIANTS = pytest.mark.parametrize("params", [AS_WRITTEN, STABILIZED], ids=["as_written", "stabilized"])
 
 
@@ -247,7 +249,7 @@ def test_readout_shelf_switch():
 
 def test_static_penetration_stabilized_settles():
     """Box dropped onto the floor from touching settles to m_b g / (2 k) per corner (1 %)."""
-    P = STABILIZED
+    P = DAMPED
     m = P.model
     d_static = m.m_b * m.g / (2 * m.k_ccm)
     p = make(P, far_q(y_b=m.h_b / 2))
@@ -364,7 +366,7 @@ def test_free_fall_then_rest_one_second():
     (With ground_damping = 25 N s/m the flat box's restitution is ~0.84, so it
     still bounces ~0.5 s; from 5 cm it would not be at rest by t = 1 s.)
     """
-    P = STABILIZED
+    P = DAMPED
     m = P.model
     p = make(P, far_q(y_b=m.h_b / 2 + 0.01))
     u = hold_u(m)

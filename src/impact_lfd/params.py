@@ -139,8 +139,16 @@ class Departures(_Validated):
 
     @classmethod
     def stabilized(cls) -> Departures:
-        return cls(name="stabilized", ee_joint_damping=100.0, ground_damping=25.0,
-                   loop_baumgarte_kd=75.0)
+        """The smallest departures that give 100 % success over seeds 0-19 (demonstrations and RS in every
+        scenario), with the thesis's extension instants: ``impact-lfd ablate`` and the README's table.
+
+        End-effector damping below 100 N s/m lengthens the first impact phase past the thesis's mode-0
+        domain (t_fw = 0.5 s); without corner damping the second impact phase runs past its mode-1
+        domain (2.0 s) in 2 of 120 RS runs. The Baumgarte term is not needed for success, but without it
+        the grip force drifts and the normal-force fit residual of seed 0 rises from 1.6 % to 2.7 % of
+        its range (the learning target is 2 %); it stays at 75 1/s.
+        """
+        return cls(name="stabilized", ee_joint_damping=100.0, ground_damping=10.0, loop_baumgarte_kd=75.0)
 
 
 @dataclass(frozen=True)
@@ -246,7 +254,7 @@ class ProMPParams(_Validated):
     h: float = 1e-4
     lambda_reg: float = 0.0
     t_bw: tuple[float, float] = (-0.2, 0.0)
-    t_fw: tuple[float, float] = (0.6, 2.2)
+    t_fw: tuple[float, float] = (0.5, 2.0)
 
     _positive = ("h",)
     _nonneg = ("lambda_reg",)

@@ -31,6 +31,7 @@ FILES = {
     "validate": "validate.json",             # slim validate.json of the same run
     "seeds_a": "seed_sweep_0-9.json",        # scripts/seed_sweep.py --first 0 --seeds 10
     "seeds_b": "seed_sweep_10-19.json",      # scripts/seed_sweep.py --first 10 --seeds 10
+    "ablation": "ablation.json",             # impact-lfd ablate --seeds 0..19
 }
 _MARK = re.compile(r"(<!-- table: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end table: (?P=name) -->)", re.S)
 
@@ -57,13 +58,19 @@ def _seeds(sweep: dict[str, Any]) -> str:
 def slim_summary(summary: dict[str, Any]) -> dict[str, Any]:
     """The per-run numbers the tables use, from a ``summary.json``."""
     keep = ("success", "failure", "first_corner", "peak_error_near_impacts", "peak_error_near_demonstrated_impacts",
-            "impact_phase_contact")
+            "impact_phase_contact", "min_normal_force_N_mode1_after_ramp")
     ex = {sc: {c: {k: m.get(k) for k in keep} for c, m in d.items()} for sc, d in summary["executions"].items()}
-    return {"seed": summary["seed"], "package_version": summary.get("package_version"), "executions": ex}
+    return {"seed": summary["seed"], "package_version": summary.get("package_version"), "executions": ex,
+            "learning": summary.get("learning")}
 
 
 def slim_validation(validate: dict[str, Any]) -> dict[str, Any]:
-    return {k: validate[k] for k in ("drop", "squeeze", "push", "corner_drop", "tolerances") if k in validate}
+    return {k: validate[k] for k in ("drop", "squeeze", "push", "corner_drop", "task", "tolerances") if k in validate}
+
+
+def slim_ablation(a: dict[str, Any]) -> dict[str, Any]:
+    return {"seeds": a["seeds"], "scenarios": a["scenarios"],
+            "departures": {n: {k: v for k, v in e.items() if k != "runs"} for n, e in a["departures"].items()}}
 
 
 def slim_sweep(sweep: dict[str, Any]) -> dict[str, Any]:
@@ -194,11 +201,83 @@ def impact_phase(d: dict[str, Any]) -> str:
                    "largest separation [mm]", "in contact [%]"], rows)
 
 
+def ablation(d: dict[str, Any]) -> str:
+    """Each departure's grid: success over the seeds, and the cost in first impact phase and peak input."""
+    a = d["ablation"]
+    rows = []
+    for name, e in a["departures"].items():
+        for v in e["values"]:
+            k = str(v)
+            ph, pk = e["first_impact_phase_s"].get(k), e["peak_input_N"].get(k)
+            star = " ★" if v == e["chosen"] else ""
+            demo, rs = e["demo_success"].get(k), e["rs_success"].get(k)
+            rows.append([f"{name} [{e['unit']}]", f"{v}{star}",
+                         "–" if demo is None else f"{100 * demo:.0f} %", "–" if rs is None else f"{100 * rs:.1f} %",
+                         "–" if ph is None else f"{1e3 * ph[0]:.0f} [{1e3 * ph[1]:.0f}]",
+                         "–" if pk is None else f"{pk[0]:.0f} [{pk[1]:.0f}]"])
+    return _table(["departure", "value", f"demonstrations ok, seeds {_seeds(a)}", "RS runs ok",
+                   "first impact phase, median [max] ms", "peak input, median [max] N"], rows)
+
+
+def learning(d: dict[str, Any]) -> str:
+    """Seed 0: each signal's per-demonstration fit residual and the mean's velocity error (chapter 3)."""
+    L = d["reproduce"]["learning"]
+    rows = []
+    for mode, m in L["modes"].items():
+        for name, sg in m["signals"].items():
+            unit = sg["unit"]
+            res = sg["rms_residual"]
+            shown = (f"{1e3 * res:.3g} mm" if unit == "m" else f"{res:.2g} rad" if unit == "rad"
+                     else f"{res:.3g} {unit}")
+            rows.append([mode, name, shown, f"{100 * res / sg['range']:.2f} %" if sg["range"] else "–",
+                         f"{sg['velocity_error_rel']:.1e}"])
+    return _table(["mode", "signal", "RMS fit residual", "of its range", "mean's velocity error / range"], rows) \
+        + f"\nWithout the extra extension the velocity error at the end of mode 0 is " \
+          f"{L['boundary_issue_ratio']:.0f}x larger (`learning.boundary_issue`).\n"
+
+
+def lifting_force(d: dict[str, Any]) -> str:
+    """One line: RS's smallest normal force while lifting, after the ramp (4-23), over the scenarios."""
+    vals = {sc: (runs.get("rs") or {}).get("min_normal_force_N_mode1_after_ramp")
+            for sc, runs in d["reproduce"]["executions"].items()}
+    vals = {k: v for k, v in vals.items() if v is not None}
+    lo = min(vals, key=vals.get)
+    return (f"RS's smallest normal force while lifting, after the smooth-step ramp, is {vals[lo]:.1f} N "
+            f"(`{lo}`; the bound lambda_N^min is 15 N), seed 0.\n")
+
+
+def demos(d: dict[str, Any]) -> str:
+    """One line: how many demonstrations of the two sweeps succeed (MuJoCo)."""
+    a, b = d["seeds_a"], d["seeds_b"]
+    ok, n = a["demos_success"] + b["demos_success"], a["demos_total"] + b["demos_total"]
+    return f"Seeds {a['seeds'][0]}–{b['seeds'][-1]} ({n} demonstrations, MuJoCo): **{ok}/{n} succeed**.\n"
+
+
+def task(d: dict[str, Any]) -> str:
+    """The closed-loop ``task`` case on both plants: events, orders, final pose, lifting force."""
+    t = d["validate"]["task"]
+    rows = [[e, _f(t["ode"]["events"][e]), _f(t["mujoco"]["events"][e]),
+             f"{1e3 * t['agreement']['event_time_difference_s'][e]:.1f}"] for e in EVENTS]
+    rows.append(["first end effector / corner", f"{t['ode']['first_ee']} / {t['ode']['first_corner']}",
+                 f"{t['mujoco']['first_ee']} / {t['mujoco']['first_corner']}", "–"])
+    rows.append(["min. lifting normal force [N]", f"{t['ode']['min_normal_force_N_mode1']:.1f}",
+                 f"{t['mujoco']['min_normal_force_N_mode1']:.1f}", "–"])
+    a = t["agreement"]
+    return _table(["", "ODE [s]", "MuJoCo [s]", "difference [ms]"], rows) + (
+        f"\nFinal box pose within {1e3 * a['final_position_difference_m']:.2f} mm and "
+        f"{a['final_angle_difference_deg']:.3f}°.\n")
+
+
 #: table name -> renderer
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "validation": validation, "per-event": per_event, "ratios": ratios, "success": success,
     "ratios-10-19": lambda d: ratios(d, "seeds_b", seed0=False),
     "impact-phase": impact_phase,
+    "ablation": ablation,
+    "learning": learning,
+    "lifting-force": lifting_force,
+    "demos": demos,
+    "task": task,
 }
 
 

@@ -42,15 +42,25 @@ def _digest(a: np.ndarray) -> str:
     return hashlib.sha256(a.dtype.str.encode() + str(a.shape).encode() + a.tobytes()).hexdigest()
 
 
+def golden_params():
+    """The parameters the record was made with (the defaults when it was recorded), spelled out so that
+    a later change of the defaults does not move the comparison."""
+    from impact_lfd.params import Departures, Params
+
+    p = Params()
+    return p.replace(departures=Departures(name="stabilized", ee_joint_damping=100.0, ground_damping=25.0,
+                                           loop_baumgarte_kd=75.0),
+                     promp=p.promp.replace(Z=(50, 200), h=1e-4, lambda_reg=0.0, t_bw=(-0.2, 0.0), t_fw=(0.6, 2.2)))
+
+
 def run_all(controllers=None, scenarios=None, ode=True):
     """{name: RolloutLog} for the seed-0 demonstrations and executions."""
     from impact_lfd.demos import generate_demos, task_statistics
     from impact_lfd.execution import run_execution
     from impact_lfd.learning import fit_classical, learn
-    from impact_lfd.params import Params
     from impact_lfd.pipeline import N_DEMOS
 
-    params = Params()
+    params = golden_params()
     logs = generate_demos(N_DEMOS, 0, params, "mujoco", progress=False)
     out = {f"demo{d}": lg for d, lg in enumerate(logs)}
     model = learn(logs, params, provenance={"task": task_statistics(logs)})
