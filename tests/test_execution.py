@@ -298,3 +298,37 @@ def test_impact_phase_contact_counts_separations():
     assert f["separations"] == 2 and f["longest_gap_ms"] == pytest.approx(3.0)
     assert f["largest_separation_mm"] == pytest.approx(0.2) and f["contact_fraction"] == pytest.approx(11 / 15)
     assert r["second_impact"] is None
+
+
+def _scalar_tracking_error(log, controller, angle=False):
+    """tracking_error's definition, one sample and one reference evaluation at a time."""
+    from impact_lfd.execution import ee_grasp_mask
+    from impact_lfd.state import BOX_POS, EE, THETA
+
+    n = len(log)
+    ep, ev = np.full(n, np.nan), np.full(n, np.nan)
+    grasped = ee_grasp_mask(log, controller.params)
+    for k in range(n):
+        ref = controller.tracking_reference(float(log.t[k]), tuple(int(x) for x in log.mode[k]), bool(grasped[k]))
+        if ref is None or (angle and len(ref[0]) == 4):
+            continue
+        idx, sl = ((slice(0, 4), EE) if len(ref[0]) == 4 else
+                   (slice(2, 3), slice(THETA, THETA + 1)) if angle else (slice(0, 2), BOX_POS))
+        ep[k] = np.linalg.norm(ref[0][idx] - log.q[k, sl])
+        ev[k] = np.linalg.norm(ref[1][idx] - log.qd[k, sl])
+    return ep, ev
+
+
+@pytest.mark.parametrize("controller", ["rs", "classical", "classical_interim"])
+def test_tracking_error_over_arrays_of_times_equals_the_per_sample_definition(model, controller):
+    from impact_lfd.execution import make_controller
+
+    log, _ = run_execution(model, "disturbed", controller)
+    ctrl = make_controller(controller, model, Params())
+    for angle in (False, True):
+        _, ep, ev = tracking_error(log, ctrl, angle=angle)
+        ep0, ev0 = _scalar_tracking_error(log, ctrl, angle)
+        np.testing.assert_array_equal(np.isnan(ep), np.isnan(ep0))
+        assert angle or np.isfinite(ep).sum() > 100
+        np.testing.assert_allclose(ep, ep0, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ev, ev0, rtol=0, atol=1e-12)

@@ -83,12 +83,15 @@ def tracking_error(log: RolloutLog, controller, *, angle: bool = False
     n = len(log)
     ep, ev = np.full(n, np.nan), np.full(n, np.nan)
     grasped = ee_grasp_mask(log, controller.params)
-    for k in range(n):
-        mode = tuple(int(x) for x in log.mode[k])
-        ref = controller.tracking_reference(float(log.t[k]), mode, bool(grasped[k]))
+    # one reference evaluation per run of samples that share (mode, grasped): arrays of times
+    key = np.column_stack([log.mode, grasped]) if n else np.zeros((0, 3), dtype=np.int64)
+    groups, inverse = np.unique(key, axis=0, return_inverse=True)
+    for g, (mi, mk, gr) in enumerate(groups.tolist()):
+        rows = np.flatnonzero(inverse.reshape(-1) == g)
+        ref = controller.tracking_reference(log.t[rows], (int(mi), int(mk)), bool(gr))
         if ref is None:
             continue
-        ee_task = len(ref[0]) == 4          # end-effector tasks: x_1, y_1, x_2, y_2; box tasks: 3
+        ee_task = ref[0].shape[1] == 4      # end-effector tasks: x_1, y_1, x_2, y_2; box tasks: 3
         if angle and ee_task:
             continue
         if ee_task:
@@ -97,8 +100,8 @@ def tracking_error(log: RolloutLog, controller, *, angle: bool = False
             idx, sl = slice(2, 3), slice(THETA, THETA + 1)
         else:
             idx, sl = slice(0, 2), BOX_POS
-        ep[k] = np.linalg.norm(ref[0][idx] - log.q[k, sl])
-        ev[k] = np.linalg.norm(ref[1][idx] - log.qd[k, sl])
+        ep[rows] = np.linalg.norm(ref[0][:, idx] - log.q[rows, sl], axis=1)
+        ev[rows] = np.linalg.norm(ref[1][:, idx] - log.qd[rows, sl], axis=1)
     return log.t, ep, ev
 
 

@@ -26,6 +26,9 @@ from impact_lfd.params import Params
 from impact_lfd.state import BOX, NQ, THETA, Contacts, Plant, State, check_box_force, check_input
 
 
+_SKIP_VEL = mujoco.mjtStage.mjSTAGE_VEL
+
+
 class MujocoPlant(Plant):
     """The task simulated by MuJoCo.
 
@@ -50,6 +53,14 @@ class MujocoPlant(Plant):
         self._ee_geoms = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("ee1", "ee2")]
         self._surface_geoms = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("floor", "shelf")}
         self._substeps = self.params.sim.mj_substeps
+        # mj_step's integrator, for a substep whose forward pass skips the position and velocity stages
+        # (no sensors, no energy, no fwd/inv comparison in this model; otherwise always mj_step)
+        integ = {mujoco.mjtIntegrator.mjINT_EULER: mujoco.mj_Euler,
+                 mujoco.mjtIntegrator.mjINT_IMPLICIT: mujoco.mj_implicit,
+                 mujoco.mjtIntegrator.mjINT_IMPLICITFAST: mujoco.mj_implicit}.get(m.opt.integrator)
+        plain = m.nsensor == 0 and not (m.opt.enableflags & (mujoco.mjtEnableBit.mjENBL_ENERGY
+                                                               | mujoco.mjtEnableBit.mjENBL_FWDINV))
+        self._integrate = integ if plain else None
         self._fresh = False
         key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
         # views of the data's arrays (they stay valid: MjData never reallocates them)
@@ -99,7 +110,15 @@ class MujocoPlant(Plant):
             d.qfrc_applied[self._vadr_box] = 0.0
             self._applied = False
         m, step = self.model, mujoco.mj_step
-        for _ in range(self._substeps):
+        n = self._substeps
+        if self._fresh and self._integrate is not None:
+            # the readout's mj_forward already ran the position and velocity stages at this state, and
+            # they do not depend on ctrl or the applied forces: the first substep redoes only the
+            # acceleration stage (with the new u) and integrates, as mj_step would (bit for bit)
+            mujoco.mj_forwardSkip(m, d, _SKIP_VEL, 1)
+            self._integrate(m, d)
+            n -= 1
+        for _ in range(n):
             step(m, d)
         self._fresh = False
         # one reduction per array: a NaN/Inf anywhere makes the sum non-finite

@@ -79,10 +79,10 @@ def _ref_series(controller, log: RolloutLog, mode) -> tuple[np.ndarray, np.ndarr
     """(t, q_ref, qd_ref) the controller tracks over the samples of ``mode``."""
     m = log.mode_mask(mode)
     t = log.t[m]
-    refs = [controller.tracking_reference(float(tt), mode) for tt in t]
-    if not refs:
+    ref = controller.tracking_reference(t, mode) if t.size else None
+    if ref is None:
         return t, np.zeros((0, 0)), np.zeros((0, 0))
-    return t, np.array([r[0] for r in refs]), np.array([r[1] for r in refs])
+    return t, ref[0], ref[1]
 
 
 def _window(log: RolloutLog, mode, margin: float) -> tuple[float, float] | None:

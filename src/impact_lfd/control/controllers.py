@@ -65,6 +65,14 @@ _Z4.setflags(write=False)
 # reference providers: the error definition
 
 
+def _per_time(fn, t, task):
+    """``fn(t_k, task)`` at each time of the array ``t``, stacked: (values (n, k), derivatives (n, k)) or None."""
+    rows = [fn(float(tt), task) for tt in t]
+    if not rows or any(r is None for r in rows):
+        return None
+    return np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+
+
 def _check_acceleration(kind: str) -> bool:
     """True for ``"promp"`` (the ProMP mean's second derivative), False for ``"zero"`` (4-30)."""
     from impact_lfd.params import REF_ACCELERATIONS
@@ -109,7 +117,9 @@ class SpreadReference:
     def feedforward(self, t: float, i: int) -> np.ndarray:
         return self.learned.u_ff(t, i)                  # (3-16), (4-14), (4-24)
 
-    def tracking(self, t: float, task: str):
+    def tracking(self, t, task: str):
+        if np.ndim(t) and not getattr(self.learned, "vectorized", False):
+            return _per_time(self.tracking, t, task)
         i = 0 if task == QP_EE else 1
         return self.learned.q_ref(t, i), self.learned.qd_ref(t, i)
 
@@ -131,8 +141,10 @@ class TimeIndexedReference:
     def reset(self) -> None:
         pass
 
-    def _t(self, t: float) -> float:
-        return min(max(t, self._lo), self._hi)
+    def _t(self, t):
+        if type(t) is float:
+            return min(max(t, self._lo), self._hi)
+        return np.clip(t, self._lo, self._hi)
 
     def _acc(self, t: float, sl: slice, zero: np.ndarray) -> np.ndarray:
         # alpha holds its last value outside its domain: no acceleration there
@@ -154,10 +166,12 @@ class TimeIndexedReference:
     def feedforward(self, t: float, i: int) -> np.ndarray:
         return self.classical.u_ff(self._t(t))
 
-    def tracking(self, t: float, task: str):
+    def tracking(self, t, task: str):
+        if np.ndim(t) and not getattr(self.classical, "vectorized", False):
+            return _per_time(self.tracking, t, task)
         tt = self._t(t)
         sl = EE if task == QP_EE else BOX
-        return self.classical.q_ref(tt)[sl], self.classical.qd_ref(tt)[sl]
+        return self.classical.q_ref(tt)[..., sl], self.classical.qd_ref(tt)[..., sl]
 
 
 class DemoReferences:
@@ -199,7 +213,9 @@ class DemoReferences:
     def feedforward(self, t: float, i: int) -> np.ndarray:   # pragma: no cover - DemoPhases never asks
         raise NotImplementedError("demonstrations hold the last input in the impact phases")
 
-    def tracking(self, t: float, task: str):
+    def tracking(self, t, task: str):
+        if np.ndim(t):                      # the quintics take one time at a call
+            return _per_time(self.tracking, t, task)
         if task == QP_EE:
             p, v, _ = self.ref.ee_ref(t)
             return p, v
@@ -415,8 +431,11 @@ class Controller:
         return build_qp(ws.mode_qp, ctx, ws)
 
     # -- reading a log back ---------------------------------------------------
-    def tracking_reference(self, t: float, mode, grasped: bool = False):
+    def tracking_reference(self, t, mode, grasped: bool = False):
         """(reference, its derivative) of the task coordinates fed back in ``mode`` at t, or None.
+
+        ``t`` is a time [s] (arrays of shape (k,) come back) or an array of
+        times (arrays of shape (n, k)), all in ``mode``.
 
         ``grasped``: whether both end effectors have touched the box at one
         sample yet (the latch of :class:`NoImpactPhases`; others ignore it).

@@ -60,6 +60,9 @@ class LearnedReference:
     outside ``[t_bw[i], t_fw[i]]``. Returned arrays are fresh copies.
     """
 
+    #: q_ref, qd_ref, u_ff, lambda_ref also take arrays of times
+    vectorized = True
+
     def __init__(self, promps: Sequence[ProMP]):
         if len(promps) != 2:
             raise LearningError("a LearnedReference needs one ProMP per mode (2)")
@@ -117,6 +120,9 @@ class ClassicalReference:
     ``q_ref(t)`` (7,) all of q, ``qd_ref(t)`` (7,), ``u_ff(t)`` (4,),
     ``lambda_ref(t)`` (2,) end-effector normal forces; domain ``[t_start, t_end]``.
     """
+
+    #: q_ref, qd_ref, u_ff, lambda_ref also take arrays of times
+    vectorized = True
 
     def __init__(self, promp: ProMP):
         self.promp = promp
