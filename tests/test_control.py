@@ -462,3 +462,35 @@ def test_force_target_of_the_wrong_size_is_refused():
     task = Q.lifting_qp(p, Q.PlanarModel(p)).task("normal_force")
     with pytest.raises(InputError, match="give a scalar or 2 values"):
         task.set_target([1.0, 2.0, 3.0])
+
+
+@pytest.mark.parametrize("point", ["grasp", "current"])
+def test_loop_point_is_fixed_at_the_grasp_or_follows_the_end_effector(point):
+    from impact_lfd.control import PlanarModel
+
+    p = Params()
+    p = p.replace(departures=p.departures.replace(loop_point=point))
+    robot = PlanarModel(p)
+    ctx = robot.new_context()
+    q0, qd = random_state(0)
+    robot.update(ctx, 0.0, q0, qd)
+    r0 = ctx.grasp_terms().r.copy()
+    np.testing.assert_allclose(r0, ee_in_box(q0), atol=1e-14)
+    q1 = q0.copy()
+    q1[EE1.start + 1] += 0.01                      # end effector 1 a centimetre higher
+    robot.update(ctx, 0.001, q1, qd)
+    ctx.grasp_terms()
+    if point == "grasp":                           # (4-19): the initial location on the box
+        np.testing.assert_array_equal(ctx.r, r0)
+        np.testing.assert_array_equal(ctx.Jc, Q.contact_jacobian(q1, r0)[0])
+    else:
+        np.testing.assert_allclose(ctx.r, ee_in_box(q1), atol=1e-14)
+        assert abs(ctx.r[0, 1] - r0[0, 1]) > 5e-3
+
+
+def test_unknown_loop_point_is_refused():
+    from impact_lfd.errors import ParameterError
+    from impact_lfd.params import Departures
+
+    with pytest.raises(ParameterError, match="loop_point"):
+        Departures(loop_point="initial")

@@ -63,6 +63,10 @@ def _departure(field: str) -> tuple[Callable, Callable]:
     return apply, current
 
 
+def _loop_point(p: Params, v: str) -> Params:
+    return p.replace(departures=p.departures.replace(loop_point=str(v)))
+
+
 def _extension(p: Params, label: str) -> Params:
     """``"t_fw0,t_fw1"`` or ``"t_fw0,t_fw1;Z0,Z1"`` -> ProMP extension instants (and basis counts)."""
     part = label.split(";")
@@ -91,6 +95,9 @@ register(Departure("corner_damping", "N s/m", (0.0, 10.0, 25.0), *_departure("gr
                    doc="extra linear damping of each box-corner contact with floor or shelf"))
 register(Departure("baumgarte_kd", "1/s", (0.0, 25.0, 75.0), *_departure("loop_baumgarte_kd"),
                    doc="Baumgarte velocity term on the kinematic loops (4-19)"))
+register(Departure("loop_point", "", ("grasp", "current"), _loop_point, lambda p: p.departures.loop_point,
+                   doc="the box-fixed point of the kinematic loops (4-19): fixed at the grasp (as written) or the "
+                       "current one"))
 register(Departure("extension_instants", "s (t_fw of modes 0, 1; Z of modes 0, 1)",
                    ("0.5,2;50,200", "0.6,2.2;50,200", "0.6,2.2;57,220"), _extension, _extension_label,
                    doc="the instants t_fw the ProMPs extend to; with Z scaled to keep the thesis's basis spacing"))

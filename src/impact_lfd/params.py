@@ -22,6 +22,9 @@ from typing import Any
 
 from impact_lfd.errors import ParameterError
 
+#: the choices of ``Departures.loop_point``
+LOOP_POINTS = ("grasp", "current")
+
 # --------------------------------------------------------------------------
 # validation helpers
 
@@ -124,14 +127,25 @@ class Departures(_Validated):
             the floor or shelf [N s/m], f = f_ccm + D * ddelta (clipped >= 0).
         loop_baumgarte_kd: Baumgarte velocity gain on the kinematic loops (4-19)
             [1/s]: (J1 - J2) qdd + (J1dot - J2dot) qd = -Kd (J1 - J2) qd.
+        loop_point: the box-fixed point each kinematic loop (4-19) and the contact
+            Jacobian (4-20) use: ``"grasp"`` -- the end effector's location on the
+            box when the lifting mode starts, as section 4-3-3 writes it ("the
+            location of the end effectors and their initial location on the
+            box"); ``"current"`` -- the box-fixed point that coincides with the
+            end effector at each step.
     """
 
     name: str = "as_written"
     ee_joint_damping: float = 0.0
     ground_damping: float = 0.0
     loop_baumgarte_kd: float = 0.0
+    loop_point: str = "grasp"
 
     _nonneg = ("ee_joint_damping", "ground_damping", "loop_baumgarte_kd")
+
+    def validate(self) -> None:
+        if self.loop_point not in LOOP_POINTS:
+            raise ParameterError(f"Departures.loop_point = {self.loop_point!r}; use one of {', '.join(LOOP_POINTS)}")
 
     @classmethod
     def as_written(cls) -> Departures:
@@ -148,7 +162,8 @@ class Departures(_Validated):
         the grip force drifts and the normal-force fit residual of seed 0 rises from 1.6 % to 2.7 % of
         its range (the learning target is 2 %); it stays at 75 1/s.
         """
-        return cls(name="stabilized", ee_joint_damping=100.0, ground_damping=10.0, loop_baumgarte_kd=75.0)
+        return cls(name="stabilized", ee_joint_damping=100.0, ground_damping=10.0, loop_baumgarte_kd=75.0,
+                   loop_point="current")
 
 
 @dataclass(frozen=True)

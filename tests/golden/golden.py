@@ -49,7 +49,7 @@ def golden_params():
 
     p = Params()
     return p.replace(departures=Departures(name="stabilized", ee_joint_damping=100.0, ground_damping=25.0,
-                                           loop_baumgarte_kd=75.0),
+                                           loop_baumgarte_kd=75.0, loop_point="current"),
                      promp=p.promp.replace(Z=(50, 200), h=1e-4, lambda_reg=0.0, t_bw=(-0.2, 0.0), t_fw=(0.6, 2.2)))
 
 

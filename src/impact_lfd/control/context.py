@@ -45,8 +45,11 @@ def smooth_step(t: float, t0: float, delta: float) -> float:
     return s * s * (3.0 - 2.0 * s)
 
 
-def contact_jacobian(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """J_c of eq. (4-20) in the box frame with the signs of (4-3), and ^B p_z.
+def contact_jacobian(q: np.ndarray, r: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """J_c of eq. (4-20) in the box frame with the signs of (4-3), and its loop points.
+
+    ``r`` (2, 2): the box-frame loop points ^B p_1, ^B p_2 (rows); default the
+    box-fixed points that coincide with the end effectors at q.
 
     Returns:
         Jc: shape (4, 7), rows ``D_z R_AB^T (J_z1 - J_z2)`` for lambda_N1,
@@ -57,9 +60,12 @@ def contact_jacobian(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     xb, yb, th, x1, y1, x2, y2 = q.tolist()
     c, s = math.cos(th), math.sin(th)
-    d1x, d1y, d2x, d2y = x1 - xb, y1 - yb, x2 - xb, y2 - yb
-    r1x, r1y = c * d1x + s * d1y, -s * d1x + c * d1y
-    r2x, r2y = c * d2x + s * d2y, -s * d2x + c * d2y
+    if r is None:
+        d1x, d1y, d2x, d2y = x1 - xb, y1 - yb, x2 - xb, y2 - yb
+        r1x, r1y = c * d1x + s * d1y, -s * d1x + c * d1y
+        r2x, r2y = c * d2x + s * d2y, -s * d2x + c * d2y
+    else:
+        (r1x, r1y), (r2x, r2y) = np.asarray(r, dtype=float).tolist()
     # columns x_b, y_b, theta_b, x_1, y_1, x_2, y_2: R^T (J_z1 - J_z2) = [R^T, S r_z, -R^T at EE z]
     # with S r = [-r_y, r_x]; the lambda_N2 row times -1 (D_2)
     Jc = np.array([
@@ -83,7 +89,8 @@ class ControlContext:
             (gravity and Coriolis), shape (nq,).
         Jc: contact Jacobian of the grasp (4-20), shape (4, nq); this and the next three
             are current after :meth:`grasp_terms`.
-        r: box-frame loop points ^B p_z of the kinematic loops (4-19), shape (2, 2).
+        r: box-frame loop points ^B p_z of the kinematic loops (4-19), shape (2, 2)
+            (``departures.loop_point``: fixed at the grasp, or the current point).
         qd_loop: qd with the end-effector entries replaced by the world
             velocities of the loop points (the damping compensation of the
             lifting QP), shape (nq,).
@@ -95,7 +102,7 @@ class ControlContext:
     """
 
     __slots__ = ("t", "q", "qd", "M", "bias", "Jc", "r", "qd_loop", "loop_rhs", "t_grasp", "f_step",
-                 "contacts", "_delta_st", "_robot", "_grasp_stale")
+                 "contacts", "r_grasp", "_delta_st", "_robot", "_grasp_stale")
 
     def __init__(self, nq: int, delta_st: float, robot=None):
         self.t = 0.0
@@ -110,6 +117,8 @@ class ControlContext:
         self.t_grasp = math.nan
         self.f_step = 0.0
         self.contacts = None
+        #: the loop points fixed at the first grasp step (``loop_point = "grasp"``); None before
+        self.r_grasp = None
         self._delta_st = float(delta_st)
         self._robot = robot
         self._grasp_stale = True
@@ -143,6 +152,7 @@ class PlanarModel:
     def __init__(self, params: Params):
         m = params.model
         self.params = params
+        self.loop_at_grasp = params.departures.loop_point == "grasp"
         self.M = np.diag([m.m_b, m.m_b, m.I_b, m.m_1, m.m_1, m.m_2, m.m_2])
         g = np.zeros(NQ)
         g[BOX.start + 1] = -m.m_b * m.g
@@ -172,7 +182,13 @@ class PlanarModel:
     def update_grasp(self, ctx: ControlContext) -> None:
         """The grasp's contact kinematics at ctx.q, ctx.qd: J_c and r (4-20), the loop terms (4-19)."""
         q, qd = ctx.q, ctx.qd
-        Jc, r = contact_jacobian(q)
+        if self.loop_at_grasp:
+            # (4-19): "the location of the end effectors and their initial location on the box"
+            if ctx.r_grasp is None:
+                ctx.r_grasp = contact_jacobian(q)[1]
+            Jc, r = contact_jacobian(q, ctx.r_grasp)
+        else:
+            Jc, r = contact_jacobian(q)
         ctx.Jc = Jc
         ctx.r = r
         (r1x, r1y), (r2x, r2y) = r.tolist()
