@@ -80,6 +80,7 @@ import math
 
 import numpy as np
 from scipy.integrate import Radau, solve_ivp
+from scipy.linalg import lapack
 
 from impact_lfd import kinematics
 from impact_lfd.errors import SimulationDiverged
@@ -392,6 +393,41 @@ def energy(q: np.ndarray, qd: np.ndarray, params: Params) -> float:
 # the plant
 
 
+class _Radau(Radau):
+    """scipy's ``Radau`` with its dense LU factorisations done by LAPACK's ``getrf`` / ``getrs`` directly.
+
+    ``scipy.linalg.lu_factor`` / ``lu_solve`` call the same two routines, after
+    a finiteness check and, since scipy 1.15, an array-API and batching wrapper
+    that costs ~40 us a call: here, ~54 000 solves per execution. The results
+    are the same bits (the golden logs hold the ODE executions); a singular
+    iteration matrix raises, where ``lu_factor`` warns (the step would fail).
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        from scipy.sparse import issparse
+
+        if issparse(self.J):                        # the plant's Jacobian is dense; keep scipy's splu path
+            return
+        getrf = {"f": lapack.dgetrf, "c": lapack.zgetrf}
+        getrs = {"f": lapack.dgetrs, "c": lapack.zgetrs}
+
+        def lu(A):
+            self.nlu += 1
+            lu_, piv, info = getrf[A.dtype.kind](A, overwrite_a=True)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"Radau: getrf info {info} (singular iteration matrix)")
+            return lu_, piv
+
+        def solve_lu(LU, b):
+            x, info = getrs[LU[0].dtype.kind](LU[0], LU[1], b, overwrite_b=True)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"Radau: getrs info {info}")
+            return x
+
+        self.lu, self.solve_lu = lu, solve_lu
+
+
 class OdePlant(Plant):
     """The thesis's ODE model (4-2) as a :class:`impact_lfd.state.Plant`.
 
@@ -517,7 +553,8 @@ class OdePlant(Plant):
     def _step_ivp(self, t1: float) -> np.ndarray:
         sim = self.params.sim
         first = None if self._h_last is None else min(self._h_last, sim.dt, sim.ode_max_step)
-        sol = solve_ivp(self._fun, (self._t, t1), self._x, method=sim.ode_method, rtol=sim.ode_rtol,
+        method = _Radau if sim.ode_method == "Radau" else sim.ode_method
+        sol = solve_ivp(self._fun, (self._t, t1), self._x, method=method, rtol=sim.ode_rtol,
                         atol=self._atol, max_step=sim.ode_max_step, first_step=first, jac=self._jac)
         if sol.status != 0:
             raise SimulationDiverged(f"OdePlant: {sim.ode_method} failed: {sol.message}", t=self._t,
@@ -531,7 +568,7 @@ class OdePlant(Plant):
         sim = self.params.sim
         S = self._solver
         if S is None:
-            S = Radau(self._fun, self._t, self._x, t1, max_step=sim.ode_max_step, rtol=sim.ode_rtol,
+            S = _Radau(self._fun, self._t, self._x, t1, max_step=sim.ode_max_step, rtol=sim.ode_rtol,
                       atol=self._atol, jac=self._jac)
             self._solver = S
         else:
