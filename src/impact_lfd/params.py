@@ -160,10 +160,11 @@ class Departures(_Validated):
         domain (t_fw = 0.5 s); without corner damping the second impact phase runs past its mode-1
         domain (2.0 s) in 2 of 120 RS runs. The Baumgarte term is not needed for success, but without it
         the grip force drifts and the normal-force fit residual of seed 0 rises from 1.6 % to 2.7 % of
-        its range (the learning target is 2 %); it stays at 75 1/s.
+        its range (the learning target is 2 %); it stays at 75 1/s. The kinematic loops use the end
+        effector's location on the box at the grasp, as written (4-19); the current point passes as well and
+        is no departure.
         """
-        return cls(name="stabilized", ee_joint_damping=100.0, ground_damping=10.0, loop_baumgarte_kd=75.0,
-                   loop_point="current")
+        return cls(name="stabilized", ee_joint_damping=100.0, ground_damping=10.0, loop_baumgarte_kd=75.0)
 
 
 @dataclass(frozen=True)
