@@ -32,6 +32,7 @@ FILES = {
     "seeds_a": "seed_sweep_0-9.json",        # scripts/seed_sweep.py --first 0 --seeds 10
     "seeds_b": "seed_sweep_10-19.json",      # scripts/seed_sweep.py --first 10 --seeds 10
     "ablation": "ablation.json",             # impact-lfd ablate --seeds 0..19
+    "bench": "bench.json",                   # impact-lfd bench --out docs/results/bench.json (full, quiet machine)
 }
 _MARK = re.compile(r"(<!-- table: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end table: (?P=name) -->)", re.S)
 
@@ -269,6 +270,30 @@ def task(d: dict[str, Any]) -> str:
 
 
 #: table name -> renderer
+def speed(d: dict[str, Any]) -> str:
+    """``impact-lfd bench``: a control step against its floor measured in the same run, and whole runs."""
+    b = d["bench"]
+    rows = []
+    for mode in ("free_motion", "lifting"):
+        st, fl = b["step_us"][mode], b["floor_us"][mode]
+        parts = ", ".join(f"{k} {_f(st.get(k), '.0f')}" for k in ("physics", "readout", "reference", "qp_build",
+                                                                  "qp_solve", "other"))
+        rows.append([mode.replace("_", " "), _f(st["median"], ".0f"), _f(fl, ".0f"),
+                     _f(st["median"] / fl, ".2f") + "×", parts])
+    out = _table(["control step", "median [µs]", "floor [µs]", "step / floor", "parts [µs]"], rows)
+    r, w = b["rollout_s"], b["workers"]
+    rep = b.get("reproduce_no_video_s")
+    n_rep = len(b.get("reproduce_no_video_runs_s") or [])
+    rep_s = "not timed" if not rep else f"{_f(rep, '.1f')} s (median of {n_rep})"
+    out += (f"\nOne RS execution (nominal, {_f(b['simulated_s'], '.2f')} s simulated): "
+            f"{_f(r['mujoco'], '.3f')} s on MuJoCo ({_f(b['realtime_factor_mujoco'], '.1f')}× real time), "
+            f"{_f(r['ode'], '.2f')} s on the ODE plant; `learn` {_f(b['learn_s'], '.2f')} s; 2 worker "
+            f"processes {_f(w['speedup_2_over_1'], '.2f')}× the executions per second of one; "
+            f"`reproduce --no-video` {rep_s}. Solver {b['solver']}; {b['machine']['cpu']}, "
+            f"{b['machine']['cores']} cores, BLAS threads {b['machine']['threads']}.\n")
+    return out
+
+
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "validation": validation, "per-event": per_event, "ratios": ratios, "success": success,
     "ratios-10-19": lambda d: ratios(d, "seeds_b", seed0=False),
@@ -278,6 +303,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "lifting-force": lifting_force,
     "demos": demos,
     "task": task,
+    "speed": speed,
 }
 
 
