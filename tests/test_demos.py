@@ -59,7 +59,14 @@ def test_demos_command_writes_npz_and_json(tmp_path, capsys):
     (["demos", "--seed", "abc"], "seed"),
     (["demos", "--n", "0"], "positive"),
     (["demos", "--plant", "bullet"], "plant"),
-    (["demos", "--out", "/nonexistent_dir/x.npz"], "does not exist"),
+    (["demos", "--out", "/dev/null/x.npz"], "cannot create output directory"),
+    (["demos", "--set", "controller.kpp=1"], "did you mean 'kp'"),
+    (["demos", "--set", "controler.kp=1"], "did you mean 'controller'"),
+    (["demos", "--set", "controller.kp=abc"], "takes a number"),
+    (["demos", "--set", "controller.kp=-1"], "must be > 0"),
+    (["demos", "--set", "departures.loop_point=initial"], "use one of grasp, current"),
+    (["demos", "--set", "kp=1"], "section.key=value"),
+    (["demos", "--params", "/no/such.toml"], "no such file"),
 ])
 def test_demos_bad_input_is_one_line_exit_2(argv, what, capsys):
     assert main(argv) == 2
@@ -131,3 +138,13 @@ def test_task_contact_times_ignore_an_end_effector_past_the_side_line(demo):
     fake.delta[:10, 0] = 1e-3                                         # ... beyond the side's line
     assert ee_contact_times(fake, p) == t_true
     assert task_statistics([fake], p)["ee_contact_time_mean"] == task_statistics([demo], p)["ee_contact_time_mean"]
+
+
+def test_existing_output_needs_force_and_parent_folders_are_created(tmp_path, capsys):
+    out = tmp_path / "a" / "b" / "x.npz"
+    assert main(["demos", "--n", "1", "--out", str(out)]) == 0
+    assert out.exists() and (out.parent / "x.config.toml").exists()
+    capsys.readouterr()
+    assert main(["demos", "--n", "1", "--out", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert main(["demos", "--n", "1", "--out", str(out), "--force"]) == 0

@@ -124,6 +124,6 @@ def test_execute_corrupted_model(tmp_path, capsys):
 
 
 def test_execute_bad_output_path_checked_first(tmp_path, capsys):
-    rc = main(["execute", str(tmp_path / "missing.npz"), "--out", str(tmp_path / "no_dir" / "r.npz")])
+    rc = main(["execute", str(tmp_path / "missing.npz"), "--out", "/dev/null/no_dir/r.npz"])
     assert rc == 2
-    assert "does not exist" in capsys.readouterr().err
+    assert "cannot create output directory" in capsys.readouterr().err

@@ -9,8 +9,16 @@ Commands:
     bench      time a control step against its floor (mj_step + the bare QP solve)
     ablate     success and cost of each departure from the thesis over seeds
 
-Bad input prints one line ``impact-lfd: error: ...`` and exits with code 2;
-a numerical failure exits with code 1 after saving what was produced.
+Every command that runs the model takes ``--params FILE.toml`` and
+``--set section.key=value`` (repeatable; see :mod:`impact_lfd.config`) and writes
+the effective parameters and what produced them to ``config.toml`` beside its output.
+
+Exit codes: 0 success; 1 a run that failed its task (a failed demonstration,
+an execution that did not place the box, a validation out of tolerance, a
+failed pipeline stage); 2 a usage or input error (one line
+``impact-lfd: error: ...``); 3 a numerical failure (an infeasible QP, a
+diverging simulation, a missing event, a failed fit), after saving what was
+produced. ``--debug`` shows the traceback.
 """
 
 from __future__ import annotations
@@ -21,11 +29,12 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from impact_lfd.errors import ImpactLfdError, InputError
+from impact_lfd.errors import DataFileError, ImpactLfdError, InputError, ParameterError, RenderUnavailable
 from impact_lfd.registry import CONTROLLERS, PLANTS, SCENARIOS
 
-EXIT_INPUT = 2
 EXIT_FAILURE = 1
+EXIT_INPUT = 2
+EXIT_NUMERICAL = 3
 
 
 class _Parser(argparse.ArgumentParser):
@@ -54,10 +63,28 @@ _seed = _int_at_least(0, "seed (a non-negative integer)")
 _positive_int = _int_at_least(1, "count (a positive integer)")
 
 
-def _params(variant: str):
+def _params(variant: str, args=None):
+    """The variant's parameters, then ``--params`` and ``--set`` of ``args`` (when given)."""
     from impact_lfd.params import Params
 
-    return Params() if variant == "stabilized" else Params.as_written()
+    p = Params() if variant == "stabilized" else Params.as_written()
+    return _overridden(p, args)
+
+
+def _overridden(base, args):
+    from impact_lfd.config import resolve_params
+
+    if args is None:
+        return base
+    return resolve_params(base, getattr(args, "params", None), getattr(args, "set", None))
+
+
+def _add_params(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--params", default=None, metavar="FILE.toml",
+                   help="parameter file: TOML tables [model], [departures], [sim], [controller], [promp], "
+                        "[demo] (a config.toml of an earlier output works too)")
+    p.add_argument("--set", action="append", default=None, metavar="SECTION.KEY=VALUE",
+                   help="override one parameter after --params, e.g. --set controller.kp=400 (repeatable)")
 
 
 def _add_variant(p: argparse.ArgumentParser) -> None:
@@ -80,24 +107,47 @@ def _solver(text: str) -> str:
 
 
 def _add_solver(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--solver", type=_solver, default="piqp",
-                   help="QP solver: piqp (default), daqp, or qpsolvers:NAME for any installed qpsolvers backend")
+    p.add_argument("--solver", type=_solver, default=None,
+                   help="QP solver: piqp (the default controller.qp_solver), daqp, or qpsolvers:NAME for any "
+                        "installed qpsolvers backend")
 
 
 def _add_ref_acceleration(p: argparse.ArgumentParser) -> None:
     from impact_lfd.params import REF_ACCELERATIONS
 
-    p.add_argument("--ref-acceleration", choices=REF_ACCELERATIONS, default="zero",
+    p.add_argument("--ref-acceleration", choices=REF_ACCELERATIONS, default=None,
                    help="reference acceleration of the tracking law (3-18) on learned references: zero "
-                        "(default, the thesis's 4-30) or promp (the ProMP mean's analytic second derivative)")
+                        "(the default controller.ref_acceleration, the thesis's 4-30) or promp (the ProMP "
+                        "mean's analytic second derivative)")
 
 
 def _with_ref_acceleration(params, args):
+    """``--ref-acceleration``, where given, over the parameter file and ``--set``."""
+    if getattr(args, "ref_acceleration", None) is None:
+        return params
     return params.replace(controller=params.controller.replace(ref_acceleration=args.ref_acceleration))
 
 
+def _params_of(model):
+    """The parameters a learned model was made with (the defaults for a model that holds none)."""
+    from impact_lfd.params import Params
+
+    return Params.from_dict(model.params) if model.params else Params()
+
+
+def _config(where, params) -> None:
+    """``config.toml`` beside (a file) or inside (a folder) an output: the parameters and their provenance."""
+    from impact_lfd.config import write_config
+
+    write_config(where, params)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from impact_lfd import __version__
+
     ap = _Parser(prog="impact-lfd", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--version", action="version", version=f"impact-lfd {__version__}")
+    ap.add_argument("--debug", action="store_true", help="show the Python traceback of an error")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("validate", help="cross-validate MuJoCo against the ODE model")
@@ -105,6 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cases", nargs="+", default=None, help="subset of cases to run")
     p.add_argument("--force", action="store_true", help="overwrite a previous validation in --out")
     _add_variant(p)
+    _add_params(p)
 
     p = sub.add_parser("demos", help="generate noisy demonstrations")
     p.add_argument("--n", type=_positive_int, default=5, help="number of demonstrations (default 5)")
@@ -112,12 +163,16 @@ def build_parser() -> argparse.ArgumentParser:
     _add_plant(p)
     _add_solver(p)
     p.add_argument("--out", default="demos.npz", help="output .npz (a .json summary is written beside it)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out")
     _add_variant(p)
+    _add_params(p)
 
     p = sub.add_parser("learn", help="fit the per-mode ProMPs on a demonstrations file")
     p.add_argument("demos", help="demonstrations .npz written by 'impact-lfd demos'")
     p.add_argument("--out", default="model.npz", help="output model .npz (a .json beside it)")
     p.add_argument("--figures", default=None, help="directory for the learning figures (optional)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out")
+    _add_params(p)
 
     p = sub.add_parser("execute", help="run one execution of a learned model")
     p.add_argument("model", help="learned model .npz written by 'impact-lfd learn'")
@@ -129,6 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_solver(p)
     _add_ref_acceleration(p)
     p.add_argument("--out", default="run.npz", help="output .npz log (metrics in a .json beside it)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out")
+    _add_params(p)
 
     p = sub.add_parser("reproduce", help="run the whole pipeline and write a report")
     p.add_argument("--out", default="reproduce_out", help="output directory (default: reproduce_out)")
@@ -137,6 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="overwrite a previous run in --out")
     _add_variant(p)
     _add_ref_acceleration(p)
+    _add_params(p)
 
     p = sub.add_parser("ablate", help="success and cost of each departure from the thesis, over seeds")
     p.add_argument("--seeds", required=True, help="seed range A..B (inclusive), e.g. 0..19")
@@ -144,10 +202,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--departures", default=None,
                    help="comma-separated subset of: ee_damping, corner_damping, baumgarte_kd, extension_instants")
     p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
+    _add_params(p)
 
     p = sub.add_parser("bench", help="time a control step against its floor (mj_step + bare QP solve)")
     p.add_argument("--out", default="bench.json", help="output JSON (default bench.json)")
     p.add_argument("--quick", action="store_true", help="fewer repeats, no reproduce timing")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out")
     _add_solver(p)
     return ap
 
@@ -163,8 +223,9 @@ def cmd_validate(args) -> int:
     bad = [c for c in cases if c not in CASES]
     if bad:
         raise InputError(f"unknown case(s) {bad}; valid cases: {', '.join(CASES)}")
+    params = _params(args.variant, args)
     out = check_output_dir(args.out, force=args.force, marker="validate.json")
-    params = _params(args.variant)
+    _config(out, params)
     t0 = time.perf_counter()
     results = write_validation(out, params, cases=cases,
                                progress=lambda s: print(f"  validate: {s}", file=sys.stderr, flush=True))
@@ -184,13 +245,15 @@ def cmd_demos(args) -> int:
     from impact_lfd.demos import demo_line, demo_statistics, generate_demos, save_demos
     from impact_lfd.io import check_output_file
 
-    out = check_output_file(args.out, suffix=".npz")
-    params = _params(args.variant)
+    params = _params(args.variant, args)
+    if args.solver is not None:
+        params = params.replace(controller=params.controller.replace(qp_solver=args.solver))
+    out = check_output_file(args.out, suffix=".npz", force=args.force)
     t0 = time.perf_counter()
-    params = params.replace(controller=params.controller.replace(qp_solver=args.solver))
     logs = generate_demos(args.n, args.seed, params, args.plant,
                           on_demo=lambda d, lg: print(demo_line(d, lg), flush=True))
     npz, js = save_demos(out, logs, params, args.seed, args.plant)
+    _config(npz, params)
     st = demo_statistics(logs)
     print(f"{st['n_success']}/{st['n']} succeeded; first_ee {st['first_ee']}, first_corner "
           f"{st['first_corner']}, first_ee_contact spread {st['first_ee_contact_spread_s'] * 1e3:.1f} ms; "
@@ -205,7 +268,10 @@ def cmd_demos(args) -> int:
 def cmd_learn(args) -> int:
     from impact_lfd.learning import learn_command
 
-    learn_command(args.demos, args.out)
+    learn_command(args.demos, args.out, force=args.force, overrides=lambda p: _overridden(p, args))
+    from impact_lfd.learning import load_model
+
+    _config(Path(args.out), _params_of(load_model(args.out)))
     if args.figures:
         from impact_lfd.learning import load_model
         from impact_lfd.log import load_rollouts
@@ -224,18 +290,17 @@ def cmd_execute(args) -> int:
     from impact_lfd.learning import load_model
     from impact_lfd.log import save_rollouts
 
-    out = check_output_file(args.out, suffix=".npz")
+    out = check_output_file(args.out, suffix=".npz", force=args.force)
     model = load_model(args.model)
+    params = _with_ref_acceleration(_overridden(_params_of(model), args), args)
     t0 = time.perf_counter()
-    from impact_lfd.params import Params
-
-    params = _with_ref_acceleration(Params.from_dict(model.params) if model.params else Params(), args)
     log, m = run_execution(model, args.scenario, args.controller, args.plant, params, solver=args.solver)
     js = out.with_suffix(".json")
     save_rollouts(out, [log], kind="execution",
                   header={"model": str(args.model), "scenario": args.scenario, "controller": args.controller,
-                          "plant": args.plant, "params": model.params})
+                          "plant": args.plant, "params": params.to_dict()})
     write_json(js, m)
+    _config(out, params)
     ev = " ".join(f"{k}={v:.3f}" if v is not None else f"{k}=--" for k, v in m["events"].items())
     pk = m["peak_error_near_impacts"]
     print(f"{args.scenario} / {args.controller} / {args.plant}: {'ok' if m['success'] else 'FAIL'} {ev}")
@@ -256,9 +321,10 @@ def _fmt(x, scale: float = 1.0) -> str:
 def cmd_reproduce(args) -> int:
     from impact_lfd.pipeline import baseline_failed, peak_velocity_ratios, reproduce
 
-    s = reproduce(args.out, seed=args.seed, params=_with_ref_acceleration(_params(args.variant), args),
-                  video=not args.no_video,
-                  force=args.force, progress=True)
+    params = _with_ref_acceleration(_params(args.variant, args), args)
+    s = reproduce(args.out, seed=args.seed, params=params, video=not args.no_video, force=args.force,
+                  progress=True)
+    _config(Path(args.out), params)
     ok = {sc: {c: bool(m.get("success")) for c, m in d.items()} for sc, d in s.get("executions", {}).items()}
     for sc, d in ok.items():
         print(f"{sc:>20s}: " + ", ".join(f"{c} {'ok' if v else 'FAIL'}" for c, v in d.items()))
@@ -281,7 +347,9 @@ def cmd_ablate(args) -> int:
 
     seeds = parse_seeds(args.seeds)
     names = check_departures(args.departures.split(",") if args.departures else None)
-    res = ablate(args.out, seeds, names, workers=args.workers)
+    params = _overridden(_params("stabilized"), args)
+    res = ablate(args.out, seeds, names, params=params, workers=args.workers)
+    _config(Path(args.out), params)
     for name, d in res["departures"].items():
         line = ", ".join(f"{v}: demos {_fmt(d['demo_success'][str(v)])}, RS {_fmt(d['rs_success'][str(v)])}"
                          for v in d["values"])
@@ -294,8 +362,8 @@ def cmd_bench(args) -> int:
     from impact_lfd.bench import bench
     from impact_lfd.io import check_output_file, write_json
 
-    out = check_output_file(args.out, suffix=".json")
-    res = bench(solver=args.solver, quick=args.quick, progress=lambda s: print(f"  bench: {s}", file=sys.stderr))
+    out = check_output_file(args.out, suffix=".json", force=args.force)
+    res = bench(solver=args.solver or "piqp", quick=args.quick, progress=lambda s: print(f"  bench: {s}", file=sys.stderr))
     write_json(out, res)
     for k, v in res["step_us"].items():
         print(f"{k:>12s} step {v['median']:6.1f} us (floor {res['floor_us'][k]:6.1f} us, "
@@ -320,16 +388,50 @@ def main(argv: Sequence[str] | None = None) -> int:
     # entry imports nothing that imports numpy before this), threadpoolctl where it already is
     _blas.pin_env()
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv                  # accepted anywhere on the line
     try:
-        args = parser.parse_args(argv)
-        with _blas.limited():
+        args = parser.parse_args([a for a in argv if a != "--debug"])
+        with _blas.limited(), _warnings_as_lines(debug):
             return COMMANDS[args.command](args)
-    except InputError as e:
+    except (InputError, ParameterError, DataFileError, RenderUnavailable) as e:
+        _report(debug)
         print(f"impact-lfd: error: {e}", file=sys.stderr)
         return EXIT_INPUT
     except ImpactLfdError as e:
+        _report(debug)
         print(f"impact-lfd: {type(e).__name__}: {e}", file=sys.stderr)
-        return EXIT_FAILURE
+        return EXIT_NUMERICAL
     except KeyboardInterrupt:
-        print("impact-lfd: interrupted", file=sys.stderr)
+        _report(debug)
+        print("impact-lfd: interrupted; every file written so far is complete", file=sys.stderr)
         return 130
+
+
+def _report(debug: bool) -> None:
+    if debug:
+        import traceback
+
+        traceback.print_exc()
+
+
+class _warnings_as_lines:
+    """Python warnings as one line each on stderr (``impact-lfd: warning: ...``), or as usual with --debug."""
+
+    def __init__(self, debug: bool):
+        self.debug = debug
+
+    def __enter__(self):
+        import warnings
+
+        self._cm = warnings.catch_warnings()
+        self._cm.__enter__()
+        if not self.debug:
+            def show(message, category, filename, lineno, file=None, line=None):
+                print(f"impact-lfd: warning: {message}", file=sys.stderr)
+
+            warnings.showwarning = show
+        return self
+
+    def __exit__(self, *exc):
+        return self._cm.__exit__(*exc)

@@ -78,16 +78,21 @@ def write_json(path: str | os.PathLike, obj: Any) -> Path:
     return path
 
 
-def check_output_file(path: str | os.PathLike, *, suffix: str | None = None) -> Path:
-    """Check that ``path`` can be written as a file; raise :class:`InputError` otherwise."""
+def check_output_file(path: str | os.PathLike, *, suffix: str | None = None, force: bool = False) -> Path:
+    """Check that ``path`` can be written as a file (its parent folders are created); raise
+    :class:`InputError` otherwise. An existing file is refused unless ``force``."""
     path = Path(path)
     if suffix and path.suffix != suffix:
         raise InputError(f"output file {path} must end in {suffix}")
     if path.is_dir():
         raise InputError(f"output path {path} is a directory; give a file name")
+    if path.exists() and not force:
+        raise InputError(f"{path} exists; choose another --out or pass --force to overwrite it")
     parent = path.parent if str(path.parent) else Path(".")
-    if not parent.exists():
-        raise InputError(f"output directory {parent} does not exist; create it first")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"cannot create output directory {parent}: {e.strerror}") from None
     if not os.access(parent, os.W_OK):
         raise InputError(f"output directory {parent} is not writable")
     return path

@@ -14,23 +14,27 @@ from impact_lfd.params import Params
 # command
 
 
-def learn_command(demos_path, out_path) -> dict[str, Any]:
+def learn_command(demos_path, out_path, *, force: bool = False, overrides=None) -> dict[str, Any]:
     """Learn from a demonstrations file; write MODEL.npz and MODEL.json (diagnostics).
 
     The hyper-parameters are those of the file header's ``params`` (else the
-    defaults). Prints the RMS residual of each mode and signal; returns the
-    diagnostics dict.
+    defaults), then ``overrides`` (a callable params -> params, e.g. the
+    command line's ``--params`` / ``--set``). Prints the RMS residual of each
+    mode and signal; returns the diagnostics dict. An existing ``out_path`` is
+    refused unless ``force``.
     """
     from impact_lfd.errors import ParameterError
     from impact_lfd.io import check_output_file, write_json
     from impact_lfd.log import load_rollouts
 
-    out_path = check_output_file(out_path, suffix=".npz")
+    out_path = check_output_file(out_path, suffix=".npz", force=force)
     logs, header = load_rollouts(demos_path)
     try:
         params = Params.from_dict(header["params"]) if header.get("params") else Params()
     except (ParameterError, TypeError, AttributeError) as e:
         raise DataFileError(demos_path, f"header 'params' is invalid: {e}") from None
+    if overrides is not None:
+        params = overrides(params)
     prov = {"demos": str(demos_path), "demos_header": {k: v for k, v in header.items()
                                                        if k not in ("rollouts", "params")}}
     from impact_lfd.demos import task_statistics
