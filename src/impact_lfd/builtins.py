@@ -18,10 +18,10 @@ def _ode(params):
     return OdePlant(params)
 
 
-def _contact(params):
+def _contact(params, initial_mode=(0, 0)):
     from impact_lfd.modes import ModeTracker
 
-    return ModeTracker(params)
+    return ModeTracker(params, initial_mode)
 
 
 def _rs(model, params, solver=None):
@@ -70,3 +70,6 @@ for _s in (_sc.Nominal(), _sc.Offset(), _sc.Disturbed(), _sc.Reversed(), _sc.Imp
     SCENARIOS.register(_s.name, _s, type(_s).__doc__.strip().splitlines()[0], tags=("reproduce",))
 for _s in (_sc.DisturbedEEPush(), _sc.ImpactTimingLatePulse()):
     SCENARIOS.register(_s.name, _s, type(_s).__doc__.strip().splitlines()[0], tags=("variant",))
+# runs that a figure needs and the reproduction's scenario table leaves out (fig. 4-13)
+SCENARIOS.register("lift_offset", _sc.LiftOffset(), _sc.LiftOffset.__doc__.strip().splitlines()[0],
+                   tags=("figure",))

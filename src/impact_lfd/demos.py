@@ -114,7 +114,10 @@ def ee_contact_times(log: RolloutLog, params: Params) -> list[float]:
 
 def task_statistics(logs: list[RolloutLog], params: Params | None = None) -> dict[str, Any]:
     """What executions need from the demonstrations: mean initial state, mean final
-    box pose, per-end-effector contact times and the majority corner order.
+    box pose, per-end-effector contact times, the majority corner order, and
+    the mean end-effector positions in the box frame at ``grasp_complete``
+    (``ee_in_box_grasp_mean``, [^B x_1, ^B y_1, ^B x_2, ^B y_2] [m]: how a run
+    that starts grasped, fig. 4-13, places the end effectors on the box).
 
     ``params`` gives the geometry of the contact readout (default ``Params()``;
     both physics variants share it).
@@ -128,4 +131,15 @@ def task_statistics(logs: list[RolloutLog], params: Params | None = None) -> dic
     ev = {k: _mean([lg.events[k] for lg in logs]) for k in EVENTS}
     return {"q0_mean": q0.tolist(), "final_box_pose_mean": qf[:3].tolist(),
             "ee_contact_time_mean": [_mean(contact[:, j]) for j in range(2)],
-            "first_corner_majority": majority, "events_mean": ev}
+            "first_corner_majority": majority, "events_mean": ev,
+            "ee_in_box_grasp_mean": _ee_in_box_at_grasp(logs)}
+
+
+def _ee_in_box_at_grasp(logs: list[RolloutLog]) -> list[float] | None:
+    """Mean over the demonstrations of the end effectors in the box frame at their
+    ``grasp_complete`` sample, [^B x_1, ^B y_1, ^B x_2, ^B y_2] [m] (None if none grasped)."""
+    from impact_lfd.kinematics import ee_in_box
+
+    rows = [ee_in_box(lg.q[int(np.argmax(lg.t >= lg.events["grasp_complete"]))]).reshape(4)
+            for lg in logs if math.isfinite(lg.events["grasp_complete"])]
+    return np.mean(rows, axis=0).tolist() if rows else None

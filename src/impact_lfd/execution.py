@@ -224,9 +224,11 @@ def run_execution(model, scenario, controller: str = "rs", plant: str = "mujoco"
     ctrl = make_controller(controller, model, params, solver)
     make_plant, make_detector = PLANTS.get(plant), DETECTORS.get(detector)
     setup = scenario_setup(sc, task, model.reference(), params)
-    log = rollout(make_plant(params), ctrl, params, setup.q0, disturbance=setup.disturbance,
-                  meta={"scenario": sc.name, "description": setup.description}, detector=make_detector(params),
-                  timer=timer)
+    det = (make_detector(params) if setup.initial_mode == FREE
+           else make_detector(params, initial_mode=setup.initial_mode))
+    log = rollout(make_plant(params), ctrl, params, setup.q0, setup.qd0, t0=setup.t0,
+                  disturbance=setup.disturbance, meta={"scenario": sc.name, "description": setup.description},
+                  detector=det, timer=timer)
     m = metrics(log, ctrl, task, params)
     m["scenario"], m["controller"], m["plant"] = sc.name, controller, plant
     m["description"] = setup.description

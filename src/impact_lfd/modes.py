@@ -44,6 +44,10 @@ Rules the thesis leaves open, decided here:
   that lost the box does, and fired phantom events before this rule.
 * The entering sample belongs to the new mode: ``update`` returns the mode
   AT time t, and the event time is that sample's t.
+* A run may start in LIFT (``initial_mode``; the thesis's fig. 4-13 starts
+  "in this mode with an offset"): the grasp then happened at or before the
+  first update, so ``first_ee_contact`` and ``grasp_complete`` are that
+  update's t and ``first_ee`` stays None.
 
 The tracker is a small pure state machine: it sees only indentations and the
 ``on_shelf`` flags, so synthetic contact sequences (or a kinematics-only
@@ -56,9 +60,13 @@ import math
 
 import numpy as np
 
+from impact_lfd.errors import InputError
 from impact_lfd.log import DONE, EVENTS, FREE, IMPACT1, IMPACT2, LIFT
 from impact_lfd.params import Params
 from impact_lfd.state import Contacts
+
+#: the modes a run can start in (``ModeTracker(initial_mode=...)``)
+START_MODES: tuple[tuple[int, int], ...] = (FREE, LIFT)
 
 # tolerance on "t > t_init + Delta_im" [s]
 _T_TOL = 1e-9
@@ -79,14 +87,17 @@ class ModeTracker:
 
     Args:
         params: uses ``params.controller.delta_im`` (Delta_im [s]).
+        initial_mode: the mode at the first update, FREE (default) or LIFT, the
+            two modes a run can start in (the impact phases are entered by
+            events only).
 
     Attributes:
         mode: current mode (i, k), one of :data:`impact_lfd.log.MODES`.
         events: event name -> time [s], NaN until it happens.
         first_ee: "left" (end effector 1) or "right" (2), None before contact.
         first_corner: "left" (p_3) or "right" (p_4), None before shelf contact.
-        t_mode_start: time the current mode was entered [s] (for FREE the
-            first update's t; NaN before any update).
+        t_mode_start: time the current mode was entered [s] (for the initial
+            mode the first update's t; NaN before any update).
         t_init: start of the current run of simultaneous contacts in an
             impact phase (t_init,0^2 or t_init,1^2) [s], or None.
         delta_im: Delta_im [s].
@@ -94,13 +105,17 @@ class ModeTracker:
 
     name = "contact"
 
-    def __init__(self, params: Params):
+    def __init__(self, params: Params, initial_mode: tuple[int, int] = FREE):
         self.delta_im = float(params.controller.delta_im)
+        initial_mode = tuple(initial_mode)
+        if initial_mode not in START_MODES:
+            raise InputError(f"initial mode {initial_mode}; a run starts in FREE {FREE} or LIFT {LIFT}")
+        self.initial_mode: tuple[int, int] = initial_mode
         self.reset()
 
     def reset(self) -> None:
-        """Back to FREE with no events."""
-        self.mode: tuple[int, int] = FREE
+        """Back to the initial mode (FREE unless given) with no events."""
+        self.mode: tuple[int, int] = self.initial_mode
         self.events: dict[str, float] = {e: math.nan for e in EVENTS}
         self.first_ee: str | None = None
         self.first_corner: str | None = None
@@ -163,6 +178,8 @@ class ModeTracker:
         d4 = float(d[_C4]) if sh[_C4] else 0.0
         if math.isnan(self.t_mode_start):
             self.t_mode_start = t
+            if self.mode == LIFT:                                    # started grasped
+                self.events["first_ee_contact"] = self.events["grasp_complete"] = t
 
         m = self.mode
         if m == FREE:

@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from impact_lfd.errors import ImpactLfdError, SimulationDiverged
+from impact_lfd.errors import ImpactLfdError, InputError, SimulationDiverged
 from impact_lfd.log import DONE, EVENTS, RolloutLog
 from impact_lfd.params import Params
 from impact_lfd.scenarios import Disturbance
@@ -66,7 +66,7 @@ class _Buffers:
 
 
 def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.ndarray | None = None,
-            *, t_end: float | None = None, disturbance: Disturbance | None = None,
+            *, t0: float = 0.0, t_end: float | None = None, disturbance: Disturbance | None = None,
             meta: dict | None = None, detector=None, timer=None) -> RolloutLog:
     """Run one closed loop and return its log (see the module docstring).
 
@@ -78,7 +78,11 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
             it is reset first.
         params: run parameters (``sim.dt``, ``sim.settle_time``, ``demo.duration``).
         q0, qd0: initial state, shape (7,) each (qd0 defaults to zero).
-        t_end: longest rollout [s] (default ``params.demo.duration``).
+        t0: time of the initial state [s] (default 0). A run that starts
+            later, e.g. in the lifting mode at the demonstrated grasp time
+            (fig. 4-13), evaluates its time-indexed references from there.
+        t_end: the time the rollout ends at the latest [s] (default ``params.demo.duration``),
+            > t0.
         disturbance: optional external generalized force, see :data:`Disturbance`
             (its end-effector part is logged in ``u`` as applied; the box part in
             ``meta["box_disturbance_impulse_Ns"]``).
@@ -93,9 +97,11 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
 
     dt = params.sim.dt
     t_end = params.demo.duration if t_end is None else t_end
-    n_max = int(round(t_end / dt)) + 1
+    if not (math.isfinite(t0) and math.isfinite(t_end) and t_end > t0):
+        raise InputError(f"rollout from t0 = {t0!r} s to t_end = {t_end!r} s: need finite t0 < t_end")
+    n_max = int(round((t_end - t0) / dt)) + 1
     qd0 = np.zeros(NQ) if qd0 is None else qd0
-    plant.reset(State(np.asarray(q0, float), np.asarray(qd0, float), 0.0))
+    plant.reset(State(np.asarray(q0, float), np.asarray(qd0, float), float(t0)))
     detector = DETECTORS.get("contact")(params) if detector is None else detector
     detector.reset()
     controller.reset()

@@ -29,11 +29,19 @@ Disturbance = Callable[[float, Contacts], np.ndarray]
 
 @dataclass
 class ScenarioSetup:
-    """Initial state and optional external input of one scenario."""
+    """Initial state and optional external input of one scenario.
+
+    ``qd0`` (None: at rest), ``t0`` (the initial state's time [s]) and
+    ``initial_mode`` (FREE or LIFT, the detector's mode at t0) default to a
+    run that starts at rest in free motion at t = 0.
+    """
 
     q0: np.ndarray
     disturbance: Any = None
     description: str = ""
+    qd0: np.ndarray | None = None
+    t0: float = 0.0
+    initial_mode: tuple[int, int] = (0, 0)
 
 
 def generalized(box=(0.0, 0.0, 0.0), ee=(0.0, 0.0, 0.0, 0.0)) -> np.ndarray:
@@ -309,6 +317,48 @@ class ImpactTimingLatePulse(_ContactPulse):
         return (f"{abs(self.pull[0]):.0f} N pull of both end effectors away from the box for "
                 f"{self.duration * 1e3:.0f} ms, {self.lead * 1e3:.0f} ms before the mean first contact: both "
                 "contacts come ~30 ms later")
+
+
+@dataclass(frozen=True)
+class LiftOffset(Scenario):
+    """RS starts in the lifting mode, grasped, with the box offset from its reference (fig. 4-13).
+
+    Section 4-6: "to show the tracking performance of the QP controller in this
+    mode, the system is initiated in this mode with an offset"; the thesis does
+    not say which offset. Here the run starts at the demonstrated mean grasp
+    time t_1^0 (``events_mean["grasp_complete"]``), at rest, in LIFT, the box at
+    the learned mode-1 mean q_ref(t_1^0, 1) (3-12) plus ``box_offset``, the end
+    effectors at their mean demonstrated box-frame positions at the grasp
+    (``task["ee_in_box_grasp_mean"]``), so the grasp moves with the box. t_1^0
+    is rounded to the control period ``sim.dt``.
+
+    Attributes:
+        box_offset: offsets of x_b, y_b [m] and theta_b [rad] from the reference.
+    """
+
+    name: ClassVar[str] = "lift_offset"
+    needs_reference: ClassVar[bool] = True
+    box_offset: tuple[float, float, float] = (0.02, 0.02, 0.02)
+
+    def setup(self, task, model_ref=None, params=None):
+        from impact_lfd.kinematics import R_AB
+        from impact_lfd.log import LIFT
+
+        _need_reference(self, model_ref)
+        ee_b = task.get("ee_in_box_grasp_mean")
+        if ee_b is None:
+            raise InputError("scenario 'lift_offset' needs the grasp placement of the demonstrations: re-run "
+                             "'impact-lfd learn'")
+        dt = (params or Params()).sim.dt
+        t0 = round(float(task["events_mean"]["grasp_complete"]) / dt) * dt     # on the sample grid
+        q0 = np.zeros(NQ)
+        q0[BOX] = np.asarray(model_ref.q_ref(t0, 1), dtype=float) + np.asarray(self.box_offset)
+        R = R_AB(q0[2])
+        q0[EE] = np.concatenate([q0[:2] + R @ np.asarray(ee_b[0:2]), q0[:2] + R @ np.asarray(ee_b[2:4])])
+        return ScenarioSetup(q0, None, f"starts grasped in the lifting mode at the mean grasp time "
+                                       f"t = {t0:.3f} s, at rest, the box offset by {self.box_offset} (x_b [m], "
+                                       "y_b [m], theta_b [rad]) from its learned reference",
+                             t0=t0, initial_mode=LIFT)
 
 
 def scenario_setup(scenario, task: dict[str, Any], model_ref=None, params: Params | None = None) -> ScenarioSetup:
