@@ -498,7 +498,8 @@ def test_plots_render(tmp_path, monkeypatch):
     logs = make_demos(2, seed=3)
     paths = PL.plot_all(L.learn(logs, Params()), logs, tmp_path / "figs")
     assert [p.name for p in paths] == [
-        "fig3-2_foh_extension.png", "fig3-3_zoh_extension.png", "fig3-7_common_instants.png",
+        "fig3-2_foh_extension.png", "fig3-3_zoh_extension.png", "fig3-6_boundary_issue.png",
+        "fig3-7_common_instants.png",
         "fig4-7_x1_mode0.png", "fig4-8_u1y_mode1.png", "fig4-9_theta_b.png", "fig4-10_theta_b_velocity.png",
         "figD-1_inputs_mode0.png", "figD-2_positions_mode0.png", "figD-3_inputs_mode1.png",
         "figD-4_box_forces_mode1.png"]

@@ -1,4 +1,4 @@
-"""Figures of the learning stage (thesis figs. 3-2, 3-3, 3-7, 4-7 .. 4-10, D-1 .. D-4).
+"""Figures of the learning stage (thesis figs. 3-2, 3-3, 3-6, 3-7, 4-7 .. 4-10, D-1 .. D-4).
 
 Every function takes ``(model, logs, out_dir)`` (a
 :class:`~impact_lfd.learning.LearnedModel`, the demonstrations it was learned
@@ -183,6 +183,46 @@ def fig_3_7(model, logs, out_dir) -> list[Path]:
     return [_save(fig, Path(out_dir), "fig3-7_common_instants.png")]
 
 
+def fig_3_6(model, logs, out_dir, *, demo: int = 0, signal: str = "x_1", window: float = 0.05) -> list[Path]:
+    """Fig. 3-6 on the demonstration data: the boundary issue of the RBF fit (section 3-2-1).
+
+    One demonstration's ``signal`` in mode 0 up to its first contact: the fit on the data truncated at the
+    event (no extension) against the demonstration's own weights of the learned fit on the data extended by
+    the first-order hold (3-1, 3-2) to ``t_0^fw`` (:func:`impact_lfd.learning.boundary_fit`); position and
+    velocity over the last ``window`` seconds, the velocity against the logged one. The thesis's fig. 3-6
+    is a toy (40 RBFs on 40 points); here the RBF spacing and width are the learned mode 0's.
+    """
+    b = L.boundary_fit(model, logs, mode=0, demo=demo, signal=signal)
+    sL, width = b["boundary"], float(np.sqrt(model.promps[0].h))
+    lo = sL - window
+    fig, axes = _new(2, 1, size=(8.0, 6.0))
+    k, g = b["t"] >= lo, b["grid"] >= lo
+    near = b["t"] >= sL - width
+    for r, (data, lab, unit) in enumerate(((b["x"], label(signal), _unit(signal)),
+                                           (b["xd"], f"d{label(signal)}/dt", _unit(signal) + "/s"))):
+        ax = axes[r, 0]
+        ax.plot(b["t"][k], data[k], "o", color="k", ms=3.5, label="demonstration data" if r == 0 else
+                "demonstration data (logged velocity)")
+        for key, color, what in (("without", "tab:orange", "fit on the data truncated at the event"),
+                                 ("with", "tab:blue", "fit on the extended data (first-order hold)")):
+            y = b[key][r]
+            err = np.abs(np.interp(b["t"][near], b["grid"], y) - data[near]).max()
+            ax.plot(b["grid"][g], y[g], color=color, lw=1.6,
+                    label=f"{what}; max error over the last {width * 1e3:.0f} ms: {err:.2g} {unit}")
+        ax.axvline(logs[demo].events["first_ee_contact"], color="tab:green", ls=":", lw=1.2,
+                   label=rf"first EE contact $t_0^{{1|{demo}}}$")
+        ax.axvspan(sL - width, sL, color="0.92", zorder=0)
+        ax.set_ylabel(f"{lab} [{unit}]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    axes[1, 0].set_xlabel("t [s]")
+    axes[0, 0].set_title(f"Boundary issue of the RBF fit (sec. 3-2-1): {label(signal)} of demonstration {demo} "
+                         f"in mode 0,\nlast {window * 1e3:.0f} ms before the impact; RBF spacing "
+                         f"{(model.promps[0].centres[1] - model.promps[0].centres[0]) * 1e3:.1f} ms, width "
+                         rf"$\sqrt{{h}}$ = {width * 1e3:.0f} ms (shaded)", fontsize=10)
+    return [_save(fig, Path(out_dir), "fig3-6_boundary_issue.png")]
+
+
 def _one_demo(model, logs, out_dir, *, i: int, name: str, every: int, fname: str,
               demo: int = 0) -> list[Path]:
     lg = logs[demo]
@@ -333,7 +373,7 @@ def figure_jobs(model, logs, out_dir) -> list[tuple]:
     each writes its PNGs and returns their paths. The functions are top-level and the
     arguments picklable: the pipeline draws them in a process pool."""
     jobs: list[tuple] = [(f, (model, logs, out_dir), {})
-                         for f in (fig_3_2, fig_3_3, fig_3_7, fig_4_7, fig_4_8, fig_4_9, fig_4_10)]
+                         for f in (fig_3_2, fig_3_3, fig_3_6, fig_3_7, fig_4_7, fig_4_8, fig_4_9, fig_4_10)]
     jobs += [(fig_D, (model, logs, out_dir), {"parts": (k,)}) for k in range(len(FIG_D_PARTS))]
     return jobs
 
@@ -346,5 +386,5 @@ def plot_all(model, logs, out_dir) -> list[Path]:
     return out
 
 
-__all__ = ["fig_3_2", "fig_3_3", "fig_3_7", "fig_4_7", "fig_4_8", "fig_4_9", "fig_4_10", "fig_D", "FIG_D_PARTS",
-           "figure_jobs", "plot_all", "label"]
+__all__ = ["fig_3_2", "fig_3_3", "fig_3_6", "fig_3_7", "fig_4_7", "fig_4_8", "fig_4_9", "fig_4_10", "fig_D",
+           "FIG_D_PARTS", "figure_jobs", "plot_all", "label"]

@@ -33,7 +33,7 @@ is re-exported here: ``from impact_lfd.learning import X`` works as before.
 """
 
 from impact_lfd.learning.command import learn_command
-from impact_lfd.learning.diagnostics import boundary_issue, diagnostics
+from impact_lfd.learning.diagnostics import boundary_fit, boundary_issue, diagnostics
 from impact_lfd.learning.fit import fit_classical, learn
 from impact_lfd.learning.model import MODEL_KIND, MODEL_SCHEMA, LearnedModel, load_model
 from impact_lfd.learning.references import ClassicalReference, LearnedReference
@@ -66,7 +66,8 @@ __all__ = [
     "CLASSICAL_SIGNALS", "HOLDS", "LAMBDA_NAMES", "LAMBDA_SIGNALS", "MODEL_KIND", "MODEL_SCHEMA", "MODES",
     "MODE_EVENTS", "MODE_OF", "MODE_SIGNALS", "REQUIRED_EVENTS", "U_SIGNALS",
     "ClassicalReference", "Extended", "LearnedModel", "LearnedReference", "Segment", "Signal",
-    "boundary_issue", "diagnostics", "extend", "extend_foh", "extend_segment", "extend_zoh", "extended_data",
+    "boundary_fit", "boundary_issue", "diagnostics", "extend", "extend_foh", "extend_segment", "extend_zoh",
+    "extended_data",
     "extension_counts", "fit_classical", "learn", "learn_command", "load_model", "segment", "signal_matrix",
     "validate_log",
 ]

@@ -52,6 +52,52 @@ def _velocity_error_rel(promp: ProMP, lo: float, hi: float, dt: float) -> np.nda
         return np.where(rng > 0, err / np.where(rng > 0, rng, 1.0), math.nan)
 
 
+def _unextended_fit(t: np.ndarray, x: np.ndarray, spacing: float, h: float, lambda_reg: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(centres, weights) of an RBF fit (2-8) on the original samples only: centres spread over the
+    data's own domain ``[s_0, s_L]`` with the centre spacing ``spacing`` of the extended fit."""
+    s0, sL = float(t[0]), float(t[-1])
+    Zn = max(2, int(round((sL - s0) / spacing)) + 1)
+    c = rbf_centres(Zn, s0, sL) if sL > s0 else np.array([s0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LearningWarning)
+        return c, fit_weights(t, x, c, h, lambda_reg)
+
+
+def boundary_fit(model: LearnedModel, logs: Sequence[RolloutLog], *, mode: int = 0, demo: int = 0,
+                 signal: str = "x_1", source=None) -> dict[str, Any]:
+    """Thesis fig. 3-6 on real data: one demonstration's own fit of one position signal near the
+    boundary of mode ``mode`` where the impact happens, without and with the extension (3-1, 3-2).
+
+    "Without" is the fit of :func:`boundary_issue` on the original samples only (centres over
+    ``[s_0, s_L]``, the learned spacing); "with" is the demonstration's own weights ``w^d`` of the
+    learned, extended fit. Returns ``t``, ``x``, ``xd`` (the original samples, their logged value and
+    velocity), ``grid`` (a fine grid over the data), ``without`` and ``with``, each ``(position,
+    velocity)`` on the grid (the velocity analytic, 2-15), ``boundary`` (s_L for mode 0, s_0 for
+    mode 1) and ``centres_without``.
+    """
+    dts = _match(model, logs, source)
+    p = model.promps[mode]
+    pos = [s.name for s in MODE_SIGNALS[mode] if s.hold == "foh"]
+    if signal not in pos:
+        from impact_lfd.errors import InputError
+
+        raise InputError(f"signal {signal!r}: fig. 3-6 fits a position of mode {mode}, one of {', '.join(pos)}")
+    q, j = p.index(signal), pos.index(signal)
+    lg = logs[demo]
+    seg = segment(lg, mode, demo=demo, source=source, dt=dts[demo])
+    xd = _velocity_matrix(lg, MODE_SIGNALS[mode])[lg.mode_mask(MODE_OF[mode]), j]
+    c, Wn = _unextended_fit(seg.t, seg.xi[:, [q]], (p.t_fw - p.t_bw) / max(1, p.Z - 1), p.h,
+                            model.promp_params.lambda_reg)
+    grid = np.linspace(seg.t[0], seg.t[-1], 20 * seg.t.size)
+    phi_n, dphi_n = rbf_basis(grid, c, p.h, derivative=True)
+    phi, dphi = rbf_basis(grid, p.centres, p.h, derivative=True)
+    w = p.weights[demo][:, q]
+    return {"t": seg.t, "x": seg.xi[:, q], "xd": xd, "grid": grid,
+            "without": ((phi_n @ Wn)[:, 0], (dphi_n @ Wn)[:, 0]), "with": (phi @ w, dphi @ w),
+            "boundary": float(seg.t[-1] if mode == 0 else seg.t[0]), "centres_without": c}
+
+
 def boundary_issue(model: LearnedModel, logs: Sequence[RolloutLog], *, mode: int = 0,
                    source=None) -> dict[str, Any]:
     """The boundary issue of section 3-2-1 with and without the extension.
@@ -80,11 +126,7 @@ def boundary_issue(model: LearnedModel, logs: Sequence[RolloutLog], *, mode: int
         near = (seg.t >= sL - width) if mode == 0 else (seg.t <= s0 + width)
         _, dphi = rbf_basis(seg.t[near], p.centres, p.h, derivative=True)
         v_with = dphi @ p.weights[d][:, pos]
-        Zn = max(2, int(round((sL - s0) / spacing)) + 1)
-        c = rbf_centres(Zn, s0, sL) if sL > s0 else np.array([s0])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", LearningWarning)
-            Wn = fit_weights(seg.t, seg.xi[:, pos], c, p.h, model.promp_params.lambda_reg)
+        c, Wn = _unextended_fit(seg.t, seg.xi[:, pos], spacing, p.h, model.promp_params.lambda_reg)
         _, dphin = rbf_basis(seg.t[near], c, p.h, derivative=True)
         v_without = dphin @ Wn
         err_with = max(err_with, float(np.abs(v_with - qd[near]).max()))
