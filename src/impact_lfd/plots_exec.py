@@ -1,4 +1,7 @@
-"""Figures of the demonstrations and executions (analogues of thesis figs. 4-5, 4-6, 4-11 .. 4-16).
+"""Figures of the demonstrations and executions (analogues of thesis figs. 4-6, 4-11 .. 4-16).
+
+The reference figures (4-5, C-1 .. C-5) live in :mod:`impact_lfd.plots_refs`; :func:`figure_jobs`
+queues them too.
 
 :func:`plot_executions` writes every figure as PNG (matplotlib Figure with the
 Agg canvas, no pyplot state) and returns the paths. ``logs`` maps
@@ -19,6 +22,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from impact_lfd.log import EVENTS, FREE, IMPACT1, IMPACT2, LIFT, RolloutLog
+from impact_lfd.plots_refs import DEMO_COLORS, REFERENCE_FIGURES, fig_4_5  # noqa: F401  (re-exported)
 from impact_lfd.state import BOX, Q_NAMES
 
 DPI = 120
@@ -51,7 +55,6 @@ C_CTRL = _Styles("color", lambda i, n: f"C{i}")
 L_CTRL = _Styles("label", lambda i, n: n)
 EVENT_COLORS = {"first_ee_contact": "tab:green", "grasp_complete": "tab:purple",
                 "first_shelf_contact": "tab:olive", "placed": "tab:brown"}
-DEMO_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
 
 
 def _new(nrows=1, ncols=1, size=(8.0, 4.2), sharex=True):
@@ -101,23 +104,6 @@ def _tex(name: str) -> str:
 
 # --------------------------------------------------------------------------
 # demonstrations
-
-
-def fig_4_5(demos: Sequence[RolloutLog], out_dir: Path) -> list[Path]:
-    """y_b of each demonstration over its lifting mode (mode 1)."""
-    fig, ax = _new(size=(8, 4.2))
-    a = ax[0, 0]
-    for d, lg in enumerate(demos):
-        m = lg.mode_mask(LIFT)
-        if m.any():
-            a.plot(lg.t[m], lg.q[m, 1], color=DEMO_COLORS[d % len(DEMO_COLORS)], label=f"demo {d}")
-            a.axvline(lg.t[m][0], color=DEMO_COLORS[d % len(DEMO_COLORS)], ls=":", lw=0.8)
-    a.set_xlabel("t [s]")
-    a.set_ylabel(r"box height $y_b$ [m]")
-    a.set_title("Demonstrations: box height $y_b$ during lifting (mode 1); dotted: grasp complete")
-    a.legend(fontsize=8)
-    a.grid(alpha=0.3)
-    return [_save(fig, out_dir, "fig4-5_demos_yb_mode1.png")]
 
 
 def fig_4_6(demos: Sequence[RolloutLog], out_dir: Path) -> list[Path]:
@@ -174,25 +160,30 @@ def fig_4_11(model, log: RolloutLog, params, out_dir: Path, scenario: str) -> li
 
 def _indent_fig(runs: dict[str, RolloutLog], mode, cols, names, fname: str, title: str,
                 out_dir: Path, margin=0.03) -> list[Path]:
+    """Indentations over an impact phase, every run in the window of RS's phase (the thesis's figures show
+    RS; a baseline that never closes the phase would stretch the window over the rest of its run)."""
     fig, ax = _new(len(cols), 1, size=(8, 5.5))
+    ref = runs.get("rs") or next(iter(runs.values()))
+    w = _window(ref, mode, margin)
     for ctl, lg in runs.items():
-        w = _window(lg, mode, margin)
-        if w is None:
+        if w is None or not lg.mode_mask(mode).any():
             continue
         k = (lg.t >= w[0]) & (lg.t <= w[1])
         for r, c in enumerate(cols):
             a = ax[r, 0]
             a.plot(lg.t[k], lg.delta[k, c] * 1e3, color=C_CTRL[ctl], label=L_CTRL[ctl])
             m = lg.mode_mask(mode) & k
-            a.axvspan(lg.t[m][0], lg.t[m][-1], color=C_CTRL[ctl], alpha=0.1,
-                      label=f"impact phase ({L_CTRL[ctl]})")
+            if m.any():
+                a.axvspan(lg.t[m][0], lg.t[m][-1], color=C_CTRL[ctl], alpha=0.1,
+                          label=f"impact phase, {L_CTRL[ctl]}")
     for r, n in enumerate(names):
         ax[r, 0].set_ylabel(f"{n} [mm]")
         ax[r, 0].axhline(0, color="k", lw=0.6)
         ax[r, 0].grid(alpha=0.3)
     ax[-1, 0].set_xlabel("t [s]")
     ax[0, 0].legend(fontsize=8)
-    fig.suptitle(title + "  (> 0: in contact)")
+    fig.suptitle(title + "  (> 0: in contact)\nwindow: RS's impact phase +- "
+                 f"{margin * 1e3:.0f} ms")
     return [_save(fig, out_dir, fname)]
 
 
@@ -208,74 +199,156 @@ def fig_4_14(runs, out_dir: Path, scenario="nominal", num="4-14") -> list[Path]:
                        f"Indentations at the box corners over the second impact phase, '{scenario}'", out_dir)
 
 
+def _force_panels(ax, t, lam, lam_ref, lam_min: float) -> None:
+    """lambda_N1, lambda_N2 against their learned references and the bound lambda_N^min (4-22)."""
+    for j, a in enumerate(ax):
+        a.plot(t, lam[:, j], color="tab:red", label="actual")
+        a.plot(t, lam_ref[:, j], "k--", lw=1, label=r"reference $\bar{\lambda}^{ref}(t, 1)$")
+        a.axhline(lam_min, color="0.4", ls=":", lw=1.2, label=rf"$\lambda_N^{{min}}$ = {lam_min:g} N (4-22)")
+        a.set_ylabel(rf"$\lambda_{{N,{j + 1}}}$ [N]")
+        a.set_xlabel("t [s]")
+        a.grid(alpha=0.3)
+    ax[0].legend(fontsize=7)
+
+
+def _error_panel(a, t, q, q_ref) -> None:
+    """The box tracking errors q_ref(t, 1) - q_b: x_b, y_b in mm, theta_b in mrad."""
+    for j, (n, c) in enumerate(zip(("x_b", "y_b", "theta_b"), ("tab:blue", "tab:orange", "tab:green"),
+                                   strict=True)):
+        a.plot(t, (q_ref[:, j] - q[:, j]) * 1e3, color=c, label=_tex(n) + (" [mrad]" if j == 2 else " [mm]"))
+    a.axhline(0, color="k", lw=0.6)
+    a.set_ylabel("reference - actual [mm, mrad]")
+    a.set_xlabel("t [s]")
+    a.legend(fontsize=7)
+    a.grid(alpha=0.3)
+
+
 def fig_4_13(model, log: RolloutLog, params, out_dir: Path, scenario: str) -> list[Path]:
-    """RS tracking of the box pose, velocity and normal forces in mode 1."""
+    """Fig. 4-13: RS tracking in the lifting mode (mode 1), over that mode's samples.
+
+    Rows: the box pose x_b, y_b, theta_b and its velocity against the learned mode-1 mean q_ref(t, 1)
+    and its derivative (3-12, 2-15); the normal forces against lambda_ref(t, 1) with lambda_N^min
+    (4-22), and the pose errors. The thesis starts this run in the lifting mode with an offset: that is
+    scenario ``lift_offset`` (:class:`impact_lfd.scenarios.LiftOffset`); the title says where ``log``
+    started.
+    """
     from impact_lfd.execution import make_controller
 
     ctl = make_controller("rs", model, params)
     t, qr, qdr = _ref_series(ctl, log, LIFT)
+    if not t.size:
+        return []
     m = log.mode_mask(LIFT)
-    ref = model.reference()
-    lam = np.array([ref.lambda_ref(float(tt), 1) for tt in t]) if t.size else np.zeros((0, 2))
+    lam_ref = model.reference().lambda_ref(t, 1)
     fig, ax = _new(3, 3, size=(13, 8))
     units = ("m", "m", "rad")
     for j, n in enumerate(Q_NAMES[0:3]):
         _tracking_column(ax[:2, j], t, log.q[m, j], log.qd[m, j], qr[:, j], qdr[:, j], n, units[j],
-                         "tab:red", "reference (mode 1)")
-    for j in range(2):
-        a = ax[2, j]
-        a.plot(t, log.lambda_N[m, j], color="tab:red", label="actual")
-        a.plot(t, lam[:, j] if lam.ndim == 2 and lam.shape[0] else [], "k--", lw=1, label="reference")
-        a.set_ylabel(rf"$\lambda_{{N,{j + 1}}}$ [N]")
-        a.set_xlabel("t [s]")
-        a.grid(alpha=0.3)
-    a = ax[2, 2]
-    a.plot(log.t, np.abs(log.u).max(axis=1), color="0.3")
-    a.set_ylabel(r"$\max_j |u_j|$ [N]")
-    a.set_xlabel("t [s]")
-    a.grid(alpha=0.3)
-    a.set_xlim(t[0] if t.size else None, t[-1] if t.size else None)
+                         "tab:red", r"reference $\bar{q}_b^{ref}(t, 1)$")
+    _force_panels(ax[2, :2], t, log.lambda_N[m][:, :2], lam_ref, params.controller.lambda_N_min)
+    _error_panel(ax[2, 2], t, log.q[m, 0:3], qr)
     ax[0, 0].legend(fontsize=8)
-    fig.suptitle(f"RS tracking in lifting (mode 1), scenario '{scenario}'")
+    if tuple(log.mode[0]) == LIFT:
+        off = log.q[0, 0:3] - qr[0]
+        start = (f"started in it at t = {log.t[0]:.3f} s with an offset ({off[0] * 1e3:.0f} mm, "
+                 f"{off[1] * 1e3:.0f} mm, {off[2] * 1e3:.0f} mrad) from the reference")
+    else:
+        start = f"scenario '{scenario}', started in free motion"
+    fig.suptitle(f"RS tracking in the lifting mode (mode 1), until the first shelf contact;\n{start}")
     return [_save(fig, out_dir, f"fig4-13_rs_box_force_tracking_mode1_{scenario}.png")]
 
 
+def _tube(a, mean: np.ndarray, cov: np.ndarray, color: str, label: str | None) -> None:
+    """A 2-D path's mean +- 2 sigma band: per time, 2 sigma along the path's normal n, sigma = sqrt(n^T S n)."""
+    d = np.gradient(mean, axis=0)
+    n = np.column_stack([-d[:, 1], d[:, 0]])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    sd = np.sqrt(np.einsum("ni,nij,nj->n", n, cov, n))[:, None]
+    hi, lo = mean + 2 * sd * n, mean - 2 * sd * n
+    a.fill(np.r_[hi[:, 0], lo[::-1, 0]], np.r_[hi[:, 1], lo[::-1, 1]], color=color, alpha=0.35, lw=0, label=label)
+    a.plot(mean[:, 0], mean[:, 1], color=color, lw=0.9)
+
+
+def _distributions_xy(a, model) -> None:
+    """The ProMP distributions over each mode's demonstrated interval: EEs of mode 0 blue, box of mode 1 red."""
+    for i, pairs, color, what in ((0, (("x_1", "y_1"), ("x_2", "y_2")), "tab:blue", "EE 1, 2"),
+                                  (1, (("x_b", "y_b"),), "tab:red", "box centre")):
+        p = model.promps[i]
+        g = np.linspace(*model.expected_domain(i), 400)
+        mu, cov = p.mean(g), p.cov(g)
+        for k, (nx, ny) in enumerate(pairs):
+            ix = [p.index(nx), p.index(ny)]
+            _tube(a, mu[:, ix], cov[:, ix][:, :, ix], color,
+                  rf"mode $i = {i}$: {what}, mean $\pm 2\sigma$ (ProMP)" if k == 0 else None)
+
+
+def _scene(a, log: RolloutLog, params) -> None:
+    """Floor, shelf, the executed paths and the box outline at a few instants."""
+    from matplotlib.patches import Rectangle
+
+    from impact_lfd.model import SHELF_LENGTH
+
+    mp = params.model
+    a.axhline(0.0, color="0.3", lw=1.2)
+    a.add_patch(Rectangle((mp.x_shelf, 0.0), SHELF_LENGTH, mp.y_shelf, color="0.85", zorder=0, label="shelf"))
+    a.plot(log.q[:, 3], log.q[:, 4], color="k", lw=0.8, label="executed (RS): EEs")
+    a.plot(log.q[:, 5], log.q[:, 6], color="k", lw=0.8)
+    a.plot(log.q[:, 0], log.q[:, 1], color="k", lw=0.8, ls="--", label="executed (RS): box centre")
+    hw, hh = mp.w_b / 2, mp.h_b / 2
+    pts = np.array([[-hw, -hh], [hw, -hh], [hw, hh], [-hw, hh], [-hw, -hh]])
+    for k in np.linspace(0, len(log) - 1, 7).astype(int):
+        xb, yb, th = log.q[k, BOX]
+        c, s = math.cos(th), math.sin(th)
+        w = pts @ np.array([[c, -s], [s, c]]).T + [xb, yb]
+        a.plot(w[:, 0], w[:, 1], color="0.2", lw=0.8)
+        a.plot(log.q[k, [3, 5]], log.q[k, [4, 6]], "o", color="0.2", ms=3.5)
+
+
+def _distributions_t(ax, model, log: RolloutLog) -> None:
+    """x and y against time: each mode's mean +- 2 sigma over its ProMP domain, and the executed run."""
+    for r, comp in enumerate(("x", "y")):
+        a = ax[r, 0]
+        for i, names, color in ((0, (f"{comp}_1", f"{comp}_2"), "tab:blue"), (1, (f"{comp}_b",), "tab:red")):
+            p = model.promps[i]
+            g = np.linspace(p.t_bw, p.t_fw, 600)
+            mu, sd = p.mean(g), p.std(g)
+            for k, n in enumerate(names):
+                q = p.index(n)
+                a.fill_between(g, mu[:, q] - 2 * sd[:, q], mu[:, q] + 2 * sd[:, q], color=color, alpha=0.35, lw=0,
+                               label=rf"mode $i = {i}$, mean $\pm 2\sigma$" if k == 0 and r == 0 else None)
+                a.plot(g, mu[:, q], color=color, lw=0.8)
+                a.plot(log.t, log.q[:, Q_NAMES.index(n)], color="k", lw=0.8,
+                       label="executed (RS)" if (i, k, r) == (0, 0, 0) else None)
+        a.set_ylabel(f"${comp}_1, {comp}_2, {comp}_b$ [m]")
+        a.grid(alpha=0.3)
+    ax[1, 0].set_xlabel("t [s]")
+    ax[0, 0].legend(fontsize=7, loc="best")
+    ax[0, 0].set_title("the distributions against time (extended domains)", fontsize=9)
+
+
 def fig_4_16(model, log: RolloutLog, params, out_dir: Path, scenario="nominal") -> list[Path]:
-    """x-y paths of the box and end effectors with the two modes' mean references."""
-    ref = model.reference()
-    fig, ax = _new(size=(7.5, 6.5))
-    a = ax[0, 0]
-    a.plot(log.q[:, 3], log.q[:, 4], color="tab:blue", lw=1.5, label="EE 1 (executed)")
-    a.plot(log.q[:, 5], log.q[:, 6], color="tab:cyan", lw=1.5, label="EE 2 (executed)")
-    a.plot(log.q[:, 0], log.q[:, 1], color="tab:red", lw=1.5, label="box centre (executed)")
-    lo, hi = ref.domain(0)
-    t0 = np.linspace(lo, hi, 300)
-    r0 = np.array([ref.q_ref(tt, 0) for tt in t0])
-    a.plot(r0[:, 0], r0[:, 1], "k--", lw=1, label="mode 0 mean reference (EEs, extended)")
-    a.plot(r0[:, 2], r0[:, 3], "k--", lw=1)
-    lo, hi = ref.domain(1)
-    t1 = np.linspace(lo, hi, 300)
-    r1 = np.array([ref.q_ref(tt, 1) for tt in t1])
-    a.plot(r1[:, 0], r1[:, 1], ":", color="k", lw=1.5, label="mode 1 mean reference (box, extended)")
-    # snapshots of the box outline at a few instants
-    hw, hh = params.model.w_b / 2, params.model.h_b / 2
-    if hw:
-        for k in np.linspace(0, len(log) - 1, 6).astype(int):
-            xb, yb, th = log.q[k, BOX]
-            c, s = math.cos(th), math.sin(th)
-            pts = np.array([[-hw, -hh], [hw, -hh], [hw, hh], [-hw, hh], [-hw, -hh]])
-            R = np.array([[c, -s], [s, c]])
-            w = pts @ R.T + [xb, yb]
-            a.plot(w[:, 0], w[:, 1], color="tab:red", lw=0.7, alpha=0.5)
-            a.plot(log.q[k, 3], log.q[k, 4], "o", color="tab:blue", ms=4)
-            a.plot(log.q[k, 5], log.q[k, 6], "o", color="tab:cyan", ms=4)
+    """Fig. 4-16: snapshots of an RS execution with the learned trajectory distributions.
+
+    Left, the x-y plane: floor, shelf, box outlines and end effectors at seven instants, and the mean
+    +- 2 sigma band of each mode's ProMP (2-13, 2-14) over the interval the demonstrations spent in
+    that mode -- the end effectors of the free-motion mode (i = 0) blue, the box of the lifting mode
+    (i = 1) red, as in the thesis. Right: the same distributions against time over their extended
+    domains, with the executed run.
+    """
+    fig = Figure(figsize=(13, 6.5), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    left, right = fig.subfigures(1, 2, width_ratios=[1.25, 1])
+    a = left.subplots()
+    _scene(a, log, params)
+    _distributions_xy(a, model)
     a.set_aspect("equal", adjustable="datalim")
     a.set_xlabel("x [m]")
     a.set_ylabel("y [m] (height)")
-    a.set_title(f"Snapshots, RS execution '{scenario}' (box outline at 6 instants)")
-    a.legend(fontsize=7, loc="best")
+    a.set_title(f"RS execution '{scenario}' (box at 7 instants) and the trajectory distributions", fontsize=10)
+    a.legend(fontsize=7, loc="upper left")
     a.grid(alpha=0.3)
-    return [_save(fig, out_dir, f"fig4-16_snapshots_xy_{scenario}.png")]
+    _distributions_t(right.subplots(2, 1, sharex=True, squeeze=False), model, log)
+    return [_save(fig, out_dir, f"fig4-16_snapshots_distributions_{scenario}.png")]
 
 
 def run_tracking_error(model, log: RolloutLog, controller: str, params) -> tuple[np.ndarray, np.ndarray]:
@@ -379,12 +452,16 @@ def figure_jobs(model, demos: Sequence[RolloutLog], logs: dict[tuple[str, str, s
     def every(sc):
         return {c: get(sc, c) for c in C_CTRL if get(sc, c) is not None}
 
-    jobs.append((fig_4_5, (demos, out_dir), {}))
+    if all(lg.meta.get("reference") for lg in demos):          # demonstrations that kept their references
+        jobs += [(f, (demos, params, out_dir), {}) for f in REFERENCE_FIGURES]
     jobs.append((fig_4_6, (demos, out_dir), {}))
     off = "offset" if get("offset") is not None else "nominal"
     if get(off) is not None:
         jobs.append((fig_4_11, (model, get(off), params, out_dir, off), {}))
-        jobs.append((fig_4_13, (model, get(off), params, out_dir, off), {}))
+    # fig. 4-13 starts in the lifting mode with an offset (scenario lift_offset); else the free-motion start
+    lift = "lift_offset" if get("lift_offset") is not None else off
+    if get(lift) is not None:
+        jobs.append((fig_4_13, (model, get(lift), params, out_dir, lift), {}))
     if pair("disturbed"):
         jobs.append((fig_4_12, (pair("disturbed"), out_dir, "disturbed"), {}))
     if pair("nominal"):
