@@ -59,14 +59,29 @@ def _failed_metrics(scenario: str, controller: str, plant: str, err: Exception) 
             "controller": controller, "plant": plant, "error": f"{type(err).__name__}: {err}"}
 
 
+#: runs that only a figure needs, reported apart (``summary["executions_figures"]``): fig. 4-13 starts RS in
+#: the lifting mode with an offset (scenario ``lift_offset``)
+FIGURE_RUNS: tuple[tuple[str, str, str], ...] = (("lift_offset", "rs", "mujoco"),)
+
+
 def executions_plan(scenarios=None) -> list[tuple[str, str, str]]:
-    """(scenario, controller, plant) of every execution of the pipeline."""
+    """(scenario, controller, plant) of every execution of the pipeline (with :data:`FIGURE_RUNS` unless
+    ``scenarios`` picks a subset)."""
     from impact_lfd.execution import CONTROLLERS, SCENARIOS
 
     scen = SCENARIOS if scenarios is None else tuple(scenarios)
     plan = [(s, c, "mujoco") for s in scen for c in CONTROLLERS]
     plan += [("nominal", c, "ode") for c in ("rs", "classical")]
+    if scenarios is None:
+        plan += list(FIGURE_RUNS)
     return plan
+
+
+def _summary_key(run: tuple[str, str, str]) -> str:
+    """Where a run's metrics go in the summary."""
+    if run in FIGURE_RUNS:
+        return "executions_figures"
+    return "executions" if run[2] == "mujoco" else "executions_ode"
 
 
 def make_pool(workers: int):
@@ -209,14 +224,16 @@ def _reproduce(out_dir, seed, params, video, force, progress, scenarios, validat
         with stage("demos", fatal=True):
             demo_logs = generate_demos(N_DEMOS, seed, params, "mujoco", progress=progress)
             save_demos(out / "demos.npz", demo_logs, params, seed, "mujoco")
-            summary["demos"] = [lg.summary() for lg in demo_logs]
+            # with the Bernoulli sign of each demonstration's theta_b via points (fig. C-4's caption)
+            summary["demos"] = [dict(lg.summary(), theta_sign=lg.meta["reference"]["theta_sign"])
+                                for lg in demo_logs]
         # ------------------------------------------------------------ learning
         with stage("learning", fatal=True):
             summary["learning"] = learn_command(out / "demos.npz", out / "model.npz")
             model = load_model(out / "model.npz")
         # ------------------------------------------------------------ executions (in the pool)
         (out / "runs").mkdir(exist_ok=True)
-        summary["executions"], summary["executions_ode"] = {}, {}
+        summary["executions"], summary["executions_ode"], summary["executions_figures"] = {}, {}, {}
         plan = executions_plan(scenarios)
         t_ex = time.perf_counter()
         # the ODE runs (the longest) first; the results are reported in the plan's order
@@ -245,14 +262,13 @@ def _reproduce(out_dir, seed, params, video, force, progress, scenarios, validat
                 if err is not None:
                     errors[(sc, ctl, pl)] = err
                 write_json(out / "runs" / f"{name}.json", m)
-                key = "executions" if pl == "mujoco" else "executions_ode"
-                summary[key].setdefault(sc, {})[ctl] = m
+                summary[_summary_key((sc, ctl, pl))].setdefault(sc, {})[ctl] = m
                 if progress:
                     tqdm.write(f"  {name}: {'ok' if m.get('success') else 'FAIL'}"
                                + ("" if m.get("success") else f" ({m.get('failure')})"), file=sys.stderr)
                 save()
             # report in the plan's order, not in completion order
-            for key in ("executions", "executions_ode"):
+            for key in ("executions", "executions_ode", "executions_figures"):
                 order = [sc for sc, _, _ in plan if sc in summary[key]]
                 summary[key] = {sc: {c: summary[key][sc][c] for _, c, _ in plan if c in summary[key][sc]}
                                 for sc in dict.fromkeys(order)}

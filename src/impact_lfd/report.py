@@ -359,18 +359,28 @@ def wall_times_section(summary: dict[str, Any]) -> list[str]:
 
 
 def figures_section(summary: dict[str, Any]) -> list[str]:
-    """The execution figures with their captions (thesis figs. 4-5 .. 4-16 analogues), then the learning ones."""
+    """The execution and reference figures, then the learning ones, each with its caption
+    (:func:`impact_lfd.captions.caption`: what the thesis's figure shows and whether this one agrees)."""
     figs = (summary.get("figures_learning") or []) + (summary.get("figures_execution") or [])
     if not figs:
         return []
     L = ["## Figures\n"]
-    captions = _captions()
     for f in summary.get("figures_execution") or []:
-        L.append(f"**{_caption(f, captions)}**\n\n![{Path(f).stem}]({Path(f).as_posix()})\n")
+        L.append(_figure(f, summary))
     L.append("### Learning figures\n")
     for f in summary.get("figures_learning") or []:
-        L.append(f"![{Path(f).stem}]({Path(f).as_posix()})\n")
+        L.append(_figure(f, summary))
     return L
+
+
+def _figure(f: str, summary: dict[str, Any]) -> str:
+    """One figure's Markdown: its caption in bold (where it has one) and the image."""
+    from impact_lfd.captions import caption
+
+    stem = Path(f).stem
+    c = caption(stem, summary)
+    head = f"**{c} (`{stem}`)**\n\n" if c else ""
+    return f"{head}![{stem}]({Path(f).as_posix()})\n"
 
 
 def videos_section(summary: dict[str, Any]) -> list[str]:
@@ -403,28 +413,3 @@ def write_report(path, summary: dict[str, Any]) -> Path:
          + figures_section(summary) + videos_section(summary))
     path.write_text("\n".join(L) + "\n")
     return path
-
-
-def _captions() -> dict[str, str]:
-    return {
-        "fig4-5": "Fig. 4-5 analogue: the demonstrations' box height y_b during lifting (mode 1).",
-        "fig4-6": "Fig. 4-6 analogue: demonstration data in the x-y plane; end effectors in free motion "
-                  "(blue), box in lifting (red).",
-        "fig4-11": "Fig. 4-11 analogue: RS tracking of the end-effector positions and velocities in mode 0.",
-        "fig4-12": "Fig. 4-12 analogue: indentations delta_1, delta_2 at the end effectors over the first "
-                   "impact phase (RS and classical).",
-        "fig4-13": "Fig. 4-13 analogue: RS tracking of the box pose, velocity and normal forces in mode 1.",
-        "fig4-14": "Fig. 4-14 analogue: corner indentations delta_3, delta_4 over the second impact phase.",
-        "fig4-15": "Fig. 4-15 analogue: the same for the 'reversed' scenario (corners land in the other order).",
-        "fig4-16": "Fig. 4-16 analogue: x-y paths of the box and the end effectors with the mean references.",
-        "peaking": "RS vs the classical baselines: tracking-error norms and input norm over time (peaking "
-                   "phenomenon; an error is blank where its controller feeds none back).",
-    }
-
-
-def _caption(f: str, captions: dict[str, str]) -> str:
-    stem = Path(f).stem
-    for k, c in captions.items():
-        if stem.startswith(k + "_") or stem.startswith(k):
-            return c + f" (`{stem}`)"
-    return stem
