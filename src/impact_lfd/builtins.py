@@ -24,6 +24,18 @@ def _contact(params):
     return ModeTracker(params)
 
 
+def _observer(params):
+    from impact_lfd.detectors import MomentumObserver
+
+    return MomentumObserver(params)
+
+
+def _jerk(params, bounds=None):
+    from impact_lfd.detectors import JerkBound
+
+    return JerkBound(params, bounds)
+
+
 def _rs(model, params, solver=None):
     from impact_lfd.control.controllers import Controller, ImpactAwarePhases, SpreadReference
 
@@ -55,6 +67,11 @@ def _classical_interim(model, params, solver=None):
 PLANTS.register("mujoco", _mujoco, "MuJoCo with soft contacts tuned to the exponential law (2-35)")
 PLANTS.register("ode", _ode, "the thesis's ODE model (4-2) with scipy's Radau")
 DETECTORS.register("contact", _contact, "the thesis's event rules (4-25..4-28) on the simulator's indentations")
+DETECTORS.register("observer", _observer, "momentum observer: estimated external forces on the end effectors and "
+                   "the box (no contact sensing), the rules 4-25..4-28 on them", tags=("kinematic",),
+                   style={"color": "C0", "label": "momentum observer"})
+DETECTORS.register("jerk", _jerk, "jerk bound learned from demonstrations (5-2-1, ref. [11]), no model, no "
+                   "contact sensing", tags=("kinematic",), style={"color": "C2", "label": "jerk bound"})
 
 CONTROLLERS.register("rs", _rs, "reference spreading: the extended reference of the detected mode (3-19), "
                      "feedforward in the impact phases", style={"color": "C0", "linestyle": "-", "label": "RS"})

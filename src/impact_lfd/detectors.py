@@ -36,3 +36,417 @@ class ImpactDetector(Protocol):
     def reset(self) -> None: ...
 
     def observe(self, t: float, q, qd, contacts, u=None) -> tuple[int, int]: ...
+
+
+# ==========================================================================
+# kinematic detectors (beyond the thesis: sections 3-1-1, 5-2-1)
+
+import math  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from impact_lfd.errors import InputError  # noqa: E402
+from impact_lfd.log import DONE, EVENTS, FREE, IMPACT1, IMPACT2, LIFT  # noqa: E402
+
+__all__ += ["KinematicDetector", "MomentumObserver", "JerkBound", "learn_jerk_bounds", "detect_offline",
+            "kinematic_names"]
+
+#: relative tolerance on the sampling period a kinematic detector accepts
+_DT_RTOL = 1e-3
+_T_TOL = 1e-9
+
+
+def _cross(a, b) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
+class KinematicDetector:
+    """Base of the detectors that see only kinematics (no ``contacts``).
+
+    What it measures at each step: the end-effector positions q[3:7] and
+    velocities qd[3:7], the box pose q[0:3] and twist qd[0:3] (a camera and its
+    tracker, at the control rate), and the input u applied over the previous
+    period. With ``DetectorParams.sensor_noise_pos/vel`` > 0, seeded white noise
+    is added to every measured position and velocity before the detector sees
+    them (the rng restarts at ``reset``).
+
+    The detector is tuned for the control period ``params.sim.dt``: samples at
+    another spacing raise :class:`~impact_lfd.errors.InputError` (resample the
+    data to ``dt`` first).
+    """
+
+    name = "kinematic"
+
+    def __init__(self, params):
+        self.params = params
+        self.dp = params.detector
+        self.mp = params.model
+        self.dt = float(params.sim.dt)
+        self.delta_im = float(params.controller.delta_im)
+        self.noise = (float(self.dp.sensor_noise_pos), float(self.dp.sensor_noise_vel))
+        self.reset()
+
+    # -- protocol ------------------------------------------------------------
+    def reset(self) -> None:
+        self.mode: tuple[int, int] = FREE
+        self.events: dict[str, float] = {e: math.nan for e in EVENTS}
+        self.first_ee: str | None = None
+        self.first_corner: str | None = None
+        self._t_prev: float | None = None
+        self._prev = None
+        self._rng = np.random.default_rng(int(self.dp.sensor_noise_seed))
+        self._reset_state()
+
+    def observe(self, t: float, q, qd, contacts=None, u=None) -> tuple[int, int]:
+        """One sample: ``contacts`` is ignored (a robot has no contact sensor)."""
+        t = float(t)
+        if self._t_prev is not None:
+            step = t - self._t_prev
+            if abs(step - self.dt) > _DT_RTOL * self.dt:
+                raise InputError(f"detector {self.name!r} is tuned for samples every {self.dt * 1e3:g} ms "
+                                 f"(SimParams.dt); got {step * 1e3:.6g} ms between t = {self._t_prev:.6g} s "
+                                 f"and {t:.6g} s: resample the data to {self.dt * 1e3:g} ms")
+        self._t_prev = t
+        q = np.array(q, dtype=float)
+        qd = np.array(qd, dtype=float)
+        sp, sv = self.noise
+        if sp > 0:
+            q += self._rng.normal(0.0, sp, q.shape)
+        if sv > 0:
+            qd += self._rng.normal(0.0, sv, qd.shape)
+        u = None if u is None else np.asarray(u, dtype=float)
+        if self.mode != DONE:
+            self._step(t, q, qd, u)
+        return self.mode
+
+    # -- for subclasses ------------------------------------------------------
+    def _reset_state(self) -> None:
+        pass
+
+    def _step(self, t, q, qd, u) -> None:
+        raise NotImplementedError
+
+    def _enter(self, mode, event: str, t: float) -> None:
+        self.mode = mode
+        self.events[event] = t
+
+    def corners_over_shelf(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """World corners p_3, p_4 (2, 2) and whether each is over the shelf (x >= x_shelf, as 4-9, 4-10)."""
+        from impact_lfd.kinematics import corners_world
+
+        c = corners_world(q, self.mp)
+        return c, c[:, 0] >= self.mp.x_shelf
+
+    def summary(self) -> dict:
+        return {"mode": list(self.mode),
+                "events": {k: (None if math.isnan(v) else v) for k, v in self.events.items()},
+                "first_ee": self.first_ee, "first_corner": self.first_corner}
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(mode={self.mode}, noise={self.noise})"
+
+
+class _PairRule:
+    """The Delta_im rule of eqs. (4-26), (4-28) on two boolean contact estimates.
+
+    ``update(t, a, b)`` -> True once both have been on continuously for more
+    than Delta_im (t_init is the start of the current run in which both are on).
+    """
+
+    def __init__(self, delta_im: float):
+        self.delta_im = delta_im
+        self.t_init: float | None = None
+
+    def update(self, t: float, a: bool, b: bool) -> bool:
+        if a and b:
+            if self.t_init is None:
+                self.t_init = t
+            return t - self.t_init > self.delta_im + _T_TOL
+        self.t_init = None
+        return False
+
+
+class MomentumObserver(KinematicDetector):
+    """``observer``: generalized-momentum observer (force residual) per end effector and for the box.
+
+    The robot's own model of each end effector on its x/y slides (the model of
+    eq. 4-2 without the contact terms): m_j qdd_j = u_j + m_j g - D qd_j + f_ext,j
+    with g = [0, -g] and D the slide damping (``Departures.ee_joint_damping``).
+    The discrete observer on the momentum p_j = m_j qd_j,
+
+        f^_j[n] = (p_j[n] - p_j[n-1]) / dt - u_j[n-1] - m_j g + D qd_j[n],
+        r_j[n]  = r_j[n-1] + a (f^_j[n] - r_j[n-1]),   a = K dt / (1 + K dt),
+
+    is the standard first-order momentum observer r = K (p - int(u + m g - D qd + r))
+    sampled at dt; r_j estimates the external force on end effector j. Its
+    push into the box is the component along the box side's inward normal
+    (the box's x axis from the camera's theta_b): contact when it exceeds
+    ``ee_force_threshold``.
+
+    The box: with the camera's box twist, the same residual on the box's
+    momentum, m_b a_b - m_b g + r_1 + r_2 (the end effectors push on the box with
+    -r_j) and I_b thetadd_b + sum_j (p_j - c) x r_j, estimates the wrench of the
+    support. Split into vertical forces at the two bottom corners (two equations,
+    force and moment about the centre, friction moment taken at the corners' mean
+    height), a corner over the shelf is supported when its force exceeds
+    ``shelf_force_threshold``.
+
+    Events: the rules of the contact detector (4-25..4-28) on these estimates:
+    first_ee_contact when either push crosses its threshold; grasp_complete
+    when both have been above it continuously for Delta_im; first_shelf_contact
+    when either corner over the shelf is supported; placed when both have been
+    for Delta_im. ``first_ee`` / ``first_corner``: the larger estimate at the
+    entering sample.
+
+    With sensor noise the thresholds rise by ``noise_sigmas`` standard
+    deviations of the residual's noise (from the known velocity noise std).
+    """
+
+    name = "observer"
+
+    def __init__(self, params):
+        super().__init__(params)
+        K = float(self.dp.observer_gain_noisy if self.noise[1] > 0 else self.dp.observer_gain)
+        dt = self.dt
+        self.alpha = K * dt / (1.0 + K * dt)
+        sv = self.noise[1]
+        # std of the filtered residual for white velocity noise: m sqrt(2) sv / dt * sqrt(a / (2 - a))
+        gain = math.sqrt(2.0) * sv / dt * math.sqrt(self.alpha / (2.0 - self.alpha))
+        m_ee = max(self.mp.m_1, self.mp.m_2)
+        s = self.dp.noise_sigmas
+        self.thr_ee = float(self.dp.ee_force_threshold) + s * m_ee * gain
+        # a corner's force: about the box's total vertical force (m_b and both end effectors' noise)
+        self.thr_corner = float(self.dp.shelf_force_threshold) + s * math.sqrt(self.mp.m_b**2 + 2 * m_ee**2) * gain
+        self.m = np.array([self.mp.m_1, self.mp.m_1, self.mp.m_2, self.mp.m_2])
+        self.mg = self.m * np.array([0.0, -self.mp.g, 0.0, -self.mp.g])
+        self.D = float(params.departures.ee_joint_damping)
+
+    def _reset_state(self) -> None:
+        self.r_ee = np.zeros(4)
+        self.r_box = np.zeros(3)
+        self.push = np.zeros(2)
+        self.corner_force = np.zeros(2)
+        self._pair = _PairRule(self.delta_im)
+
+    def residuals(self, q, qd, u):
+        """Update and return (r_ee (4,), r_box (3,)) from one sample (first sample: zeros)."""
+        if self._prev is None or u is None:
+            self._prev = (q, qd)
+            return self.r_ee, self.r_box
+        q0, qd0 = self._prev
+        self._prev = (q, qd)
+        dt, a, mp = self.dt, self.alpha, self.mp
+        v, v0 = qd[3:7], qd0[3:7]
+        f_ee = self.m * (v - v0) / dt - u - self.mg + self.D * v
+        self.r_ee += a * (f_ee - self.r_ee)
+        # box: support wrench = m_b a_b - m_b g + sum_j f_ext,j (about the box centre)
+        ab = (qd[0:3] - qd0[0:3]) / dt
+        c = q[0:2]
+        th = q[2]
+        nx = np.array([math.cos(th), math.sin(th)])          # the box's x axis: EE 1's side normal, inwards
+        rad = mp.ee_radius
+        p1 = q[3:5] + rad * nx                               # contact points on the sides
+        p2 = q[5:7] - rad * nx
+        f1, f2 = f_ee[0:2], f_ee[2:4]
+        fx = mp.m_b * ab[0] + f1[0] + f2[0]
+        fy = mp.m_b * ab[1] + mp.m_b * mp.g + f1[1] + f2[1]
+        tau = mp.I_b * ab[2] + _cross(p1 - c, f1) + _cross(p2 - c, f2)
+        self.r_box += a * (np.array([fx, fy, tau]) - self.r_box)
+        return self.r_ee, self.r_box
+
+    def _step(self, t, q, qd, u) -> None:
+        r, rb = self.residuals(q, qd, u)
+        th = q[2]
+        nx = np.array([math.cos(th), math.sin(th)])
+        # the box pushes end effector 1 along -x_B, end effector 2 along +x_B
+        self.push = np.array([-float(r[0:2] @ nx), float(r[2:4] @ nx)])
+        corners, over = self.corners_over_shelf(q)
+        xb, yb = q[0], q[1]
+        rx = corners[:, 0] - xb
+        ry = float(corners[:, 1].mean() - yb)
+        fy, fx, tau = rb[1], rb[0], rb[2]
+        # moment of the vertical corner forces: sum rx_j n_j = tau + ry * fx
+        m_v = tau + ry * fx
+        span = rx[1] - rx[0]
+        n4 = (m_v - rx[0] * fy) / span if abs(span) > 1e-9 else fy / 2
+        n3 = fy - n4
+        self.corner_force = np.array([n3, n4])
+        on_ee = self.push > self.thr_ee
+        on_c = (self.corner_force > self.thr_corner) & over
+        m = self.mode
+        if m == FREE:
+            if on_ee.any():                                          # (4-25)
+                self.first_ee = _larger(self.push, on_ee)
+                self._enter(IMPACT1, "first_ee_contact", t)
+                self._pair.update(t, on_ee[0], on_ee[1])
+        elif m == IMPACT1:
+            if self._pair.update(t, on_ee[0], on_ee[1]):              # (4-26)
+                self._enter(LIFT, "grasp_complete", t)
+                self._pair = _PairRule(self.delta_im)
+        elif m == LIFT:
+            if on_c.any():                                           # (4-27)
+                self.first_corner = _larger(self.corner_force, on_c)
+                self._enter(IMPACT2, "first_shelf_contact", t)
+                self._pair.update(t, on_c[0], on_c[1])
+        elif m == IMPACT2:
+            if self._pair.update(t, on_c[0], on_c[1]):                # (4-28)
+                self._enter(DONE, "placed", t)
+
+
+def _larger(x, on) -> str:
+    """'left' or 'right': the one that is on, the larger if both are (ties: left)."""
+    if on[0] and on[1]:
+        return "left" if x[0] >= x[1] else "right"
+    return "left" if on[0] else "right"
+
+
+class JerkBound(KinematicDetector):
+    """``jerk``: a bound on the jerk of the measured motion (section 5-2-1, the thesis's reference [11]).
+
+    Reference [11] bounds the acceleration (or jerk) of the free motion and
+    declares an impact when the measured motion leaves what the bound allows
+    over one period. Here, per end effector and per bottom box corner (the
+    corner's velocity from the box twist), the jerk is the second backward
+    difference of the measured velocity over dt; the bounds are the largest
+    jerk of the demonstrations where they are applied (end effectors in free
+    motion, corners over the shelf while lifting) times ``jerk_margin``
+    (:func:`learn_jerk_bounds`); without demonstrations, ``jerk_bound_ee`` and
+    ``jerk_bound_corner``.
+
+    The detector needs no model and no input, and knows no contact state: an
+    impact is a sample above the bound. Events:
+    first_ee_contact at the first end-effector impact; grasp_complete when both
+    end effectors have had an impact and none has for Delta_im since the last
+    (the end of the last micro impact plus Delta_im, as 4-26 counts from the
+    start of the last run of contacts); first_shelf_contact at the first impact
+    of a corner over the shelf; placed when both corners have had one and none
+    for Delta_im.
+    """
+
+    name = "jerk"
+
+    def __init__(self, params, bounds: tuple[float, float] | None = None):
+        dp = params.detector
+        self.bounds = tuple(float(b) for b in bounds) if bounds is not None else \
+            (float(dp.jerk_bound_ee), float(dp.jerk_bound_corner))
+        super().__init__(params)
+
+    def _reset_state(self) -> None:
+        self._v = []            # last velocities of the 4 points (EE 1, EE 2, corner 3, corner 4), (4, 2) each
+        self.jerk = np.zeros(4)
+        self._hit = np.zeros(2, dtype=bool)
+        self._t_last: float | None = None
+
+    def point_jerks(self, q, qd) -> np.ndarray:
+        """|jerk| of EE 1, EE 2, corner 3, corner 4 at this sample (zeros for the first two samples)."""
+        from impact_lfd.kinematics import corners_world
+
+        c = corners_world(q, self.mp) - q[0:2]
+        w = qd[2]
+        vc = qd[0:2] + w * np.column_stack([-c[:, 1], c[:, 0]])
+        v = np.vstack([qd[3:5], qd[5:7], vc])
+        self._v.append(v)
+        if len(self._v) > 3:
+            self._v.pop(0)
+        if len(self._v) < 3:
+            return np.zeros(4)
+        v2, v1, v0 = self._v
+        j = (v0 - 2 * v1 + v2) / self.dt**2
+        return np.linalg.norm(j, axis=1)
+
+    def _step(self, t, q, qd, u) -> None:
+        j = self.point_jerks(q, qd)
+        self.jerk = j
+        b_ee, b_c = self.bounds
+        m = self.mode
+        if m in (FREE, IMPACT1):
+            spike = j[0:2] > b_ee
+        elif m in (LIFT, IMPACT2):
+            spike = (j[2:4] > b_c) & self.corners_over_shelf(q)[1]
+        else:
+            return
+        if m in (FREE, LIFT):
+            if spike.any():
+                if m == FREE:
+                    self.first_ee = _larger(j[0:2], spike)
+                    self._enter(IMPACT1, "first_ee_contact", t)
+                else:
+                    self.first_corner = _larger(j[2:4], spike)
+                    self._enter(IMPACT2, "first_shelf_contact", t)
+                self._hit = spike.copy()
+                self._t_last = t
+            return
+        if spike.any():
+            self._hit |= spike
+            self._t_last = t
+        elif self._hit.all() and t - self._t_last > self.delta_im + _T_TOL:
+            if m == IMPACT1:
+                self._enter(LIFT, "grasp_complete", t)
+            else:
+                self._enter(DONE, "placed", t)
+            self._hit[:] = False
+
+
+def learn_jerk_bounds(logs, params) -> tuple[float, float]:
+    """The ``jerk`` detector's bounds from demonstrations (with the params' sensor noise applied).
+
+    End effectors: the largest jerk in free motion (before 2 samples ahead of
+    first_ee_contact); corners: the largest jerk of a corner over the shelf in
+    lifting (from 10 ms after grasp_complete to 2 samples ahead of
+    first_shelf_contact), each times ``DetectorParams.jerk_margin``. The
+    segments are the logs' (contact-derived) modes, the labels a demonstration
+    comes with.
+    """
+    det = JerkBound(params)
+    dt = params.sim.dt
+    b_ee, b_c = 0.0, 0.0
+    for lg in logs:
+        det.reset()
+        ev = lg.events
+        t1 = ev["first_ee_contact"] - 2 * dt
+        g0 = ev["grasp_complete"] + 0.01
+        s1 = ev["first_shelf_contact"] - 2 * dt
+        for n in range(len(lg)):
+            t = float(lg.t[n])
+            q = np.array(lg.q[n], float)
+            qd = np.array(lg.qd[n], float)
+            sp, sv = det.noise
+            if sp > 0:
+                q += det._rng.normal(0.0, sp, q.shape)
+            if sv > 0:
+                qd += det._rng.normal(0.0, sv, qd.shape)
+            j = det.point_jerks(q, qd)
+            if n < 2:
+                continue
+            if t < t1:
+                b_ee = max(b_ee, float(j[0:2].max()))
+            elif g0 < t < s1:
+                over = det.corners_over_shelf(q)[1]
+                if over.any():
+                    b_c = max(b_c, float(j[2:4][over].max()))
+    k = params.detector.jerk_margin
+    if b_ee == 0.0 or b_c == 0.0:
+        raise InputError("learn_jerk_bounds: the demonstrations hold no free motion or no lifting over the shelf")
+    return b_ee * k, b_c * k
+
+
+def detect_offline(detector, log) -> dict:
+    """Run ``detector`` over a logged rollout (t, q, qd, u only; contacts=None).
+
+    Returns: {"events": {name: time or None}, "first_ee", "first_corner", "mode": (N, 2) int array}.
+    """
+    detector.reset()
+    n = len(log)
+    modes = np.zeros((n, 2), dtype=np.int64)
+    for k in range(n):
+        u = None if k == 0 else log.u[k - 1]
+        modes[k] = detector.observe(float(log.t[k]), log.q[k], log.qd[k], None, u)
+    return {"events": {e: (None if math.isnan(v) else float(v)) for e, v in detector.events.items()},
+            "first_ee": detector.first_ee, "first_corner": detector.first_corner, "mode": modes}
+
+
+def kinematic_names() -> list[str]:
+    """The registered detectors that need no contacts (all but ``contact``)."""
+    from impact_lfd.registry import DETECTORS
+
+    return [n for n in DETECTORS.names("kinematic")]

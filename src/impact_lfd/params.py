@@ -11,6 +11,7 @@ the package repeats these numbers; everything refers to a :class:`Params`.
 * :class:`ProMPParams` -- Appendix D hyper-parameters, extension instants
   (figs. 4-7, 4-8).
 * :class:`DemoParams` -- quintic via points and noise (Appendix C).
+* :class:`DetectorParams` -- kinematic impact detectors and sensor noise (beyond the thesis).
 """
 
 from __future__ import annotations
@@ -457,6 +458,65 @@ class DemoParams(_Validated):
 
 
 @dataclass(frozen=True)
+class DetectorParams(_Validated):
+    """Kinematic impact detectors (beyond the thesis: sections 3-1-1 and 5-2-1 leave detection open).
+
+    The detectors of :mod:`impact_lfd.detectors` see what a robot measures: the
+    end-effector positions and velocities, the commanded input and the box pose
+    and twist from a camera, sampled at ``SimParams.dt``. They never read the
+    simulator's contacts.
+
+    Attributes:
+        observer_gain: gain K of the generalized-momentum observer [1/s]; its
+            residual is a first-order filter (time constant 1/K) of the external
+            force on each end effector and on the box. Without sensor noise the
+            default (1e6 1/s, a = 0.999) is the one-step residual: a filter lags
+            the end of a micro impact by ~1.5 ms per 1000 1/s (measured).
+        observer_gain_noisy: the gain used when the sensors are noisy
+            (``sensor_noise_vel`` > 0) [1/s].
+        ee_force_threshold: estimated normal push on an end effector above which it
+            is in contact [N] (model error of the residual in free motion, seed 0: <= 0.12 N).
+        shelf_force_threshold: estimated normal force of a box corner over the
+            shelf above which it is supported [N] (model error while lifting over the shelf, seed 0: <= 0.23 N).
+        noise_sigmas: with sensor noise, the thresholds are raised by this many
+            standard deviations of the residual's noise (the robot knows its
+            sensors' noise).
+        jerk_margin: the jerk bound is the largest jerk of the demonstrations'
+            free motion (end effectors) and lifting over the shelf (box corners)
+            times this margin.
+        jerk_bound_ee, jerk_bound_corner: the bounds [m/s^3] the ``jerk`` detector
+            uses when it is given no demonstrations (``execute``, ``reproduce``);
+            ``detect-eval`` learns them per seed from its demonstrations.
+        sensor_noise_pos, sensor_noise_vel: std of the white noise added to every
+            measured position [m, rad] and velocity [m/s, rad/s]; 0: none.
+        sensor_noise_seed: seed of that noise (each rollout restarts it).
+        eval_noise_pos, eval_noise_vel: the noise ``detect-eval`` tests with.
+        match_window: a detected event within this of the contact-derived one
+            matches it; otherwise it counts as missed and false [s].
+    """
+
+    observer_gain: float = 1e6
+    observer_gain_noisy: float = 200.0
+    ee_force_threshold: float = 1.0
+    shelf_force_threshold: float = 1.0
+    noise_sigmas: float = 4.0
+    jerk_margin: float = 1.5
+    jerk_bound_ee: float = 2.0e3
+    jerk_bound_corner: float = 2.0e3
+    sensor_noise_pos: float = 0.0
+    sensor_noise_vel: float = 0.0
+    sensor_noise_seed: int = 0
+    eval_noise_pos: float = 1e-4
+    eval_noise_vel: float = 1e-3
+    match_window: float = 0.05
+
+    _positive = ("observer_gain", "observer_gain_noisy", "ee_force_threshold", "shelf_force_threshold", "jerk_margin", "jerk_bound_ee",
+                 "jerk_bound_corner", "match_window")
+    _nonneg = ("noise_sigmas", "sensor_noise_pos", "sensor_noise_vel", "sensor_noise_seed", "eval_noise_pos",
+               "eval_noise_vel")
+
+
+@dataclass(frozen=True)
 class Params(_Validated):
     """All parameters of one run."""
 
@@ -466,6 +526,7 @@ class Params(_Validated):
     controller: ControllerParams = field(default_factory=ControllerParams)
     promp: ProMPParams = field(default_factory=ProMPParams)
     demo: DemoParams = field(default_factory=DemoParams)
+    detector: DetectorParams = field(default_factory=DetectorParams)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
