@@ -8,6 +8,7 @@ Commands:
     reproduce  the whole pipeline: demos, learning, executions, report, videos
     bench      time a control step against its floor (mj_step + the bare QP solve)
     ablate     success and cost of each departure from the thesis over seeds
+    detect-eval  kinematic impact detectors against the contact-derived events, over seeds
 
 Bad input prints one line ``impact-lfd: error: ...`` and exits with code 2;
 a numerical failure exits with code 1 after saving what was produced.
@@ -22,7 +23,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from impact_lfd.errors import ImpactLfdError, InputError
-from impact_lfd.registry import CONTROLLERS, PLANTS, SCENARIOS
+from impact_lfd.registry import CONTROLLERS, DETECTORS, PLANTS, SCENARIOS
 
 EXIT_INPUT = 2
 EXIT_FAILURE = 1
@@ -96,6 +97,33 @@ def _with_ref_acceleration(params, args):
     return params.replace(controller=params.controller.replace(ref_acceleration=args.ref_acceleration))
 
 
+def _add_detector(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--detector", choices=DETECTORS.names(), default="contact",
+                   help="impact detector driving the mode switches (default contact): " + ", ".join(DETECTORS.names()))
+    p.add_argument("--sensor-noise", default=None, metavar="POS,VEL",
+                   help="std of the noise on every measured position [m] and velocity [m/s] a kinematic detector "
+                        "sees, e.g. 1e-4,1e-3 (seeded; default none)")
+
+
+def _with_detector(params, args):
+    """``params`` with ``--sensor-noise`` applied (InputError for a bad value or the contact detector)."""
+    if args.sensor_noise is None:
+        return params
+    if args.detector == "contact":
+        raise InputError("--sensor-noise applies to the kinematic detectors only (the contact detector reads "
+                         f"the simulator's indentations); pick --detector {' or '.join(DETECTORS.names('kinematic'))}")
+    try:
+        pos, vel = (float(x) for x in args.sensor_noise.split(","))
+    except ValueError:
+        raise InputError(f"--sensor-noise {args.sensor_noise!r}: give POS,VEL, two non-negative stds in m and "
+                         "m/s, e.g. 1e-4,1e-3") from None
+    import math
+
+    if not (math.isfinite(pos) and math.isfinite(vel) and pos >= 0 and vel >= 0):
+        raise InputError(f"--sensor-noise {args.sensor_noise!r}: the stds must be finite and >= 0")
+    return params.replace(detector=params.detector.replace(sensor_noise_pos=pos, sensor_noise_vel=vel))
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="impact-lfd", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -113,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_solver(p)
     p.add_argument("--out", default="demos.npz", help="output .npz (a .json summary is written beside it)")
     _add_variant(p)
+    _add_detector(p)
 
     p = sub.add_parser("learn", help="fit the per-mode ProMPs on a demonstrations file")
     p.add_argument("demos", help="demonstrations .npz written by 'impact-lfd demos'")
@@ -129,6 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_solver(p)
     _add_ref_acceleration(p)
     p.add_argument("--out", default="run.npz", help="output .npz log (metrics in a .json beside it)")
+    _add_detector(p)
 
     p = sub.add_parser("reproduce", help="run the whole pipeline and write a report")
     p.add_argument("--out", default="reproduce_out", help="output directory (default: reproduce_out)")
@@ -144,6 +174,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--departures", default=None,
                    help="comma-separated subset of: ee_damping, corner_damping, baumgarte_kd, extension_instants")
     p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
+
+    p = sub.add_parser("detect-eval", help="kinematic impact detectors against the contact-derived events")
+    p.add_argument("--seeds", required=True, help="seed range A..B (inclusive), e.g. 0..19")
+    p.add_argument("--out", required=True, help="output directory (detect.json, detect.png; rerunning resumes)")
+    p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
+    p.add_argument("--no-online", action="store_true", help="skip the online RS runs driven by the best detector")
 
     p = sub.add_parser("bench", help="time a control step against its floor (mj_step + bare QP solve)")
     p.add_argument("--out", default="bench.json", help="output JSON (default bench.json)")
@@ -185,11 +221,11 @@ def cmd_demos(args) -> int:
     from impact_lfd.io import check_output_file
 
     out = check_output_file(args.out, suffix=".npz")
-    params = _params(args.variant)
+    params = _with_detector(_params(args.variant), args)
     t0 = time.perf_counter()
     params = params.replace(controller=params.controller.replace(qp_solver=args.solver))
     logs = generate_demos(args.n, args.seed, params, args.plant,
-                          on_demo=lambda d, lg: print(demo_line(d, lg), flush=True))
+                          on_demo=lambda d, lg: print(demo_line(d, lg), flush=True), detector=args.detector)
     npz, js = save_demos(out, logs, params, args.seed, args.plant)
     st = demo_statistics(logs)
     print(f"{st['n_success']}/{st['n']} succeeded; first_ee {st['first_ee']}, first_corner "
@@ -230,7 +266,9 @@ def cmd_execute(args) -> int:
     from impact_lfd.params import Params
 
     params = _with_ref_acceleration(Params.from_dict(model.params) if model.params else Params(), args)
-    log, m = run_execution(model, args.scenario, args.controller, args.plant, params, solver=args.solver)
+    params = _with_detector(params, args)
+    log, m = run_execution(model, args.scenario, args.controller, args.plant, params, solver=args.solver,
+                           detector=args.detector)
     js = out.with_suffix(".json")
     save_rollouts(out, [log], kind="execution",
                   header={"model": str(args.model), "scenario": args.scenario, "controller": args.controller,
@@ -238,7 +276,7 @@ def cmd_execute(args) -> int:
     write_json(js, m)
     ev = " ".join(f"{k}={v:.3f}" if v is not None else f"{k}=--" for k, v in m["events"].items())
     pk = m["peak_error_near_impacts"]
-    print(f"{args.scenario} / {args.controller} / {args.plant}: {'ok' if m['success'] else 'FAIL'} {ev}")
+    print(f"{args.scenario} / {args.controller} / {args.plant} / detector {args.detector}: {'ok' if m['success'] else 'FAIL'} {ev}")
     if not m["success"]:
         print(f"  failure: {m['failure']}")
     print(f"  first_ee={m['first_ee']} first_corner={m['first_corner']} placement error "
@@ -290,6 +328,24 @@ def cmd_ablate(args) -> int:
     return 0
 
 
+def cmd_detect_eval(args) -> int:
+    from impact_lfd.ablation import parse_seeds
+    from impact_lfd.detect_eval import detect_eval
+
+    seeds = parse_seeds(args.seeds)
+    res = detect_eval(args.out, seeds, workers=args.workers, online=not args.no_online)
+    for name, d in res["detectors"].items():
+        for noise, b in (("no noise", d), ("noise", d["noisy"])):
+            print(f"{name:>10s} ({noise}): {b['events']} events, missed {b['missed']}, false {b['false']}, "
+                  f"mean |error| {_fmt(b['mean_abs_error_s'], 1e3)} ms, max {_fmt(b['max_abs_error_s'], 1e3)} ms")
+    if res.get("online"):
+        o = res["online"]
+        print(f"RS driven online by {o['detector']!r} (seed {o['seed']}): success "
+              + ", ".join(f"{noise} {o['success'][noise]:.0%}" for noise in ("clean", "noisy")))
+    print(f"wrote {Path(args.out) / 'detect.json'} and {Path(args.out) / 'detect.png'}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from impact_lfd.bench import bench
     from impact_lfd.io import check_output_file, write_json
@@ -310,7 +366,7 @@ def cmd_bench(args) -> int:
 
 COMMANDS = {"validate": cmd_validate, "demos": cmd_demos, "learn": cmd_learn, "execute": cmd_execute,
             "reproduce": cmd_reproduce, "bench": cmd_bench,
-            "ablate": cmd_ablate}
+            "ablate": cmd_ablate, "detect-eval": cmd_detect_eval}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

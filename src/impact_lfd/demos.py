@@ -31,14 +31,15 @@ def demo_rngs(seed: int, n: int) -> list[np.random.Generator]:
 
 
 def run_demo(params: Params, rng: np.random.Generator, plant_name: str = "mujoco", plant=None,
-             meta: dict[str, Any] | None = None) -> RolloutLog:
-    """One demonstration with references drawn from ``rng``."""
+             meta: dict[str, Any] | None = None, detector=None) -> RolloutLog:
+    """One demonstration with references drawn from ``rng`` (``detector``: an impact detector object,
+    default the ``contact`` detector)."""
     from impact_lfd.references import sample_demo_reference
 
     ref = sample_demo_reference(params, rng)
     plant = plant or make_plant(plant_name, params)
     ctrl = demo_controller(params, ref)
-    log = rollout(plant, ctrl, params, ref.q0, ref.qd0, meta=meta)
+    log = rollout(plant, ctrl, params, ref.q0, ref.qd0, meta=meta, detector=detector)
     log.meta["reference"] = ref.to_dict()
     lift = ctrl.reference.lift
     log.meta["reference"]["lift"] = None if lift is None else lift.to_dict()
@@ -46,17 +47,22 @@ def run_demo(params: Params, rng: np.random.Generator, plant_name: str = "mujoco
 
 
 def generate_demos(n: int, seed: int, params: Params | None = None, plant_name: str = "mujoco",
-                   progress: bool = True, on_demo=None) -> list[RolloutLog]:
-    """Run ``n`` demonstrations of ``seed``; ``on_demo(d, log)`` is called after each."""
+                   progress: bool = True, on_demo=None, detector: str = "contact") -> list[RolloutLog]:
+    """Run ``n`` demonstrations of ``seed``; ``on_demo(d, log)`` is called after each.
+
+    ``detector``: the registered impact detector that drives the mode switches (default ``contact``).
+    """
+    from impact_lfd.registry import DETECTORS
     from tqdm import tqdm
 
     params = params or Params()
     logs = []
     plant = make_plant(plant_name, params)
+    det = None if detector == "contact" else DETECTORS.get(detector)(params)
     it = tqdm(list(enumerate(demo_rngs(seed, n))), desc=f"demos ({plant_name})", unit="demo",
               disable=not progress, leave=False)
     for d, rng in it:
-        log = run_demo(params, rng, plant_name, plant=plant, meta={"seed": seed, "index": d})
+        log = run_demo(params, rng, plant_name, plant=plant, meta={"seed": seed, "index": d}, detector=det)
         logs.append(log)
         if on_demo:
             on_demo(d, log)

@@ -213,9 +213,12 @@ def make_controller(kind: str, model, params: Params, solver: str | None = None)
 
 
 def run_execution(model, scenario, controller: str = "rs", plant: str = "mujoco", params: Params | None = None,
-                  *, solver: str | None = None, detector: str = "contact", timer=None
+                  *, solver: str | None = None, detector="contact", timer=None
                   ) -> tuple[RolloutLog, dict[str, Any]]:
-    """One execution of ``model`` in ``scenario`` (a registered name or a Scenario); returns (log, metrics)."""
+    """One execution of ``model`` in ``scenario`` (a registered name or a Scenario); returns (log, metrics).
+
+    ``detector``: a registered detector name (:data:`impact_lfd.registry.DETECTORS`) or a detector object.
+    """
     from impact_lfd.registry import DETECTORS, PLANTS
     from impact_lfd.scenarios import Scenario
 
@@ -225,10 +228,11 @@ def run_execution(model, scenario, controller: str = "rs", plant: str = "mujoco"
         raise InputError("this model file holds no task statistics; re-run 'impact-lfd learn'")
     sc = scenario if isinstance(scenario, Scenario) else SCENARIO_REGISTRY.get(scenario)
     ctrl = make_controller(controller, model, params, solver)
-    make_plant, make_detector = PLANTS.get(plant), DETECTORS.get(detector)
+    make_plant = PLANTS.get(plant)
+    det = DETECTORS.get(detector)(params) if isinstance(detector, str) else detector
     setup = scenario_setup(sc, task, model.reference(), params)
     log = rollout(make_plant(params), ctrl, params, setup.q0, disturbance=setup.disturbance,
-                  meta={"scenario": sc.name, "description": setup.description}, detector=make_detector(params),
+                  meta={"scenario": sc.name, "description": setup.description}, detector=det,
                   timer=timer)
     m = metrics(log, ctrl, task, params)
     m["scenario"], m["controller"], m["plant"] = sc.name, controller, plant

@@ -1,0 +1,312 @@
+"""``impact-lfd detect-eval``: the kinematic impact detectors against the contact-derived events.
+
+For every seed the job generates the demonstrations, learns the model and runs
+RS in every scenario ``reproduce`` runs, all driven by the ``contact``
+detector (the thesis's rules on the simulator's indentations): these give the
+reference events. Each kinematic detector (:func:`impact_lfd.detectors.kinematic_names`)
+then runs *offline* over the same logs -- it reads only t, q, qd and u, never
+the contacts -- without and with sensor noise (``DetectorParams.eval_noise_pos``,
+``eval_noise_vel``). The ``jerk`` detector's bounds are learned from that seed's
+demonstrations (with the same noise).
+
+A detected event within ``DetectorParams.match_window`` of the reference one
+matches it (its timing error counts); otherwise the reference event counts as
+missed and the detected one as false; a reference event never detected is
+missed, a detected event with no reference a false one.
+
+For the default seed (0, when in the range) RS also runs *online* in every
+scenario with the best kinematic detector (fewest missed + false events
+without noise, then the smallest mean error) driving the controller, without
+and with noise; its detected events are compared with the events the contact
+rules give on the same run's contact readout.
+
+``DIR/detect.json``::
+
+    {"seeds": [...], "scenarios": [...], "noise": {"pos_std_m": .., "vel_std_mps": ..},
+     "detectors": {NAME: {"events": n, "missed": n, "false": n, "mean_abs_error_s": .., "max_abs_error_s": ..,
+                          "by_event": {EVENT: {same keys}}, "noisy": {same keys, "by_event"}}},
+     "best": NAME, "jerk_bounds": {...}, "online": {"detector": NAME, "seed": 0, "runs": {SCENARIO:
+        {"clean": {"success": .., "failure": .., "events": {..}, "contact_events": {..}, "error_s": {..}},
+         "noisy": {...}}}}}
+
+Rows go to ``DIR/detect.jsonl`` as the jobs finish; a rerun skips the seeds
+(and the online run) already there.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from impact_lfd.log import EVENTS
+from impact_lfd.params import Params
+
+DEFAULT_SEED = 0
+
+
+def noisy_params(params: Params, seed: int = 0) -> Params:
+    """``params`` with the evaluation's sensor noise switched on (seeded)."""
+    d = params.detector
+    return params.replace(detector=d.replace(sensor_noise_pos=d.eval_noise_pos, sensor_noise_vel=d.eval_noise_vel,
+                                             sensor_noise_seed=int(seed)))
+
+
+def make_detector(name: str, params: Params, demos=None, bounds=None):
+    """The registered detector ``name``; ``jerk`` learns its bounds from ``demos`` if given."""
+    from impact_lfd.detectors import learn_jerk_bounds
+    from impact_lfd.registry import DETECTORS
+
+    factory = DETECTORS.get(name)
+    if name == "jerk":
+        if bounds is None and demos is not None:
+            bounds = learn_jerk_bounds(demos, params)
+        return factory(params, bounds=bounds)
+    return factory(params)
+
+
+def _events(ev: dict) -> dict:
+    return {e: (None if v is None or not math.isfinite(v) else float(v)) for e, v in ev.items()}
+
+
+def contact_events(log, params: Params) -> dict:
+    """The contact rules (4-25..4-28) on a log's contact readout (for runs a kinematic detector drove)."""
+    from impact_lfd.kinematics import corners_world, ee_alongside
+    from impact_lfd.modes import ModeTracker
+
+    tr = ModeTracker(params)
+    mp = params.model
+    for n in range(len(log)):
+        q = log.q[n]
+        c = corners_world(q, mp)
+        on_shelf = np.array([False, False, c[0, 0] >= mp.x_shelf, c[1, 0] >= mp.x_shelf])
+        tr.update_flags(float(log.t[n]), log.delta[n], on_shelf, ee_alongside(q, mp))
+    return _events(tr.events)
+
+
+def _offline(logs, kinds, names, params, demos, seed) -> list[dict]:
+    from impact_lfd.detectors import detect_offline, learn_jerk_bounds
+
+    runs = []
+    bounds = {"clean": learn_jerk_bounds(demos, params), "noisy": learn_jerk_bounds(demos, noisy_params(params, seed))}
+    for j, (lg, (kind, label)) in enumerate(zip(logs, kinds, strict=True)):
+        run = {"kind": kind, "name": label, "truth": _events(lg.events), "first_ee": lg.first_ee,
+               "first_corner": lg.first_corner, "detected": {}}
+        for name in names:
+            run["detected"][name] = {}
+            for noise in ("clean", "noisy"):
+                p = params if noise == "clean" else noisy_params(params, 1000 * seed + j)
+                det = make_detector(name, p, bounds=bounds[noise] if name == "jerk" else None)
+                r = detect_offline(det, lg)
+                run["detected"][name][noise] = {"events": r["events"], "first_ee": r["first_ee"],
+                                                "first_corner": r["first_corner"]}
+        runs.append(run)
+    return runs, bounds
+
+
+def seed_job(seed: int, params_dict: dict, scenarios: list[str], names: list[str]) -> dict[str, Any]:
+    """Worker: demonstrations and RS of one seed (contact detector), every kinematic detector offline on them."""
+    from impact_lfd.demos import generate_demos, task_statistics
+    from impact_lfd.errors import ImpactLfdError
+    from impact_lfd.execution import run_execution
+    from impact_lfd.learning import learn
+
+    params = Params.from_dict(params_dict)
+    row: dict[str, Any] = {"key": f"seed {seed}", "seed": seed}
+    demos = generate_demos(params.demo.n_demos, seed, params, "mujoco", progress=False)
+    logs, kinds = list(demos), [("demo", f"demo {d}") for d in range(len(demos))]
+    try:
+        model = learn(demos, params, provenance={"task": task_statistics(demos, params)})
+        for sc in scenarios:
+            log, _ = run_execution(model, sc, "rs", "mujoco", params)
+            logs.append(log)
+            kinds.append(("rs", sc))
+    except ImpactLfdError as e:
+        row["error"] = f"{type(e).__name__}: {e}"
+    row["runs"], bounds = _offline(logs, kinds, names, params, demos, seed)
+    row["jerk_bounds"] = {k: list(v) for k, v in bounds.items()}
+    return row
+
+
+def online_job(seed: int, params_dict: dict, scenarios: list[str], name: str) -> dict[str, Any]:
+    """Worker: RS driven online by detector ``name`` in every scenario, without and with noise."""
+    from impact_lfd.demos import generate_demos, task_statistics
+    from impact_lfd.execution import run_execution
+    from impact_lfd.learning import learn
+
+    params = Params.from_dict(params_dict)
+    demos = generate_demos(params.demo.n_demos, seed, params, "mujoco", progress=False)
+    model = learn(demos, params, provenance={"task": task_statistics(demos, params)})
+    out: dict[str, Any] = {"key": "online", "seed": seed, "detector": name, "runs": {}}
+    for sc in scenarios:
+        out["runs"][sc] = {}
+        for noise in ("clean", "noisy"):
+            p = params if noise == "clean" else noisy_params(params, seed)
+            det = make_detector(name, p, demos=demos)
+            log, m = run_execution(model, sc, "rs", "mujoco", p, detector=det)
+            ce = contact_events(log, p)
+            ev = _events(log.events)
+            err = {e: (None if ev[e] is None or ce[e] is None else ev[e] - ce[e]) for e in EVENTS}
+            out["runs"][sc][noise] = {"success": bool(m["success"]), "failure": m["failure"], "events": ev,
+                                      "contact_events": ce, "error_s": err}
+    return out
+
+
+def _score(pairs: list[tuple[float | None, float | None]], window: float) -> dict[str, Any]:
+    n = missed = false = 0
+    errs = []
+    for truth, det in pairs:
+        n += truth is not None
+        if truth is not None and det is not None and abs(det - truth) <= window:
+            errs.append(abs(det - truth))
+            continue
+        missed += truth is not None
+        false += det is not None
+    return {"events": n, "missed": missed, "false": false,
+            "mean_abs_error_s": float(np.mean(errs)) if errs else None,
+            "max_abs_error_s": float(np.max(errs)) if errs else None}
+
+
+def _block(rows, name: str, noise: str, window: float) -> dict[str, Any]:
+    pairs = {e: [(r["truth"][e], r["detected"][name][noise]["events"][e]) for row in rows for r in row["runs"]]
+             for e in EVENTS}
+    tot = _score([p for e in EVENTS for p in pairs[e]], window)
+    tot["by_event"] = {e: _score(pairs[e], window) for e in EVENTS}
+    by_kind = {}
+    for kind in ("demo", "rs"):
+        kp = [(r["truth"][e], r["detected"][name][noise]["events"][e]) for row in rows for r in row["runs"]
+              if r["kind"] == kind for e in EVENTS]
+        by_kind[kind] = _score(kp, window)
+    tot["by_kind"] = by_kind
+    return tot
+
+
+def best_detector(detectors: dict[str, Any]) -> str:
+    """Fewest missed + false events without noise, then the smallest mean error."""
+    def key(n):
+        d = detectors[n]
+        return d["missed"] + d["false"], d["mean_abs_error_s"] if d["mean_abs_error_s"] is not None else math.inf
+
+    return min(detectors, key=key)
+
+
+def summarize(rows: list[dict], seeds: list[int], names: list[str], scenarios: list[str],
+              params: Params) -> dict[str, Any]:
+    window = params.detector.match_window
+    seed_rows = [r for r in rows if r.get("key", "").startswith("seed ") and r["seed"] in seeds]
+    out: dict[str, Any] = {"seeds": seeds, "scenarios": scenarios,
+                           "noise": {"pos_std_m": params.detector.eval_noise_pos,
+                                     "vel_std_mps": params.detector.eval_noise_vel},
+                           "match_window_s": window,
+                           "runs": {"demos": sum(r["kind"] == "demo" for row in seed_rows for r in row["runs"]),
+                                    "rs": sum(r["kind"] == "rs" for row in seed_rows for r in row["runs"])},
+                           "errors": [f"seed {r['seed']}: {r['error']}" for r in seed_rows if "error" in r],
+                           "detectors": {}}
+    for name in names:
+        d = _block(seed_rows, name, "clean", window)
+        d["noisy"] = _block(seed_rows, name, "noisy", window)
+        out["detectors"][name] = d
+    out["best"] = best_detector(out["detectors"]) if names else None
+    jb = [row["jerk_bounds"] for row in seed_rows if "jerk_bounds" in row]
+    if jb:
+        out["jerk_bounds"] = {k: {"ee_max": max(b[k][0] for b in jb), "corner_max": max(b[k][1] for b in jb),
+                                  "ee_min": min(b[k][0] for b in jb), "corner_min": min(b[k][1] for b in jb)}
+                              for k in ("clean", "noisy")}
+    online = [r for r in rows if r.get("key") == "online"]
+    out["online"] = online[-1] if online else None
+    if out["online"]:
+        o = out["online"]
+        o["success"] = {noise: sum(v[noise]["success"] for v in o["runs"].values()) / len(o["runs"])
+                        for noise in ("clean", "noisy")}
+    return out
+
+
+def plot(res: dict[str, Any], path) -> Path:
+    """Mean and max abs timing error per event type and detector, without and with noise."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from impact_lfd.registry import DETECTORS
+
+    names = list(res["detectors"])
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    x = np.arange(len(EVENTS))
+    w = 0.8 / max(1, len(names))
+    for ax, noise in zip(axes, ("clean", "noisy"), strict=True):
+        for i, n in enumerate(names):
+            d = res["detectors"][n] if noise == "clean" else res["detectors"][n]["noisy"]
+            be = d["by_event"]
+            mean = [(be[e]["mean_abs_error_s"] or np.nan) * 1e3 for e in EVENTS]
+            mx = [(be[e]["max_abs_error_s"] or np.nan) * 1e3 for e in EVENTS]
+            color = DETECTORS.entry(n).style.get("color", f"C{i}")
+            ax.bar(x + (i - (len(names) - 1) / 2) * w, mx, w, color=color, alpha=0.35)
+            ax.bar(x + (i - (len(names) - 1) / 2) * w, mean, w, color=color,
+                   label=f"{n} (missed {d['missed']}, false {d['false']})")
+        ax.axhline(3, color="k", lw=0.8, ls="--")
+        ax.axhline(10, color="k", lw=0.8, ls=":")
+        ax.set_xticks(x, [e.replace("_", "\n") for e in EVENTS])
+        ax.set_yscale("log")
+        ax.set_title(f"{'no sensor noise' if noise == 'clean' else 'sensor noise'} "
+                     f"(solid: mean, light: max |error|)", fontsize=9)
+        ax.legend(fontsize=8)
+    axes[0].set_ylabel("timing error vs contact-derived event [ms]")
+    fig.suptitle(f"impact detection without contact sensing, seeds {res['seeds'][0]}..{res['seeds'][-1]}")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def detect_eval(out_dir, seeds: list[int], params: Params | None = None, workers: int = 2,
+                scenarios: list[str] | None = None, names: list[str] | None = None, online: bool = True,
+                progress: bool = True) -> dict[str, Any]:
+    """Run (or resume) the evaluation into ``out_dir``; returns ``detect.json``'s content."""
+    from concurrent.futures import as_completed
+
+    from tqdm import tqdm
+
+    from impact_lfd.detectors import kinematic_names
+    from impact_lfd.execution import SCENARIOS
+    from impact_lfd.io import write_json
+    from impact_lfd.pipeline import make_pool
+
+    params = params or Params()
+    names = list(names or kinematic_names())
+    scenarios = list(scenarios or SCENARIOS)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows_path = out / "detect.jsonl"
+    rows = [json.loads(line) for line in rows_path.read_text().splitlines() if line.strip()] \
+        if rows_path.exists() else []
+    done = {r["key"] for r in rows}
+    todo = [s for s in seeds if f"seed {s}" not in done]
+    with rows_path.open("a") as f:
+        def _write(row):
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+            rows.append(row)
+
+        if todo:
+            with make_pool(workers) as pool:
+                futs = [pool.submit(seed_job, s, params.to_dict(), scenarios, names) for s in todo]
+                for fut in tqdm(as_completed(futs), total=len(futs), desc="detect-eval", unit="seed",
+                                disable=not progress):
+                    _write(fut.result())
+        res = summarize(rows, seeds, names, scenarios, params)
+        if online and DEFAULT_SEED in seeds and res["best"] is not None and "online" not in done:
+            if progress:
+                print(f"  detect-eval: RS driven online by {res['best']!r}, seed {DEFAULT_SEED}", flush=True)
+            _write(online_job(DEFAULT_SEED, params.to_dict(), scenarios, res["best"]))
+    res = summarize(rows, seeds, names, scenarios, params)
+    write_json(out / "detect.json", res)
+    plot(res, out / "detect.png")
+    return res
+
+
+__all__ = ["best_detector", "contact_events", "detect_eval", "make_detector", "noisy_params", "plot", "summarize"]

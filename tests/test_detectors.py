@@ -1,0 +1,203 @@
+"""Kinematic impact detectors (beyond the thesis: sections 3-1-1, 5-2-1): no contact sensing."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from impact_lfd.detectors import ImpactDetector, JerkBound, MomentumObserver, detect_offline, learn_jerk_bounds
+from impact_lfd.errors import InputError
+from impact_lfd.log import DONE, EVENTS, RolloutLog
+from impact_lfd.params import Params
+from impact_lfd.registry import DETECTORS
+
+P = Params()
+DT = P.sim.dt
+
+
+def synthetic(n_hit1=300, n_hit2=320, n_shelf=900, n_end=1300, v=0.4, dv_box=0.1):
+    """End effectors in free flight (exactly the robot's model), then velocity jumps at known samples.
+
+    EE 1 hits at n_hit1, EE 2 at n_hit2 (each stops: a velocity jump of v), they then move with the box;
+    at n_shelf the box (and the EEs) hit the shelf: a vertical velocity jump of dv_box.
+    The inputs are exactly what keeps each end effector's model free of external force, except at the jumps.
+    """
+    mp = P.model
+    n = n_end
+    t = np.arange(n) * DT
+    q = np.zeros((n, 7))
+    qd = np.zeros((n, 7))
+    # box: at rest on the floor level, over the shelf for the shelf impact (x_b beyond x_shelf + w/2)
+    q[:, 0] = mp.x_shelf + 0.15
+    q[:, 1] = 0.5
+    qd[n_hit2:n_shelf, 1] = -dv_box
+    for k in range(1, n):
+        q[k, 1] = q[k - 1, 1] + qd[k, 1] * DT
+    x1 = q[0, 0] - mp.w_b / 2 - mp.ee_radius - v * DT * n_hit1
+    x2 = q[0, 0] + mp.w_b / 2 + mp.ee_radius + v * DT * n_hit2
+    for k in range(n):
+        qd[k, 3] = v if k < n_hit1 else 0.0
+        qd[k, 5] = -v if k < n_hit2 else 0.0
+        qd[k, 4] = qd[k, 6] = qd[k, 1]
+    q[:, 3] = x1 + np.concatenate([[0], np.cumsum(qd[1:, 3] * DT)])
+    q[:, 5] = x2 + np.concatenate([[0], np.cumsum(qd[1:, 5] * DT)])
+    q[:, 4] = q[:, 6] = q[:, 1]
+    # the input that makes m a = u + m g - D v hold with no external force: u = m a - m g + D v
+    m = np.array([mp.m_1, mp.m_1, mp.m_2, mp.m_2])
+    D = P.departures.ee_joint_damping
+    u = np.zeros((n, 4))
+    a = np.zeros((n, 4))
+    a[:-1] = (qd[1:, 3:7] - qd[:-1, 3:7]) / DT
+    u[:-1] = m * a[:-1] + m * np.array([0, mp.g, 0, mp.g]) + D * qd[1:, 3:7]
+    # at the jumps the input does not explain them (the external force does): hold the free-motion input
+    for k in (n_hit1, n_hit2, n_shelf):
+        u[k - 1] = m * np.array([0, mp.g, 0, mp.g]) + D * qd[k - 1, 3:7]
+    z = np.zeros((n, 4))
+    return RolloutLog(t=t, q=q, qd=qd, u=u, lambda_N=z, lambda_T=z, delta=z, mode=np.zeros((n, 2), int))
+
+
+def test_registered_with_protocol_and_unknown_name_lists_valid_ones():
+    for name in ("observer", "jerk"):
+        assert name in DETECTORS.names("kinematic")
+        assert isinstance(DETECTORS.get(name)(P), ImpactDetector)
+    with pytest.raises(InputError, match="valid detectors: contact, observer, jerk"):
+        DETECTORS.get("nope")
+
+
+def test_observer_finds_synthetic_velocity_jumps_without_contacts():
+    lg = synthetic()
+    r = detect_offline(MomentumObserver(P), lg)       # contacts=None at every sample
+    ev = r["events"]
+    assert ev["first_ee_contact"] == pytest.approx(300 * DT, abs=DT / 2)
+    assert r["first_ee"] == "left"
+    # the stops are single jumps; contact after them is held by no force (no input explains nothing):
+    # the rule of 4-26 then needs both pushes held, which a free stop does not give, so no grasp
+    assert ev["grasp_complete"] is None or ev["grasp_complete"] > 320 * DT
+
+
+def test_observer_on_a_held_push():
+    """Both end effectors pressed by a constant external force from known samples: the 4-26 timing."""
+    mp = P.model
+    n = 600
+    t = np.arange(n) * DT
+    q = np.zeros((n, 7))
+    q[:, 0], q[:, 1] = 0.4, 0.05
+    q[:, 3] = 0.4 - mp.w_b / 2 - mp.ee_radius
+    q[:, 5] = 0.4 + mp.w_b / 2 + mp.ee_radius
+    q[:, 4] = q[:, 6] = 0.05
+    qd = np.zeros((n, 7))
+    m = np.array([mp.m_1, mp.m_1, mp.m_2, mp.m_2])
+    u = np.tile(m * np.array([0, mp.g, 0, mp.g]), (n, 1))
+    # the robot pushes in with 20 N from samples 100 (EE 1) and 110 (EE 2); the box holds them still
+    u[99:, 0] += 20.0
+    u[109:, 2] -= 20.0
+    z = np.zeros((n, 4))
+    lg = RolloutLog(t=t, q=q, qd=qd, u=u, lambda_N=z, lambda_T=z, delta=z, mode=np.zeros((n, 2), int))
+    ev = detect_offline(MomentumObserver(P), lg)["events"]
+    dim = P.controller.delta_im
+    assert ev["first_ee_contact"] == pytest.approx(100 * DT, abs=DT / 2)
+    assert ev["grasp_complete"] == pytest.approx(110 * DT + dim + DT, abs=DT / 2)
+
+
+def test_jerk_finds_synthetic_velocity_jumps():
+    lg = synthetic()
+    r = detect_offline(JerkBound(P, bounds=(100.0, 100.0)), lg)
+    ev = r["events"]
+    assert ev["first_ee_contact"] == pytest.approx(300 * DT, abs=DT / 2)
+    # both end effectors hit, then quiet for Delta_im after the last jump (+ the jerk's 2-sample memory)
+    dim = P.controller.delta_im
+    assert ev["grasp_complete"] == pytest.approx(322 * DT + dim, abs=1.5 * DT)
+    assert ev["first_shelf_contact"] == pytest.approx(900 * DT, abs=DT / 2)
+
+
+def test_detectors_on_a_demonstration_with_contacts_none(seed0_demos):
+    lg = seed0_demos[0]
+    for name in ("observer", "jerk"):
+        det = DETECTORS.get(name)(P) if name == "observer" else JerkBound(P, learn_jerk_bounds(seed0_demos, P))
+        r = detect_offline(det, lg)
+        t = r["events"]["first_ee_contact"]
+        assert t is not None and abs(t - lg.events["first_ee_contact"]) <= 2 * DT, name
+    r = detect_offline(MomentumObserver(P), lg)
+    for e in EVENTS:        # measured on seed 0: 0-1 ms on every demonstration event
+        assert abs(r["events"][e] - lg.events[e]) <= 2 * DT, e
+
+
+def test_wrong_sampling_rate_refused():
+    det = MomentumObserver(P)
+    q = np.zeros(7)
+    det.observe(0.0, q, q, None, None)
+    with pytest.raises(InputError, match="tuned for samples every 1 ms.*resample"):
+        det.observe(0.002, q, q, None, np.zeros(4))
+
+
+def test_sensor_noise_is_seeded_and_changes_what_the_detector_sees():
+    lg = synthetic()
+    pn = P.replace(detector=P.detector.replace(sensor_noise_pos=1e-4, sensor_noise_vel=1e-3, sensor_noise_seed=3))
+    a = detect_offline(MomentumObserver(pn), lg)
+    b = detect_offline(MomentumObserver(pn), lg)
+    assert a["events"] == b["events"]
+    assert a["events"]["first_ee_contact"] == pytest.approx(300 * DT, abs=3 * DT)
+    det = MomentumObserver(pn)
+    assert det.thr_ee > MomentumObserver(P).thr_ee
+
+
+def test_online_rollout_driven_by_observer(seed0_model):
+    from impact_lfd.execution import run_execution
+
+    log, m = run_execution(seed0_model, "nominal", "rs", "mujoco", P, detector="observer")
+    assert log.meta["detector"] == "observer"
+    assert all(math.isfinite(log.events[e]) for e in EVENTS)
+    assert tuple(log.mode[-1]) == DONE
+
+
+def test_tiny_detect_eval_writes_every_key(tmp_path, monkeypatch):
+    from impact_lfd import detect_eval as de
+
+    # one seed, one scenario, in process (the pool's job function is the same)
+    class _Pool:
+        def __init__(self, *a, **k):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *a):
+            return False
+
+        def submit(self, fn, *args):
+            from concurrent.futures import Future
+
+            f = Future()
+            f.set_result(fn(*args))
+            return f
+
+    monkeypatch.setattr("impact_lfd.pipeline.make_pool", lambda workers: _Pool())
+    params = P.replace(demo=P.demo.replace(n_demos=2))
+    res = de.detect_eval(tmp_path, [0], params=params, workers=1, scenarios=["nominal"], progress=False)
+    js = json.loads((tmp_path / "detect.json").read_text())
+    assert (tmp_path / "detect.png").exists()
+    assert set(js["detectors"]) == {"observer", "jerk"}
+    keys = {"events", "missed", "false", "mean_abs_error_s", "max_abs_error_s", "by_event"}
+    for d in js["detectors"].values():
+        assert keys <= set(d) and keys <= set(d["noisy"])
+        assert set(d["by_event"]) == set(EVENTS)
+        assert d["events"] == 4 * 3                 # 2 demos + 1 RS run, 4 events each
+    assert js["online"]["detector"] == res["best"] and set(js["online"]["runs"]) == {"nominal"}
+    # resumable: a rerun does no job
+    monkeypatch.setattr(de, "seed_job", lambda *a: pytest.fail("reran a finished seed"))
+    de.detect_eval(tmp_path, [0], params=params, workers=1, scenarios=["nominal"], progress=False)
+
+
+def test_cli_bad_detector_inputs(capsys):
+    from impact_lfd.cli import main
+
+    assert main(["execute", "m.npz", "--detector", "nope"]) == 2
+    assert "invalid choice" in capsys.readouterr().err
+    assert main(["demos", "--detector", "contact", "--sensor-noise", "1e-4,1e-3", "--out", "x.npz"]) == 2
+    assert "kinematic detectors only" in capsys.readouterr().err
+    assert main(["demos", "--detector", "observer", "--sensor-noise", "abc", "--out", "x.npz"]) == 2
+    assert "give POS,VEL" in capsys.readouterr().err
+    assert main(["detect-eval", "--seeds", "5..2", "--out", "d"]) == 2
