@@ -2,7 +2,8 @@
 
     python scripts/render_readme.py                      # re-render the tables
     python scripts/render_readme.py --check              # exit 1 if the README differs
-    python scripts/render_readme.py --from-run DIR --sweeps A.json B.json --ablation ABL/ablation.json
+    python scripts/render_readme.py --from-run DIR --sweeps A.json B.json --ablation ABL/ablation.json \
+        [--detect DET/detect.json]
         # slim a reproduce run (DIR/summary.json, DIR/validation/validate.json), two seed
         # sweeps (scripts/seed_sweep.py) and an ablation into docs/results/, then re-render
 """
@@ -26,8 +27,9 @@ def main() -> int:
     ap.add_argument("--sweeps", type=Path, nargs=2, metavar=("SEEDS_0-9", "SEEDS_10-19"),
                     help="the two seed-sweep JSON files")
     ap.add_argument("--ablation", type=Path, help="DIR/ablation.json of 'impact-lfd ablate --seeds 0..19'")
+    ap.add_argument("--detect", type=Path, help="DIR/detect.json of 'impact-lfd detect-eval --seeds 0..19'")
     args = ap.parse_args()
-    if args.from_run or args.sweeps or args.ablation:
+    if args.from_run or args.sweeps or args.ablation or args.detect:
         RESULTS.mkdir(parents=True, exist_ok=True)
     if args.from_run:
         s = json.loads((args.from_run / "summary.json").read_text())
@@ -39,6 +41,8 @@ def main() -> int:
             write_json(RESULTS / results.FILES[key], results.slim_sweep(json.loads(path.read_text())))
     if args.ablation:
         write_json(RESULTS / results.FILES["ablation"], results.slim_ablation(json.loads(args.ablation.read_text())))
+    if args.detect:
+        write_json(RESULTS / results.FILES["detect"], results.slim_detect(json.loads(args.detect.read_text())))
     readme = (ROOT / "README.md").read_text()
     new = results.render(readme, results.load(RESULTS))
     if args.check:

@@ -54,7 +54,8 @@ def test_builtin_names():
     assert SCENARIOS.names("reproduce") == ["nominal", "offset", "disturbed", "reversed", "impact_timing_late",
                                            "impact_timing_early"]
     assert CONTROLLERS.names() == ["rs", "classical", "classical_interim"]
-    assert PLANTS.names() == ["mujoco", "ode"] and DETECTORS.names() == ["contact"]
+    assert PLANTS.names() == ["mujoco", "ode"] and DETECTORS.names() == ["contact", "observer", "jerk"]
+    assert DETECTORS.names("kinematic") == ["observer", "jerk"]
 
 
 @pytest.mark.parametrize("reg, what", [(SCENARIOS, "scenario"), (CONTROLLERS, "controller"), (PLANTS, "plant"),

@@ -32,6 +32,7 @@ FILES = {
     "seeds_a": "seed_sweep_0-9.json",        # scripts/seed_sweep.py --first 0 --seeds 10
     "seeds_b": "seed_sweep_10-19.json",      # scripts/seed_sweep.py --first 10 --seeds 10
     "ablation": "ablation.json",             # impact-lfd ablate --seeds 0..19
+    "detect": "detect.json",                 # slim detect.json of impact-lfd detect-eval --seeds 0..19
 }
 _MARK = re.compile(r"(<!-- table: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end table: (?P=name) -->)", re.S)
 
@@ -268,6 +269,48 @@ def task(d: dict[str, Any]) -> str:
         f"{a['final_angle_difference_deg']:.3f}°.\n")
 
 
+def slim_detect(d: dict[str, Any]) -> dict[str, Any]:
+    """detect.json without the online runs' per-event detail (kept: success, failure, errors)."""
+    out = {k: v for k, v in d.items() if k != "online"}
+    o = d.get("online")
+    if o:
+        out["online"] = {"detector": o["detector"], "seed": o["seed"], "success": o["success"],
+                         "runs": {sc: {n: {"success": r[n]["success"], "failure": r[n]["failure"],
+                                           "error_s": r[n]["error_s"]} for n in r} for sc, r in o["runs"].items()}}
+    return out
+
+
+def detect(d: dict[str, Any]) -> str:
+    """Kinematic detectors against the contact-derived events: per detector, noise and event type."""
+    r = d["detect"]
+
+    def ms(x):
+        return _f(None if x is None else 1e3 * x, ".1f")
+
+    rows = []
+    for name, det in r["detectors"].items():
+        for noise, b in (("none", det), ("noisy", det["noisy"])):
+            rows.append([f"`{name}`", noise, "all", str(b["events"]), str(b["missed"]), str(b["false"]),
+                         ms(b["mean_abs_error_s"]), ms(b["max_abs_error_s"])])
+            for e in EVENTS:
+                be = b["by_event"][e]
+                rows.append(["", "", f"`{e}`", str(be["events"]), str(be["missed"]), str(be["false"]),
+                             ms(be["mean_abs_error_s"]), ms(be["max_abs_error_s"])])
+    n = r["noise"]
+    text = _table(["detector", "noise", "event", "events", "missed", "false", "mean abs error [ms]",
+                   "max abs error [ms]"], rows)
+    text += (f"\nSeeds {r['seeds'][0]}–{r['seeds'][-1]}: {r['runs']['demos']} demonstrations and {r['runs']['rs']} "
+             f"RS runs; noise std {n['pos_std_m'] * 1e3:g} mm on positions, {n['vel_std_mps'] * 1e3:g} mm/s on "
+             f"velocities; a detection more than {r['match_window_s'] * 1e3:g} ms off counts as missed and false.\n")
+    o = r.get("online")
+    if o:
+        fails = [f"`{sc}` ({v['noisy']['failure']})" for sc, v in o["runs"].items() if not v["noisy"]["success"]]
+        text += (f"\nRS driven online by `{o['detector']}` (seed {o['seed']}, every scenario): success "
+                 f"{o['success']['clean']:.0%} without noise, {o['success']['noisy']:.0%} with noise"
+                 + (f"; failed with noise: {', '.join(fails)}" if fails else "") + ".\n")
+    return text
+
+
 #: table name -> renderer
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "validation": validation, "per-event": per_event, "ratios": ratios, "success": success,
@@ -278,6 +321,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "lifting-force": lifting_force,
     "demos": demos,
     "task": task,
+    "detect": detect,
 }
 
 
