@@ -213,9 +213,12 @@ def make_controller(kind: str, model, params: Params, solver: str | None = None)
 
 
 def run_execution(model, scenario, controller: str = "rs", plant: str = "mujoco", params: Params | None = None,
-                  *, solver: str | None = None, detector: str = "contact", timer=None
+                  *, solver: str | None = None, detector="contact", timer=None
                   ) -> tuple[RolloutLog, dict[str, Any]]:
-    """One execution of ``model`` in ``scenario`` (a registered name or a Scenario); returns (log, metrics)."""
+    """One execution of ``model`` in ``scenario`` (a registered name or a Scenario); returns (log, metrics).
+
+    ``detector``: a registered detector name (:data:`impact_lfd.registry.DETECTORS`) or a detector object.
+    """
     from impact_lfd.registry import DETECTORS, PLANTS
     from impact_lfd.scenarios import Scenario
 
@@ -225,10 +228,18 @@ def run_execution(model, scenario, controller: str = "rs", plant: str = "mujoco"
         raise InputError("this model file holds no task statistics; re-run 'impact-lfd learn'")
     sc = scenario if isinstance(scenario, Scenario) else SCENARIO_REGISTRY.get(scenario)
     ctrl = make_controller(controller, model, params, solver)
-    make_plant, make_detector = PLANTS.get(plant), DETECTORS.get(detector)
+    make_plant = PLANTS.get(plant)
     setup = scenario_setup(sc, task, model.reference(), params)
-    det = (make_detector(params) if setup.initial_mode == FREE
-           else make_detector(params, initial_mode=setup.initial_mode))
+    if not isinstance(detector, str):
+        det = detector
+    elif setup.initial_mode == FREE:
+        det = DETECTORS.get(detector)(params)
+    else:
+        try:
+            det = DETECTORS.get(detector)(params, initial_mode=setup.initial_mode)
+        except TypeError:
+            raise InputError(f"scenario {sc.name!r} starts in mode {setup.initial_mode}; the {detector!r} "
+                             "detector starts in free motion only (use --detector contact)") from None
     log = rollout(make_plant(params), ctrl, params, setup.q0, setup.qd0, t0=setup.t0,
                   disturbance=setup.disturbance, meta={"scenario": sc.name, "description": setup.description},
                   detector=det, timer=timer)
