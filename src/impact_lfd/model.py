@@ -194,8 +194,8 @@ def build_spec(params: Params | None = None) -> mujoco.MjSpec:
     return spec
 
 
-def build_model(params: Params | None = None) -> mujoco.MjModel:
-    """Compile the model of ``params``, with contacts tuned by :func:`contact_tuning`."""
+def build_tuned_spec(params: Params | None = None) -> mujoco.MjSpec:
+    """The spec of ``params`` with its contacts tuned by :func:`contact_tuning` (compiled once for Â)."""
     params = params or Params()
     spec = build_spec(params)
     model = spec.compile()
@@ -208,7 +208,108 @@ def build_model(params: Params | None = None) -> mujoco.MjModel:
         pair.solreffriction = list(t.solreffriction)
         pair.margin = 0.0
         pair.gap = 0.0
-    return spec.compile()
+    return spec
+
+
+def build_model(params: Params | None = None) -> mujoco.MjModel:
+    """Compile the model of ``params``, with contacts tuned by :func:`contact_tuning`."""
+    return build_tuned_spec(params).compile()
+
+
+# --------------------------------------------------------------------------
+# the compiled MJCF of the actual parameters
+
+#: numeric attributes rewritten at full precision from the spec (MjSpec.to_xml writes 6 digits);
+#: orientations are left as written (the spec may hold them as xyaxes, not quat)
+_NUMERIC_ATTRS = ("pos", "size", "mass", "axis", "damping", "solref", "solimp", "friction",
+                  "solreffriction", "margin", "gap", "fovy")
+_NAMED = {"geom": "geom", "site": "site", "joint": "joint", "body": "body", "camera": "camera"}
+
+
+def _num(x: float) -> str:
+    """Shortest text that reads back as exactly ``x`` (Python's repr of a float)."""
+    r = repr(float(x))
+    return r[:-2] if r.endswith(".0") else r
+
+
+def _nums(v, n: int | None = None) -> str:
+    a = np.atleast_1d(np.asarray(v, dtype=float)).ravel()
+    return " ".join(_num(x) for x in (a if n is None else a[:n]))
+
+
+def model_xml(params: Params | None = None, comment: str | None = None) -> str:
+    """The MJCF of the model :func:`build_model` compiles for ``params``, at full precision.
+
+    ``MjSpec.to_xml`` of the tuned spec, with every numeric attribute that the
+    parameters set (sizes, positions, masses, damping, the pairs' solref /
+    solimp / friction, the timestep, gravity, impratio) rewritten with the
+    shortest digits that read back bit for bit (``to_xml`` writes 6 significant
+    digits), and each body geom's mass written even where it equals the
+    density's. Loading the text gives the same physical values as
+    :func:`build_model` (tested). ``comment`` is put at the top.
+    """
+    import xml.etree.ElementTree as ET
+
+    params = params or Params()
+    spec = build_tuned_spec(params)
+    spec.compile()  # to_xml needs a compiled spec
+    root = ET.fromstring(spec.to_xml())
+    opt = root.find("option")
+    if opt is None:
+        opt = ET.SubElement(root, "option")
+    opt.set("timestep", _num(spec.option.timestep))
+    opt.set("impratio", _num(spec.option.impratio))
+    opt.set("gravity", _nums(spec.option.gravity))
+    pairs = {p.name: p for p in spec.pairs}
+    for el in root.iter():
+        name = el.get("name")
+        if name is None:
+            continue
+        if el.tag == "pair":
+            obj = pairs.get(name)
+        elif el.tag in _NAMED:
+            obj = getattr(spec, _NAMED[el.tag])(name)
+        else:
+            continue
+        if obj is None:
+            continue
+        for attr in _NUMERIC_ATTRS:
+            text = el.get(attr)
+            if text is None or not hasattr(obj, attr):
+                continue
+            el.set(attr, _nums(getattr(obj, attr), len(text.split())))
+        if el.tag == "geom" and math.isfinite(obj.mass) and obj.mass > 0:
+            el.set("mass", _num(obj.mass))
+    if comment:
+        root.insert(0, ET.Comment(f" {comment} "))
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def export_model(path, params: Params | None = None, *, force: bool = False, comment: str | None = None):
+    """Write :func:`model_xml` to ``path`` (atomically; parent folders are created).
+
+    Raises:
+        InputError: ``path`` exists and ``force`` is false, or is a directory.
+    """
+    import os
+
+    from impact_lfd.errors import InputError
+
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"output path {path} is a directory; give a file name")
+    if path.exists() and not force:
+        raise InputError(f"{path} exists; pass --force to overwrite it")
+    text = model_xml(params, comment)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"cannot create output directory {path.parent}: {e.strerror}") from None
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
 
 
 def qpos_adr(model: mujoco.MjModel) -> np.ndarray:
