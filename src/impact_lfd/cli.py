@@ -149,6 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="bench.json", help="output JSON (default bench.json)")
     p.add_argument("--quick", action="store_true", help="fewer repeats, no reproduce timing")
     _add_solver(p)
+    _add_envview_commands(sub)
     return ap
 
 
@@ -311,6 +312,52 @@ def cmd_bench(args) -> int:
 COMMANDS = {"validate": cmd_validate, "demos": cmd_demos, "learn": cmd_learn, "execute": cmd_execute,
             "reproduce": cmd_reproduce, "bench": cmd_bench,
             "ablate": cmd_ablate}
+
+
+# --------------------------------------------------------------------------
+# view, export-model (one block)
+
+
+def _add_envview_commands(sub) -> None:
+    from impact_lfd.viewer import KEYS
+
+    p = sub.add_parser("view", help="replay a saved run in MuJoCo's viewer (contacts and forces drawn)",
+                       description="Replay a run in MuJoCo's passive viewer with the contact points and "
+                                   "forces drawn. Keys: " + "; ".join(f"{k}: {v}" for k, v in KEYS.items())
+                                   + ". Needs a display; without one, watch the videos of 'reproduce'.")
+    p.add_argument("run", help="run .npz of 'impact-lfd execute' (or demonstrations .npz of 'impact-lfd demos')")
+    p.add_argument("--index", type=_int_at_least(0, "index"), default=0,
+                   help="which rollout of the file (default 0)")
+    p.add_argument("--rate", type=float, default=1.0, help="initial playback rate (default 1 = real time)")
+
+    p = sub.add_parser("export-model", help="write the compiled MJCF of the actual parameters")
+    p.add_argument("--out", required=True, help="output .xml (parent folders are created)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out")
+    _add_variant(p)
+
+
+def cmd_view(args) -> int:
+    from impact_lfd.viewer import view
+
+    view(args.run, index=args.index, rate=args.rate)
+    return 0
+
+
+def cmd_export_model(args) -> int:
+    from impact_lfd import __version__
+    from impact_lfd.model import export_model
+
+    out = Path(args.out)
+    if out.suffix.lower() != ".xml":
+        raise InputError(f"output file {out} must end in .xml")
+    path = export_model(out, _params(args.variant), force=args.force,
+                        comment=f"compiled MJCF of impact-lfd {__version__}, variant {args.variant}; "
+                                "the values are the actual ones (assets/box_shelf.xml holds placeholders)")
+    print(f"wrote {path}")
+    return 0
+
+
+COMMANDS.update({"view": cmd_view, "export-model": cmd_export_model})
 
 
 def main(argv: Sequence[str] | None = None) -> int:
