@@ -35,14 +35,20 @@ class MujocoPlant(Plant):
     Args:
         params: run parameters (model, departures, time stepping).
         model: an already compiled model of ``params`` (optional, for reuse).
+        data: an MjData of ``model`` to read and step (optional; e.g. a dm_control
+            ``Physics``'s ``data.ptr``, see :mod:`impact_lfd.env`). Its state is
+            left as it is; when something else changes or steps it, call
+            :meth:`invalidate` before the next :meth:`contacts`. Default: a new
+            MjData, reset to the ``home`` keyframe.
     """
 
     name = "mujoco"
 
-    def __init__(self, params: Params | None = None, model: mujoco.MjModel | None = None):
+    def __init__(self, params: Params | None = None, model: mujoco.MjModel | None = None,
+                 data: mujoco.MjData | None = None):
         self.params = params or Params()
         self.model = model if model is not None else build_model(self.params)
-        self.data = mujoco.MjData(self.model)
+        self.data = data if data is not None else mujoco.MjData(self.model)
         self._qadr = qpos_adr(self.model)
         self._vadr = dof_adr(self.model)
         self._vadr_box = self._vadr[BOX]
@@ -71,9 +77,14 @@ class MujocoPlant(Plant):
         self._act_order = np.argsort(self._act)
         self._act_in_order = bool(np.array_equal(self._act, np.arange(len(self._act))))
         self._applied = False
-        mujoco.mj_resetDataKeyframe(m, self.data, key)
-        mujoco.mj_forward(m, self.data)
-        self._fresh = True
+        if data is None:
+            mujoco.mj_resetDataKeyframe(m, self.data, key)
+            mujoco.mj_forward(m, self.data)
+            self._fresh = True
+
+    def invalidate(self) -> None:
+        """The data were changed outside the plant: the next :meth:`contacts` runs ``mj_forward`` first."""
+        self._fresh = False
 
     def _bind_views(self) -> None:
         d = self.data
