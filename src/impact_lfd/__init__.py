@@ -15,4 +15,12 @@ __version__ = "0.1.0"
 
 from impact_lfd.params import Params  # noqa: E402
 
-__all__ = ["Params", "__version__"]
+
+def make_env(*args, **kwargs):
+    """A ``dm_env`` environment of the task: :func:`impact_lfd.env.make_env` (dm_control is imported on first use)."""
+    from impact_lfd.env import make_env as _make_env
+
+    return _make_env(*args, **kwargs)
+
+
+__all__ = ["Params", "__version__", "make_env"]
