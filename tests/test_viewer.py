@@ -9,8 +9,18 @@ from impact_lfd.errors import InputError
 from impact_lfd.log import LIFT, save_rollouts
 from impact_lfd.model import build_model, qpos_adr
 from impact_lfd.params import Params
-from impact_lfd.viewer import (KEY_BACKSPACE, KEY_EQUAL, KEY_MINUS, KEY_RIGHT, KEY_SPACE, Replay,
-                               display_available, load_run, replay_frame, view)
+from impact_lfd.viewer import (
+    KEY_BACKSPACE,
+    KEY_EQUAL,
+    KEY_MINUS,
+    KEY_RIGHT,
+    KEY_SPACE,
+    Replay,
+    display_available,
+    load_run,
+    replay_frame,
+    view,
+)
 
 
 @pytest.fixture(scope="module")
