@@ -20,10 +20,17 @@ def free_qp(q, qd, ref_pos, ref_vel, ref_acc, params, t: float = 0.0):
     return mq, ctx, ws
 
 
-def lift_qp(q, qd, ref_pos, ref_vel, ref_acc, lam_ref, params, *, t: float, t_grasp: float, extra=()):
-    """(mode_qp, ctx, workspace) of the lifting QP (4-17..4-22) at (q, qd), built."""
+def lift_qp(q, qd, ref_pos, ref_vel, ref_acc, lam_ref, params, *, t: float, t_grasp: float, extra=(),
+            r_grasp=None):
+    """(mode_qp, ctx, workspace) of the lifting QP (4-17..4-22) at (q, qd), built.
+
+    ``r_grasp``: the loop points fixed at the grasp (``departures.loop_point = "grasp"``); default the
+    points at q, as at a run's first lifting step.
+    """
     robot = PlanarModel(params)
     ctx = robot.new_context()
+    if r_grasp is not None:
+        ctx.r_grasp = np.asarray(r_grasp, dtype=float)
     robot.update(ctx, t, np.asarray(q, float), np.asarray(qd, float))
     ctx.set_grasp(t_grasp)
     mq = lifting_qp(params, robot)
