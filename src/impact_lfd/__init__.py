@@ -23,4 +23,17 @@ def make_env(*args, **kwargs):
     return _make_env(*args, **kwargs)
 
 
-__all__ = ["Params", "__version__", "make_env"]
+#: the public API (:mod:`impact_lfd.api`), imported on first use: the console entry must pin BLAS to one
+#: thread before anything imports numpy
+_API = ("DemoSet", "generate_demos", "learn", "execute", "save", "load")
+
+
+def __getattr__(name: str):
+    if name in _API:
+        from impact_lfd import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'impact_lfd' has no attribute {name!r}")
+
+
+__all__ = ["Params", "__version__", "make_env", "DemoSet", "generate_demos", "learn", "execute", "save", "load"]

@@ -69,6 +69,27 @@ def load_npz(path: str | os.PathLike, *, kind: str,
     return arrays, header
 
 
+def read_header(path: str | os.PathLike) -> dict[str, Any]:
+    """The JSON header of a file written by :func:`save_npz`, without loading its arrays."""
+    path = Path(path)
+    if not path.exists():
+        raise DataFileError(path, "no such file")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if HEADER_KEY not in z.files:
+                raise DataFileError(path, "no JSON header; not written by impact-lfd")
+            text = str(z[HEADER_KEY])
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        raise DataFileError(path, f"not a readable .npz file ({e.__class__.__name__}: {e})") from None
+    try:
+        header = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise DataFileError(path, f"corrupted JSON header ({e})") from None
+    if not isinstance(header, dict):
+        raise DataFileError(path, "the JSON header is not an object")
+    return header
+
+
 def write_json(path: str | os.PathLike, obj: Any) -> Path:
     """Write ``obj`` as indented JSON atomically; NaN becomes null."""
     path = Path(path)

@@ -63,6 +63,32 @@ class RolloutLog:
     def dt(self) -> float:
         return float(self.t[1] - self.t[0]) if len(self) > 1 else math.nan
 
+    def columns(self) -> dict[str, np.ndarray]:
+        """The log as named columns: ``t``, q (``x_b`` ... ``y_2``), u (``u_1x`` ... ``u_2y``), the contact
+        forces ``lambda_N1..4``, ``lambda_T1..4`` and indentations ``delta_1..4`` (contacts 1, 2: the end
+        effectors; 3, 4: the box's bottom-left and bottom-right corners), and ``mode_i``, ``mode_k``."""
+        from impact_lfd.state import Q_NAMES, U_NAMES
+
+        cols: dict[str, np.ndarray] = {"t": self.t}
+        cols.update({n: self.q[:, j] for j, n in enumerate(Q_NAMES)})
+        cols.update({f"{n}_dot": self.qd[:, j] for j, n in enumerate(Q_NAMES)})
+        cols.update({n: self.u[:, j] for j, n in enumerate(U_NAMES)})
+        for name, arr in (("lambda_N", self.lambda_N), ("lambda_T", self.lambda_T), ("delta_", self.delta)):
+            cols.update({f"{name}{z + 1}": arr[:, z] for z in range(arr.shape[1])})
+        cols["mode_i"], cols["mode_k"] = self.mode[:, 0], self.mode[:, 1]
+        return cols
+
+    def to_dataframe(self):
+        """A ``pandas.DataFrame`` of :meth:`columns` (pandas is an optional dependency: ``pip install pandas``)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            from impact_lfd.errors import InputError
+
+            raise InputError("RolloutLog.to_dataframe needs pandas: pip install pandas "
+                             "(or use RolloutLog.columns(), a dict of numpy arrays)") from None
+        return pd.DataFrame(self.columns())
+
     def mode_mask(self, mode: tuple[int, int]) -> np.ndarray:
         """Boolean mask of the samples in ``mode`` (i, k), shape (N,)."""
         return (self.mode[:, 0] == mode[0]) & (self.mode[:, 1] == mode[1])
