@@ -9,6 +9,8 @@ Commands:
     bench      time a control step against its floor (mj_step + the bare QP solve)
     ablate     success and cost of each departure from the thesis over seeds
     detect-eval  kinematic impact detectors against the contact-derived events, over seeds
+    export-demos / import-demos   demonstrations as long-format CSV (your own data)
+    view / export-model   replay a run in MuJoCo's viewer; write the compiled MJCF of the parameters
 
 Every command that runs the model takes ``--params FILE.toml`` and
 ``--set section.key=value`` (repeatable; see :mod:`impact_lfd.config`) and writes
@@ -240,6 +242,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
     p.add_argument("--no-online", action="store_true", help="skip the online RS runs driven by the best detector")
 
+    p = sub.add_parser("export-demos", help="write a demonstrations file as long-format CSV")
+    p.add_argument("demos", help="demonstrations .npz written by 'impact-lfd demos' or 'import-demos'")
+    p.add_argument("--out", required=True, help="output .csv (one row per sample; see the README for the columns)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out")
+
+    p = sub.add_parser("import-demos", help="read demonstrations from long-format CSV (your own data)")
+    p.add_argument("csv", help="CSV with the columns demo, t, x_b, ..., y_2, u_1x, ..., u_2y "
+                               "[, lambda_N1, lambda_N2] [, <q name>_dot] (README, 'Your own demonstrations')")
+    p.add_argument("--out", required=True, help="output demonstrations .npz (for 'impact-lfd learn')")
+    p.add_argument("--detector", choices=DETECTORS.names(), default="contact",
+                   help="impact detector for the modes and events (default contact: the indentations from q)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out")
+    _add_variant(p)
+    _add_params(p)
+
     p = sub.add_parser("bench", help="time a control step against its floor (mj_step + bare QP solve)")
     p.add_argument("--out", default="bench.json", help="output JSON (default bench.json)")
     p.add_argument("--quick", action="store_true", help="fewer repeats, no reproduce timing")
@@ -415,6 +432,34 @@ def cmd_detect_eval(args) -> int:
     return 0
 
 
+def cmd_export_demos(args) -> int:
+    from impact_lfd.csvio import export_csv
+    from impact_lfd.io import check_output_file
+    from impact_lfd.log import load_rollouts
+
+    out = check_output_file(args.out, suffix=".csv", force=args.force)
+    logs, _ = load_rollouts(args.demos)
+    export_csv(logs, out)
+    print(f"wrote {len(logs)} demonstrations, {sum(len(lg) for lg in logs)} samples, to {out}")
+    return 0
+
+
+def cmd_import_demos(args) -> int:
+    from impact_lfd.csvio import import_csv
+    from impact_lfd.demos import demo_line, save_demos
+    from impact_lfd.io import check_output_file
+
+    params = _params(args.variant, args)
+    out = check_output_file(args.out, suffix=".npz", force=args.force)
+    logs = import_csv(args.csv, params, args.detector)
+    for d, lg in enumerate(logs):
+        print(demo_line(d, lg))
+    npz, js = save_demos(out, logs, params, None, "imported")
+    _config(npz, params)
+    print(f"imported {len(logs)} demonstrations from {args.csv}; wrote {npz} and {js}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from impact_lfd.bench import bench
     from impact_lfd.io import check_output_file, write_json
@@ -434,8 +479,8 @@ def cmd_bench(args) -> int:
 
 
 COMMANDS = {"validate": cmd_validate, "demos": cmd_demos, "learn": cmd_learn, "execute": cmd_execute,
-            "reproduce": cmd_reproduce, "bench": cmd_bench,
-            "ablate": cmd_ablate, "detect-eval": cmd_detect_eval}
+            "reproduce": cmd_reproduce, "bench": cmd_bench, "ablate": cmd_ablate, "detect-eval": cmd_detect_eval,
+            "export-demos": cmd_export_demos, "import-demos": cmd_import_demos}
 
 
 # --------------------------------------------------------------------------
