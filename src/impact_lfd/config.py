@@ -106,7 +106,7 @@ def _coerce(where: str, tp: Any, v: Any, default: Any = None) -> Any:
 def _check_group(name: str, values: dict[str, Any], source: str) -> dict[str, Any]:
     groups = _groups()
     if name not in groups:
-        raise InputError(f"{source}: unknown parameter group [{name}]{_suggest(name, groups)} "
+        raise InputError(f"{source}: unknown parameter group {name!r}{_suggest(name, groups)} "
                          f"(groups: {', '.join(groups)})")
     if not isinstance(values, dict):
         raise InputError(f"{source}: [{name}] must be a table of keys, got {values!r}")
@@ -115,9 +115,12 @@ def _check_group(name: str, values: dict[str, Any], source: str) -> dict[str, An
     out = {}
     for k, v in values.items():
         if k not in types:
-            raise InputError(f"{source}: unknown parameter {name}.{k}{_suggest(k, types)} "
+            raise InputError(f"{source}: unknown parameter {name}.{k!r}{_suggest(k, types)} "
                              f"(keys of [{name}]: {', '.join(types)})")
-        out[k] = _coerce(f"{name}.{k}", types[k], v, getattr(defaults, k))
+        try:
+            out[k] = _coerce(f"{name}.{k}", types[k], v, getattr(defaults, k))
+        except InputError as e:
+            raise InputError(f"{source}: {e}") from None
     return out
 
 
@@ -161,7 +164,7 @@ def _parse_value(text: str) -> Any:
 def apply_overrides(params: Params, sets: Sequence[str] | None) -> Params:
     """``params`` with each ``section.key=value`` of ``sets`` applied in order."""
     for item in sets or ():
-        source = f"--set {item}"
+        source = f"--set {item}" if item.isprintable() else f"--set {item!r}"
         key, sep, text = item.partition("=")
         name, dot, field = key.strip().partition(".")
         if not sep or not dot or not field:
