@@ -315,7 +315,7 @@ def cmd_demos(args) -> int:
     if st["n_success"] < st["n"]:
         print(f"impact-lfd: {st['n'] - st['n_success']} demonstration(s) failed; they are kept in "
               f"{npz} and marked failed", file=sys.stderr)
-        return EXIT_FAILURE
+        return max(_failure_code(lg.failure) for lg in logs if not lg.success)
     return 0
 
 
@@ -362,12 +362,22 @@ def cmd_execute(args) -> int:
     print(f"{args.scenario} / {args.controller} / {args.plant} / detector {args.detector}: {'ok' if m['success'] else 'FAIL'} {ev}")
     if not m["success"]:
         print(f"  failure: {m['failure']}")
+    place = f"{m['placement_error_m'] * 1e3:.2f} mm" if m["success"] else "–"
     print(f"  first_ee={m['first_ee']} first_corner={m['first_corner']} placement error "
-          f"{m['placement_error_m'] * 1e3:.2f} mm; peak error near impacts: position "
+          f"{place}; peak error near impacts: position "
           f"{_fmt(pk['position'], 1e3)} mm, velocity {_fmt(pk['velocity'])} m/s; peak input "
           f"{_fmt(m['peak_input_near_impacts_N'])} N")
     print(f"wrote {out} and {js} ({time.perf_counter() - t0:.1f} s)")
-    return 0 if m["success"] else EXIT_FAILURE
+    return 0 if m["success"] else _failure_code(m["failure"])
+
+
+#: the typed errors that end a rollout as a numerical failure (``RolloutLog.failure`` starts with the name)
+_NUMERICAL = ("QPError", "SimulationDiverged", "MissingEventError", "LearningError", "DomainError")
+
+
+def _failure_code(failure: str | None) -> int:
+    """Exit code of a failed run: 3 when a numerical failure ended it, else 1 (the task failed)."""
+    return EXIT_NUMERICAL if failure and failure.split(":", 1)[0] in _NUMERICAL else EXIT_FAILURE
 
 
 def _fmt(x, scale: float = 1.0) -> str:

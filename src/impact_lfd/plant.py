@@ -109,6 +109,7 @@ class MujocoPlant(Plant):
 
     def step(self, u: np.ndarray, f_box: np.ndarray | None = None) -> None:
         d = self.data
+        t_start = d.time
         if not (type(u) is np.ndarray and u.shape == (4,) and math.isfinite(float(u.sum()))):
             u = check_input(u, d.time, d.qpos[self._qadr].copy(), d.qvel[self._vadr].copy())
         self._ctrl[:] = u if self._act_in_order else u[self._act_order]
@@ -136,9 +137,10 @@ class MujocoPlant(Plant):
         if not (math.isfinite(float(self._qpos.sum())) and math.isfinite(float(self._qvel.sum()))):
             raise SimulationDiverged("MuJoCo state became NaN/Inf", t=d.time)
         if self._warnings.any():
+            # MuJoCo has reset the data (and its time) on a bad state: report the control period's start
             names = [mujoco.mjtWarning(i).name for i, k in enumerate(d.warning.number) if k]
-            raise SimulationDiverged(f"MuJoCo warnings {names}", t=d.time,
-                                     q=d.qpos[self._qadr].copy(), qd=d.qvel[self._vadr].copy())
+            raise SimulationDiverged(f"MuJoCo warnings {names} (NaN, Inf or a huge value in the state or its "
+                                     f"acceleration) in the control period from t = {t_start:.4f} s", t=t_start)
 
     @property
     def state(self) -> State:

@@ -12,6 +12,11 @@ from pathlib import Path
 from typing import Any
 
 
+def _placement(m) -> str:
+    """The placement error [mm] of a run that placed the box; "–" for one that failed (its distance means nothing)."""
+    return _f(m.get("placement_error_m"), ".2f", 1e3) if m.get("success") else "–"
+
+
 def _f(x, fmt: str = ".3g", scale: float = 1.0) -> str:
     if x is None:
         return "--"
@@ -188,8 +193,8 @@ def _metrics_row(sc: str, ctl: str, m: dict[str, Any]) -> list[str]:
     r0, r1 = rms.get("mode0") or {}, rms.get("mode1") or {}
     fail = "" if m.get("success") else f" ({m.get('failure')})"
     return [sc, ctl, _f(m.get("success")) + fail, f"{nev}/4", m.get("first_ee"),
-            m.get("first_corner"), _f(m.get("placement_error_m"), ".2f", 1e3),
-            _f(m.get("min_normal_force_N_mode1"), ".2f"), _f(pk.get("position"), ".2f", 1e3),
+            m.get("first_corner"), _placement(m), _f(m.get("min_normal_force_N_mode1"), ".2f"),
+            _f(pk.get("position"), ".2f", 1e3),
             _f(pk.get("velocity"), ".3f"), _f(m.get("peak_input_near_impacts_N"), ".1f"),
             _f(r0.get("position"), ".2f", 1e3), _f(r0.get("velocity"), ".3f"),
             _f(r1.get("position"), ".2f", 1e3), _f(r1.get("velocity"), ".3f")]
@@ -305,7 +310,7 @@ def ode_executions_section(summary: dict[str, Any]) -> list[str]:
     for sc, d in exo.items():
         for ctl, m in d.items():
             pk = m.get("peak_error_near_impacts") or {}
-            rows.append([sc, ctl, _f(m.get("success")), _f(m.get("placement_error_m"), ".2f", 1e3),
+            rows.append([sc, ctl, _f(m.get("success")), _placement(m),
                          _f(pk.get("velocity"), ".3f"), _f(m.get("peak_input_near_impacts_N"), ".1f")])
     return ["### Nominal executions on the ODE plant\n",
             _table(["scenario", "ctrl", "success", "placement err [mm]", "peak vel err [m/s]",
