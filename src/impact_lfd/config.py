@@ -60,7 +60,9 @@ def _suggest(word: str, choices: Iterable[str]) -> str:
 
 
 def _field_types(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
+    """The dataclass fields and their types (not the validation lists ``_positive``, ``_nonneg``)."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    return {k: v for k, v in typing.get_type_hints(cls).items() if k in names}
 
 
 def _describe(tp: Any, n: int | None = None) -> str:
@@ -115,7 +117,8 @@ def _check_group(name: str, values: dict[str, Any], source: str) -> dict[str, An
     out = {}
     for k, v in values.items():
         if k not in types:
-            raise InputError(f"{source}: unknown parameter {name}.{k!r}{_suggest(k, types)} "
+            key = f"{name}.{k}" if str(k).isprintable() else f"{name}.{k!r}"
+            raise InputError(f"{source}: unknown parameter {key}{_suggest(k, types)} "
                              f"(keys of [{name}]: {', '.join(types)})")
         try:
             out[k] = _coerce(f"{name}.{k}", types[k], v, getattr(defaults, k))

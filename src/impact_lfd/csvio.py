@@ -147,8 +147,8 @@ def _check_time(path: Path, d: int, lines: list[int], t: np.ndarray, dt: float) 
     bad = np.flatnonzero(step <= 0)
     if bad.size:
         k = int(bad[0]) + 1
-        raise InputError(f"{path} line {lines[k]}, column t: time {t[k]!r} does not increase (previous "
-                         f"{t[k - 1]!r}); sort each demonstration by time")
+        raise InputError(f"{path} line {lines[k]}, column t: time {float(t[k])!r} does not increase (previous "
+                         f"{float(t[k - 1])!r}); sort each demonstration by time")
     off = np.flatnonzero(np.abs(step - dt) > 1e-6 * dt + 1e-12)
     if off.size:
         k = int(off[0]) + 1

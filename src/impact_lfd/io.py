@@ -48,8 +48,7 @@ def load_npz(path: str | os.PathLike, *, kind: str,
              schema_version: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Read a file written by :func:`save_npz`; check its kind and schema version."""
     path = Path(path)
-    if not path.exists():
-        raise DataFileError(path, "no such file")
+    _check_archive(path)
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -69,11 +68,21 @@ def load_npz(path: str | os.PathLike, *, kind: str,
     return arrays, header
 
 
+def _check_archive(path: Path) -> None:
+    """A file that exists and is a zip archive (what ``np.savez`` writes); DataFileError otherwise."""
+    if not path.exists():
+        raise DataFileError(path, "no such file")
+    if path.is_dir():
+        raise DataFileError(path, "is a directory, not an .npz file")
+    if not zipfile.is_zipfile(path):
+        raise DataFileError(path, "not a readable .npz file (not a zip archive: truncated, or not written by "
+                                  "impact-lfd)")
+
+
 def read_header(path: str | os.PathLike) -> dict[str, Any]:
     """The JSON header of a file written by :func:`save_npz`, without loading its arrays."""
     path = Path(path)
-    if not path.exists():
-        raise DataFileError(path, "no such file")
+    _check_archive(path)
     try:
         with np.load(path, allow_pickle=False) as z:
             if HEADER_KEY not in z.files:

@@ -34,6 +34,7 @@ FILES = {
     "ablation": "ablation.json",             # impact-lfd ablate --seeds 0..19
     "bench": "bench.json",                   # impact-lfd bench --out docs/results/bench.json (full, quiet machine)
     "detect": "detect.json",                 # slim detect.json of impact-lfd detect-eval --seeds 0..19
+    "bad_inputs": "bad_inputs.json",         # python scripts/bad_inputs.py (checked by tests/test_bad_inputs.py)
 }
 _MARK = re.compile(r"(<!-- table: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end table: (?P=name) -->)", re.S)
 
@@ -337,6 +338,16 @@ def speed(d: dict[str, Any]) -> str:
     return out
 
 
+def bad_inputs(d: dict[str, Any]) -> str:
+    """Every bad input tried (``scripts/bad_inputs.py``): the command, and the one line it answers (exit code 2)."""
+    rows = []
+    for c in d["bad_inputs"]["cases"]:
+        cmd = " ".join(["impact-lfd", *c["argv"]]).replace("|", "\\|")
+        msg = c["message"].removeprefix("impact-lfd: error: ").replace("|", "\\|")
+        rows.append([c["what"], f"`{cmd}`", f"{c['exit_code']}", msg])
+    return _table(["bad input", "command", "exit", "message"], rows)
+
+
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "validation": validation, "per-event": per_event, "ratios": ratios, "success": success,
     "ratios-10-19": lambda d: ratios(d, "seeds_b", seed0=False),
@@ -347,6 +358,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "demos": demos,
     "task": task,
     "speed": speed,
+    "bad-inputs": bad_inputs,
     "detect": detect,
 }
 

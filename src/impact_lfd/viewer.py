@@ -204,9 +204,9 @@ def view(path, index: int = 0, rate: float = 1.0, environ=None) -> None:
     from impact_lfd.model import build_model
     from impact_lfd.render import configure_model
 
+    log, params = load_run(Path(path), index)          # a bad file is reported first, display or not
     if not display_available(environ):
         raise InputError(no_display_message())
-    log, params = load_run(Path(path), index)
     model = build_model(params)
     configure_model(model)
     data = mujoco.MjData(model)
