@@ -48,3 +48,23 @@ def test_the_wheel_carries_the_assets_and_builds_the_model(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     file, assets, nq = r.stdout.split()
     assert file.startswith(str(target)) and assets.startswith(str(target)) and int(nq) == 7
+
+
+#: distribution name -> the module it provides, where they differ
+_MODULE = {"dm-control": "dm_control", "imageio-ffmpeg": "imageio_ffmpeg", "Pillow": "PIL"}
+
+
+def test_every_dependency_is_used_and_mujoco_is_the_tested_version():
+    import re
+    import tomllib
+
+    import mujoco
+
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    names = [re.split(r"[<>=!~ ]", d, maxsplit=1)[0] for d in deps]
+    src = "\n".join(p.read_text() for p in (ROOT / "src").rglob("*.py"))
+    for n in names:
+        mod = _MODULE.get(n, n.replace("-", "_"))
+        assert re.search(rf"^\s*(import|from) {mod}\b", src, re.M), f"dependency {n} is never imported"
+    spec = next(d for d in deps if d.startswith("mujoco"))
+    assert int(mujoco.__version__.split(".")[0]) == int(re.search(r">=(\d+)", spec).group(1))
