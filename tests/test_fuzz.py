@@ -140,3 +140,15 @@ def test_the_mode_tracker_advances_in_order_and_no_event_repeats(seq):
                 assert v == before[e]                       # and never moves
     assert seen == sorted(seen)                             # forward transitions only
     assert all(b - a <= 1 for a, b in zip(seen, seen[1:], strict=False))   # one mode at a time
+
+
+def test_a_log_of_the_wrong_shape_is_refused(tmp_path, seed0_demos):
+    from impact_lfd.log import save_rollouts
+
+    lg = seed0_demos[0]
+    import dataclasses
+
+    bad = dataclasses.replace(lg, q=lg.q[:, :6])
+    save_rollouts(tmp_path / "x.npz", [bad])
+    with pytest.raises(DataFileError, match=r"q has shape \(\d+, 6\), expected"):
+        il.load(tmp_path / "x.npz")

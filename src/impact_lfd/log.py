@@ -152,7 +152,29 @@ def load_rollouts(path, *, kind: str = DEMOS_KIND, schema_version: int = DEMOS_S
     logs = []
     for n, info in enumerate(infos):
         try:
-            logs.append(RolloutLog.from_arrays(arrays, info, prefix=f"d{n}_"))
+            lg = RolloutLog.from_arrays(arrays, info, prefix=f"d{n}_")
         except KeyError as e:
             raise DataFileError(path, f"rollout {n} is missing array {e}") from None
+        except (TypeError, ValueError, AttributeError) as e:
+            raise DataFileError(path, f"rollout {n} has a malformed record ({type(e).__name__}: {e})") from None
+        bad = _shape_problem(lg)
+        if bad:
+            raise DataFileError(path, f"rollout {n}: {bad}")
+        logs.append(lg)
     return logs, header
+
+
+#: the columns of each logged array (rows: samples)
+_COLS = {"q": 7, "qd": 7, "u": 4, "lambda_N": 4, "lambda_T": 4, "delta": 4, "mode": 2}
+
+
+def _shape_problem(lg: RolloutLog) -> str | None:
+    """What is wrong with the shapes of a loaded log, or None."""
+    if lg.t.ndim != 1:
+        return f"t has shape {lg.t.shape}, expected (N,)"
+    n = lg.t.shape[0]
+    for name, k in _COLS.items():
+        a = getattr(lg, name)
+        if a.shape != (n, k):
+            return f"{name} has shape {a.shape}, expected ({n}, {k})"
+    return None
