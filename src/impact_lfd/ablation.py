@@ -12,9 +12,9 @@ that seed's demonstrations, learns the model and runs RS in every scenario that
         "peak_input_N": {VALUE: [median, max]},             # max |u| per RS run
         "failures": {VALUE: ["seed S scenario: reason", ...]}}}}
 
-Rows are written to ``DIR/ablation.jsonl`` as the jobs finish, and a rerun of the
-same command skips the (departure, value, seed) jobs already there, so nothing is
-lost when a run stops halfway.
+Rows are written to ``DIR/ablation.jsonl`` as the jobs finish (flushed and fsynced,
+:mod:`impact_lfd.rows`), and a rerun of the same command skips the (departure,
+value, seed) jobs already there, so nothing is lost when a run stops halfway.
 """
 
 from __future__ import annotations
@@ -188,6 +188,7 @@ def ablate(out_dir, seeds: list[int], names: Sequence[str] | None = None, params
     from impact_lfd.execution import SCENARIOS
     from impact_lfd.io import write_json
     from impact_lfd.pipeline import make_pool
+    from impact_lfd.rows import RowWriter, read_rows
 
     params = params or Params()
     names = check_departures(names)
@@ -195,19 +196,17 @@ def ablate(out_dir, seeds: list[int], names: Sequence[str] | None = None, params
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows_path = out / "ablation.jsonl"
-    rows = [json.loads(line) for line in rows_path.read_text().splitlines() if line.strip()] \
-        if rows_path.exists() else []
+    rows = read_rows(rows_path)
     done = {_key(r) for r in rows}
     todo = [(n, v, s) for n in names for v in DEPARTURES[n].values for s in seeds
             if (n, json.dumps(v), s) not in done]
     if todo:
-        with make_pool(workers) as pool, rows_path.open("a") as f:
+        with make_pool(workers) as pool, RowWriter(rows_path) as f:
             futs = [pool.submit(_job, n, v, s, params.to_dict(), scenarios) for n, v, s in todo]
             for fut in tqdm(as_completed(futs), total=len(futs), desc="ablation", unit="job",
                             disable=not progress):
                 row = fut.result()
-                f.write(json.dumps(row) + "\n")
-                f.flush()
+                f.write(row)
                 rows.append(row)
     res = summarize(rows, seeds, names, scenarios, params)
     write_json(out / "ablation.json", res)
