@@ -1,9 +1,11 @@
-"""Registers the built-in controllers, plants, scenarios and detectors (imported by the registries)."""
+"""Registers the built-in controllers, plants, scenarios, detectors and perturbation spaces (imported by the
+registries)."""
 
 from __future__ import annotations
 
+from impact_lfd import perturbations as _pt
 from impact_lfd import scenarios as _sc
-from impact_lfd.registry import CONTROLLERS, DETECTORS, PLANTS, SCENARIOS
+from impact_lfd.registry import CONTROLLERS, DETECTORS, PLANTS, SCENARIOS, SPACES
 
 
 def _mujoco(params):
@@ -70,3 +72,6 @@ for _s in (_sc.Nominal(), _sc.Offset(), _sc.Disturbed(), _sc.Reversed(), _sc.Imp
     SCENARIOS.register(_s.name, _s, type(_s).__doc__.strip().splitlines()[0], tags=("reproduce",))
 for _s in (_sc.DisturbedEEPush(), _sc.ImpactTimingLatePulse()):
     SCENARIOS.register(_s.name, _s, type(_s).__doc__.strip().splitlines()[0], tags=("variant",))
+
+for _space in (_pt.DEFAULT, _pt.TIMING, _pt.DISTURBANCE):
+    SPACES.register(_space.name, _space, _space.doc)

@@ -1,4 +1,4 @@
-"""Registries: every name a user can pass (controllers, plants, scenarios, detectors, solvers).
+"""Registries: every name a user can pass (controllers, plants, scenarios, detectors, perturbation spaces).
 
 The command line's choices, the pipeline's plan and the figures' colours read
 these registries; no list of names is copied anywhere. Registering a new
@@ -21,7 +21,7 @@ from impact_lfd.errors import InputError
 
 T = TypeVar("T")
 
-__all__ = ["Registry", "Entry", "CONTROLLERS", "PLANTS", "SCENARIOS", "DETECTORS"]
+__all__ = ["Registry", "Entry", "CONTROLLERS", "PLANTS", "SCENARIOS", "DETECTORS", "SPACES"]
 
 
 @dataclass(frozen=True)
@@ -108,6 +108,8 @@ PLANTS: Registry[Callable[..., Any]] = Registry("plant")
 SCENARIOS: Registry[Any] = Registry("scenario")
 #: name -> factory(params) -> ImpactDetector
 DETECTORS: Registry[Callable[..., Any]] = Registry("detector")
+#: name -> perturbation space of ``impact-lfd sweep`` (:class:`impact_lfd.perturbations.Space`)
+SPACES: Registry[Any] = Registry("perturbation space")
 
 
 _LOADED = False
