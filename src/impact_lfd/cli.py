@@ -8,6 +8,7 @@ Commands:
     reproduce  the whole pipeline: demos, learning, executions, report, videos
     bench      time a control step against its floor (mj_step + the bare QP solve)
     ablate     success and cost of each departure from the thesis over seeds
+    sweep      robustness maps: success and peaking over a perturbation space, on local processes or Dask
 
 Bad input prints one line ``impact-lfd: error: ...`` and exits with code 2;
 a numerical failure exits with code 1 after saving what was produced.
@@ -22,7 +23,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from impact_lfd.errors import ImpactLfdError, InputError
-from impact_lfd.registry import CONTROLLERS, PLANTS, SCENARIOS
+from impact_lfd.registry import CONTROLLERS, PLANTS, SCENARIOS, SPACES
 
 EXIT_INPUT = 2
 EXIT_FAILURE = 1
@@ -52,6 +53,28 @@ def _int_at_least(minimum: int, what: str):
 
 _seed = _int_at_least(0, "seed (a non-negative integer)")
 _positive_int = _int_at_least(1, "count (a positive integer)")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
+    return v
+
+
+def _sweep_help() -> str:
+    from impact_lfd import perturbations
+
+    lines = ["Robustness maps: every perturbation of --space is run with every controller.", "",
+             "Perturbation spaces:"]
+    lines += [f"  {n:<12s} {SPACES.entry(n).description}" for n in SPACES.names()]
+    lines += ["  FILE.toml    [variables] knob = [low, high] (uniform), [fixed] knob = value, optional edges",
+              "", "Knobs:"]
+    lines += [f"  {k.name:<17s} [{k.unit}] {k.doc}" for k in perturbations.KNOBS.values()]
+    return "\n".join(lines)
 
 
 def _params(variant: str):
@@ -144,6 +167,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--departures", default=None,
                    help="comma-separated subset of: ee_damping, corner_damping, baumgarte_kd, extension_instants")
     p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
+
+    p = sub.add_parser("sweep", help="success and peaking of the controllers over a perturbation space "
+                                     "(local processes or a Dask cluster; rerunning resumes)",
+                       description=_sweep_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("model", help="learned model .npz written by 'impact-lfd learn'")
+    p.add_argument("--runs", type=_positive_int, required=True,
+                   help="number of perturbations (each is run with every controller)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the sampling (default 0)")
+    p.add_argument("--out", required=True, help="output directory (runs.jsonl, sweep.json, figures; rerunning "
+                                                "resumes)")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="local worker processes (default: every core)")
+    p.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="run the jobs on the dask.distributed scheduler at ADDRESS (tcp://HOST:PORT; "
+                        "pip install -e '.[cluster]')")
+    p.add_argument("--dask-timeout", type=_positive_float, default=10.0, metavar="S",
+                   help="seconds to wait for the scheduler (default 10)")
+    p.add_argument("--controllers", default="rs,classical,classical_interim",
+                   help="comma-separated controllers (default rs,classical,classical_interim): "
+                        + ", ".join(CONTROLLERS.names()))
+    p.add_argument("--space", default="default", metavar="NAME|FILE.toml",
+                   help="perturbation space (default 'default'): " + ", ".join(SPACES.names())
+                        + ", or a TOML file")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
 
     p = sub.add_parser("bench", help="time a control step against its floor (mj_step + bare QP solve)")
     p.add_argument("--out", default="bench.json", help="output JSON (default bench.json)")
@@ -290,6 +337,23 @@ def cmd_ablate(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from impact_lfd.sweep import sweep
+
+    out = Path(args.out)
+    s = sweep(args.model, args.runs, args.seed, out, space=args.space, controllers=args.controllers,
+              workers=args.workers, dask=args.dask, dask_timeout=args.dask_timeout, figures=not args.no_figures)
+    for c, d in s["controllers"].items():
+        ci = d["ci95"]
+        print(f"{c:>18s}: {d['runs']} runs, success {_fmt(d['success_rate'])}"
+              + (f" [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else ""))
+    rpm = s["runs_per_min"]
+    rate = "–" if rpm is None else f"{rpm:.1f}"
+    print(f"{rate} runs/min on {s['workers']} worker(s) ({s['executor']}); wrote "
+          f"{out / 'runs.jsonl'}, {out / 'sweep.json'} and {out / 'analysis.json'}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from impact_lfd.bench import bench
     from impact_lfd.io import check_output_file, write_json
@@ -310,7 +374,7 @@ def cmd_bench(args) -> int:
 
 COMMANDS = {"validate": cmd_validate, "demos": cmd_demos, "learn": cmd_learn, "execute": cmd_execute,
             "reproduce": cmd_reproduce, "bench": cmd_bench,
-            "ablate": cmd_ablate}
+            "ablate": cmd_ablate, "sweep": cmd_sweep}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

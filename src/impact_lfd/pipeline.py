@@ -69,16 +69,19 @@ def executions_plan(scenarios=None) -> list[tuple[str, str, str]]:
     return plan
 
 
-def make_pool(workers: int):
+def make_pool(workers: int, initializer=None):
     """A process pool of ``workers`` spawned processes (no fork: macOS and Windows have none,
-    and nothing is inherited but the environment), each with one BLAS thread."""
+    and nothing is inherited but the environment), each with one BLAS thread.
+
+    ``initializer`` (a top-level function) replaces :func:`impact_lfd._blas.worker_init`; it
+    must call it."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     from impact_lfd._blas import worker_init
 
     return ProcessPoolExecutor(max_workers=max(1, workers), mp_context=mp.get_context("spawn"),
-                               initializer=worker_init)
+                               initializer=initializer or worker_init)
 
 
 def _validation_case_job(out_dir, params_dict, case):

@@ -1,0 +1,655 @@
+"""``impact-lfd sweep``: robustness maps of a learned model over a perturbation space, on any executor.
+
+Each of ``--runs N`` perturbations is sampled from the space
+(:mod:`impact_lfd.perturbations`; a Generator seeded with (seed, index)) and
+run with every requested controller on the same values. The jobs go to a
+:class:`concurrent.futures.Executor`: spawned local processes by default
+(:func:`impact_lfd.pipeline.make_pool`, one BLAS thread each), or the workers
+of a ``dask.distributed`` scheduler (``--dask ADDRESS``, the ``cluster``
+extra). A job carries the model's bytes and their SHA-256 (:class:`ModelBlob`);
+a worker loads each model once and keeps it in a cache keyed by that hash, so
+no job relies on a path only one machine has.
+
+Outputs in ``DIR``::
+
+    runs.jsonl           one row per run, appended (flushed, fsynced) as each finishes
+    sweep.json           success rates with Wilson 95 % intervals, bins over the mismatch, runs/min
+    analysis.json        the intervals of all-success, the peak velocity error ratios, per-knob bins,
+                         the timing calibration and its error
+    sweep_config.json    model hash, seed and space: a rerun must match it
+    calibration.json     the timing calibration (spaces with mismatch_ms)
+    figures/*.png        success and peak velocity error against the mismatch; success against each knob
+
+A rerun of the same command skips the runs already in ``runs.jsonl`` (a larger
+``--runs`` or more controllers add runs). A run that raises is a row with its
+``error``; a worker process that dies stops the sweep with every finished row
+kept.
+
+Row fields: ``index`` (the perturbation), ``controller``, ``seed``, ``space``,
+``perturbation`` (knob -> value, and the calibrated ``timing_shift_s``),
+``requested_mismatch_ms``, ``mismatch_ms`` (measured: the run's first
+end-effector contact minus the demonstrated mean first contact), ``success``,
+``failure``, ``error``, ``metrics`` (:func:`impact_lfd.execution.metrics`),
+``wall_s`` and ``worker``.
+
+The mismatch that bins a perturbation (the same for all its controllers) is
+the requested one where the space sets it, else the mismatch measured in its
+RS run (else in the run itself).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import socket
+import sys
+import time
+from concurrent.futures import CancelledError, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from impact_lfd.errors import ImpactLfdError, InputError
+from impact_lfd.perturbations import (
+    CALIBRATION_GRID,
+    KNOBS,
+    SHIFT_KEY,
+    Space,
+    calibration_table,
+    measured_mismatch_ms,
+    resolve_space,
+    shift_for_mismatch,
+)
+
+ROWS, SUMMARY, ANALYSIS, CONFIG, CALIBRATION = ("runs.jsonl", "sweep.json", "analysis.json", "sweep_config.json",
+                                                "calibration.json")
+#: the controllers of a sweep unless told
+DEFAULT_CONTROLLERS = ("rs", "classical", "classical_interim")
+#: the peak velocity error ratio is taken over |mismatch| >= this [ms]
+RATIO_MIN_MISMATCH_MS = 20.0
+#: schemes a dask.distributed address may have
+DASK_SCHEMES = ("tcp", "tls", "inproc", "ucx", "ws", "wss")
+#: bins per knob in analysis.json and the per-knob figure
+KNOB_BINS = 6
+
+
+class SweepStopped(ImpactLfdError):
+    """The executor broke (a worker process died): the finished rows are kept; rerun to resume."""
+
+
+# --------------------------------------------------------------------------
+# the model travels as bytes, cached by content hash
+
+
+@dataclass(frozen=True)
+class ModelBlob:
+    """A model file's bytes and their SHA-256: what a job carries instead of a path."""
+
+    sha256: str
+    data: bytes
+
+    @classmethod
+    def from_path(cls, path) -> ModelBlob:
+        path = Path(path)
+        if not path.is_file():
+            raise InputError(f"model file {path} does not exist")
+        data = path.read_bytes()
+        return cls(hashlib.sha256(data).hexdigest(), data)
+
+
+def cache_dir() -> Path:
+    """``$IMPACT_LFD_CACHE``, else ``~/.cache/impact-lfd`` (content-addressed files only)."""
+    return Path(os.environ.get("IMPACT_LFD_CACHE") or Path.home() / ".cache" / "impact-lfd")
+
+
+_MODELS: dict[str, Any] = {}
+_MODELS_MAX = 4
+
+
+def load_blob(blob: ModelBlob):
+    """The learned model of ``blob``, loaded once per process (cached by hash, in memory and on disk)."""
+    from impact_lfd.learning import load_model
+
+    m = _MODELS.get(blob.sha256)
+    if m is not None:
+        return m
+    if hashlib.sha256(blob.data).hexdigest() != blob.sha256:
+        raise InputError("the model bytes do not match their hash (corrupted in transit)")
+    d = cache_dir() / "models"
+    d.mkdir(parents=True, exist_ok=True)
+    p = d / f"{blob.sha256}.npz"
+    if not p.exists():
+        tmp = d / f".{blob.sha256}.{os.getpid()}.tmp"
+        tmp.write_bytes(blob.data)
+        os.replace(tmp, p)
+    m = load_model(p)
+    if len(_MODELS) >= _MODELS_MAX:
+        _MODELS.pop(next(iter(_MODELS)))
+    _MODELS[blob.sha256] = m
+    return m
+
+
+# --------------------------------------------------------------------------
+# jobs (top-level functions: they run in spawned processes or on dask workers)
+
+_PINNED = None
+
+
+def _pin_blas() -> None:
+    """One BLAS thread in this process (dask workers run no initializer of ours)."""
+    global _PINNED
+    if _PINNED is None:
+        from impact_lfd import _blas
+
+        _blas.pin_env()
+        _PINNED = _blas.limited()
+
+
+def worker_init() -> None:
+    """Initializer of the local pool: one BLAS thread; Ctrl-C is the parent's to handle (the
+    workers finish their run and exit when the pool shuts down)."""
+    import signal
+
+    from impact_lfd._blas import worker_init as blas_init
+
+    blas_init()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def run_job(blob: ModelBlob, spec: dict[str, Any]) -> dict[str, Any]:
+    """Worker: one run (a perturbation with one controller); returns its row. Never raises."""
+    from impact_lfd.perturbations import run_perturbed
+
+    _pin_blas()
+    t0 = time.perf_counter()
+    row = dict(spec)
+    row.update(mismatch_ms=None, success=False, failure=None, error=None, metrics=None)
+    try:
+        model = load_blob(blob)
+        _, m = run_perturbed(model, spec["perturbation"], spec["controller"])
+        row.update(mismatch_ms=measured_mismatch_ms(m, model.provenance["task"]), success=bool(m["success"]),
+                   failure=m["failure"], metrics=m)
+    except Exception as e:  # a run that raises is a row with its error; the sweep goes on
+        row["error"] = f"{type(e).__name__}: {e}"
+        row["failure"] = row["error"]
+    row["wall_s"] = time.perf_counter() - t0
+    row["worker"] = _worker_name()
+    return row
+
+
+def calibration_job(blob: ModelBlob, shift: float) -> tuple[float, float | None]:
+    """Worker: one point of the timing calibration (:func:`impact_lfd.perturbations.calibration_point`)."""
+    from impact_lfd.perturbations import calibration_point
+
+    _pin_blas()
+    return shift, calibration_point(load_blob(blob), shift)
+
+
+# --------------------------------------------------------------------------
+# executors
+
+
+@dataclass
+class Backend:
+    """An executor and how to hand it the model.
+
+    Attributes:
+        executor: a :class:`concurrent.futures.Executor`.
+        kind: ``"processes"`` or ``"dask"`` (or a caller's label).
+        workers: how many jobs run at once.
+        put: model blob -> what the jobs receive (the blob, or a dask future of it).
+        close: shuts everything down (cancelling what has not run).
+    """
+
+    executor: Any
+    kind: str
+    workers: int
+    put: Any = None
+    close: Any = None
+
+    def ref(self, blob: ModelBlob):
+        return self.put(blob) if self.put else blob
+
+    def shutdown(self) -> None:
+        if self.close:
+            self.close()
+
+
+def _shutdown(executor) -> None:
+    try:
+        executor.shutdown(wait=False, cancel_futures=True)
+    except TypeError:  # dask's ClientExecutor: wait=False cancels
+        executor.shutdown(wait=False)
+
+
+def default_workers() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS, Windows
+        return os.cpu_count() or 1
+
+
+def local_backend(workers: int | None = None) -> Backend:
+    """``workers`` spawned processes (default: every core this process may use)."""
+    from impact_lfd.pipeline import make_pool
+
+    n = workers or default_workers()
+    pool = make_pool(n, initializer=worker_init)
+    return Backend(pool, "processes", n, close=lambda: _shutdown(pool))
+
+
+def check_dask_address(address: str) -> str:
+    """``--dask``: ``SCHEME://HOST:PORT`` with a dask.distributed scheme, or ``HOST:PORT`` (tcp)."""
+    a = (address or "").strip()
+    if "://" in a:
+        scheme, rest = a.split("://", 1)
+        if scheme not in DASK_SCHEMES:
+            raise InputError(f"--dask {address!r}: {scheme!r} is not a dask.distributed scheme; give "
+                             f"tcp://HOST:PORT (or {', '.join(s + '://' for s in DASK_SCHEMES[1:])})")
+    else:
+        scheme, rest = "tcp", a
+    if scheme != "inproc":
+        host, _, port = rest.rpartition(":")
+        if not host or not port.isdigit():
+            raise InputError(f"--dask {address!r}: give the scheduler as tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786")
+    return f"{scheme}://{rest}"
+
+
+def dask_backend(address: str, timeout: float = 10.0) -> Backend:
+    """The workers of the ``dask.distributed`` scheduler at ``address``; InputError if it cannot be used."""
+    address = check_dask_address(address)
+    try:
+        import distributed
+    except ImportError:
+        raise InputError("--dask needs dask.distributed, which is not installed: pip install -e \".[cluster]\" "
+                         "(or pip install \"dask[distributed]\")") from None
+    import logging
+
+    quiet = [logging.getLogger(n) for n in ("distributed", "distributed.comm", "distributed.client")]
+    levels = [lg.level for lg in quiet]
+    for lg in quiet:
+        lg.setLevel(logging.CRITICAL)
+    try:
+        client = distributed.Client(address, timeout=timeout, set_as_default=False)
+    except Exception as e:
+        raise InputError(f"--dask {address}: no dask scheduler answered within {timeout:g} s "
+                         f"({type(e).__name__})") from None
+    finally:
+        for lg, lv in zip(quiet, levels, strict=True):
+            lg.setLevel(lv)
+    info = client.scheduler_info()
+    workers = sum(int(w.get("nthreads", 1)) for w in info.get("workers", {}).values())
+    if workers < 1:
+        client.close()
+        raise InputError(f"--dask {address}: the scheduler has no workers")
+    ex = client.get_executor(pure=False)
+
+    def close():
+        _shutdown(ex)
+        client.close()
+
+    return Backend(ex, "dask", workers, put=lambda b: client.scatter(b, broadcast=True), close=close)
+
+
+# --------------------------------------------------------------------------
+# inputs
+
+
+def check_controllers(controllers) -> list[str]:
+    """``--controllers``: a comma-separated list (or sequence) of registered controllers, no repeats."""
+    from impact_lfd.registry import CONTROLLERS
+
+    names = [c.strip() for c in controllers.split(",")] if isinstance(controllers, str) else list(controllers)
+    if not names or any(not c for c in names):
+        raise InputError(f"--controllers {controllers!r}: give a comma-separated list, e.g. "
+                         f"{','.join(DEFAULT_CONTROLLERS)}")
+    if len(set(names)) != len(names):
+        raise InputError(f"--controllers {controllers!r} names a controller twice")
+    return CONTROLLERS.check(names)
+
+
+def _check_config(out: Path, config: dict[str, Any]) -> None:
+    import json
+
+    from impact_lfd.io import write_json
+
+    p = out / CONFIG
+    if p.exists():
+        old = json.loads(p.read_text())
+        diff = [k for k in ("model_sha256", "seed", "space") if old.get(k) != config[k]]
+        if diff:
+            raise InputError(f"{out} holds a sweep with another {', '.join(diff)}; choose another --out "
+                             "(a rerun must use the same model, --seed and --space)")
+    else:
+        write_json(p, config)
+
+
+# --------------------------------------------------------------------------
+# the timing calibration (cached by the model's hash)
+
+
+def timing_calibration(blob: ModelBlob, backend: Backend | None, out: Path | None = None,
+                       progress: bool = False) -> dict[str, Any]:
+    """The calibration table of ``blob``'s model (:func:`impact_lfd.perturbations.calibration_table`).
+
+    Read from ``out/calibration.json`` or the cache when one for this model and
+    grid exists; else measured, one job per grid point, on ``backend`` (or here).
+    """
+    import json
+
+    from impact_lfd.io import write_json
+
+    grid = [float(x) for x in CALIBRATION_GRID]
+    key = hashlib.sha256(json.dumps(grid).encode()).hexdigest()[:12]
+    cached = cache_dir() / "calibration" / f"{blob.sha256}-{key}.json"
+    for p in ([out / CALIBRATION] if out else []) + [cached]:
+        if p.exists():
+            t = json.loads(p.read_text())
+            if t.get("model_sha256") == blob.sha256 and t.get("grid_s") == grid:
+                if out and p != out / CALIBRATION:
+                    write_json(out / CALIBRATION, t)
+                return t
+    t0 = time.perf_counter()
+    if backend is None:
+        res = [calibration_job(blob, s) for s in grid]
+    else:
+        ref = backend.ref(blob)
+        futs = [backend.executor.submit(calibration_job, ref, s) for s in grid]
+        res = [f.result() for f in futs]
+    if progress:
+        print(f"sweep: timing calibration, {len(grid)} runs in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    got = dict(res)
+    table = calibration_table(grid, [got[s] for s in grid])
+    table.update(model_sha256=blob.sha256, grid_s=grid)
+    cached.parent.mkdir(parents=True, exist_ok=True)
+    write_json(cached, table)
+    if out:
+        write_json(out / CALIBRATION, table)
+    return table
+
+
+# --------------------------------------------------------------------------
+# the sweep
+
+
+def _key(row) -> tuple[int, str]:
+    return int(row["index"]), str(row["controller"])
+
+
+def plan(space: Space, runs: int, seed: int, calibration: dict[str, Any] | None = None) -> list[dict[str, float]]:
+    """The perturbations 0..runs-1 (with the calibrated shift where the space has mismatch_ms)."""
+    out = []
+    for i in range(runs):
+        v = space.sample(seed, i)
+        if "mismatch_ms" in v:
+            if calibration is None:
+                raise InputError(f"space {space.name!r} sets mismatch_ms: it needs the timing calibration")
+            v[SHIFT_KEY] = shift_for_mismatch(calibration, v["mismatch_ms"])
+        out.append(v)
+    return out
+
+
+def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFAULT_CONTROLLERS,
+          workers: int | None = None, dask: str | None = None, dask_timeout: float = 10.0,
+          backend: Backend | None = None, figures: bool = True, progress: bool = True) -> dict[str, Any]:
+    """Run (or resume) a sweep into ``out``; returns the content of ``sweep.json``.
+
+    Args:
+        model: the learned model file (.npz).
+        runs: the number of perturbations (each run with every controller).
+        space: a registered space, a TOML file or a :class:`~impact_lfd.perturbations.Space`.
+        workers: local processes (default: every core); not with ``dask``.
+        dask: the address of a dask.distributed scheduler.
+        backend: an executor of the caller's (kept open); overrides workers and dask.
+    """
+    from impact_lfd.io import check_output_dir, write_json
+    from impact_lfd.rows import RowWriter, read_rows
+
+    if not isinstance(runs, int) or isinstance(runs, bool) or runs < 1:
+        raise InputError(f"--runs must be an integer >= 1, got {runs!r}")
+    if not isinstance(seed, int) or seed < 0:
+        raise InputError(f"--seed must be a non-negative integer, got {seed!r}")
+    if workers is not None and (not isinstance(workers, int) or workers < 1):
+        raise InputError(f"--workers must be an integer >= 1, got {workers!r}")
+    if workers is not None and dask:
+        raise InputError("--workers sets local processes; with --dask the cluster's workers run the jobs")
+    controllers = check_controllers(controllers)
+    space = resolve_space(space)
+    if dask:
+        check_dask_address(dask)
+    blob = ModelBlob.from_path(model)
+    load_blob(blob)  # a readable model file, before anything starts
+    out = check_output_dir(out)
+    _check_config(out, {"model_sha256": blob.sha256, "seed": seed, "space": space.to_dict()})
+    rows_path = out / ROWS
+    rows = {}
+    for r in read_rows(rows_path):
+        rows.setdefault(_key(r), r)
+    t_all = time.perf_counter()
+    own = backend is None
+    if own:
+        backend = dask_backend(dask, dask_timeout) if dask else local_backend(workers)
+    stopped: BaseException | None = None
+    n_new, t_first, t_last = 0, None, None
+    try:
+        cal = timing_calibration(blob, backend, out, progress) if space.calibrated else None
+        perts = plan(space, runs, seed, cal)
+        todo = [(i, c) for i in range(runs) for c in controllers if (i, c) not in rows]
+        if progress:
+            print(f"sweep: {len(todo)} of {runs * len(controllers)} runs to do ({len(rows)} rows in {rows_path}); "
+                  f"{backend.workers} {backend.kind} worker(s)", file=sys.stderr)
+        if todo:
+            from tqdm import tqdm
+
+            ref = backend.ref(blob)
+            t_first = time.perf_counter()
+            futs = {}
+            for i, c in todo:
+                spec = {"index": i, "controller": c, "seed": seed, "space": space.name, "perturbation": perts[i],
+                        "requested_mismatch_ms": perts[i].get("mismatch_ms")}
+                futs[backend.executor.submit(run_job, ref, spec)] = spec
+            with RowWriter(rows_path) as w:
+                for fut in tqdm(as_completed(futs), total=len(futs), desc="sweep", unit="run",
+                                disable=not progress):
+                    spec = futs[fut]
+                    try:
+                        row = fut.result()
+                    except BrokenProcessPool as e:
+                        stopped = e
+                        break
+                    except CancelledError:
+                        continue
+                    except Exception as e:  # the executor lost the job (a dask worker killed it, ...)
+                        row = {**spec, "mismatch_ms": None, "success": False, "failure": None, "metrics": None,
+                               "error": f"{type(e).__name__}: {e}", "wall_s": None, "worker": None}
+                        row["failure"] = row["error"]
+                    w.write(row)
+                    rows[_key(row)] = row
+                    n_new += 1
+                    t_last = time.perf_counter()
+    finally:
+        if own:
+            backend.shutdown()
+    rpm = (60.0 * n_new / (t_last - t_first)) if n_new and t_last > t_first else None
+    if rpm is None and (out / SUMMARY).exists():
+        import json
+
+        rpm = json.loads((out / SUMMARY).read_text()).get("runs_per_min")
+    mine = [rows[k] for k in sorted(rows) if k[0] < runs and k[1] in controllers]
+    summary = summarize(mine, runs, space, controllers, rpm, backend.workers, backend.kind)
+    analysis = analyze(mine, runs, space, controllers, cal)
+    analysis.update(seed=seed, model_sha256=blob.sha256, wall_s=time.perf_counter() - t_all, new_rows=n_new)
+    write_json(out / SUMMARY, summary)
+    write_json(out / ANALYSIS, analysis)
+    if figures and mine:
+        from impact_lfd.plots_sweep import plot_sweep
+
+        plot_sweep(mine, summary, analysis, space, out / "figures")
+    if stopped is not None:
+        raise SweepStopped(f"a worker process died ({type(stopped).__name__}); {len(mine)} of "
+                           f"{runs * len(controllers)} runs are in {rows_path}: rerun the same command to finish")
+    return summary
+
+
+# --------------------------------------------------------------------------
+# summaries
+
+
+def wilson(k: int, n: int) -> list[float] | None:
+    """The Wilson 95 % interval of k successes in n (scipy); None for n = 0."""
+    if n == 0:
+        return None
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=0.95, method="wilson")
+    return [float(ci.low), float(ci.high)]
+
+
+def peak_velocity_error(row) -> float | None:
+    """The run's peak velocity error near the impacts [m/s] (None: no impact, or the run raised)."""
+    m = row.get("metrics") or {}
+    return (m.get("peak_error_near_impacts") or {}).get("velocity")
+
+
+def bin_mismatch(rows: list[dict[str, Any]]) -> dict[tuple[int, str], float | None]:
+    """Per run, the mismatch [ms] its perturbation is binned by (see the module docstring)."""
+    by_index: dict[int, dict[str, dict]] = {}
+    for r in rows:
+        by_index.setdefault(int(r["index"]), {})[r["controller"]] = r
+    out = {}
+    for r in rows:
+        if r.get("requested_mismatch_ms") is not None:
+            v = r["requested_mismatch_ms"]
+        else:
+            rs = by_index[int(r["index"])].get("rs")
+            v = rs.get("mismatch_ms") if rs is not None else r.get("mismatch_ms")
+        out[_key(r)] = None if v is None else float(v)
+    return out
+
+
+def _binned(rows, values, edges) -> dict[str, list]:
+    e = np.asarray(edges, float)
+    nb = len(e) - 1
+    ok, n = [0] * nb, [0] * nb
+    pv: list[list[float]] = [[] for _ in range(nb)]
+    for r in rows:
+        v = values.get(_key(r))
+        if v is None or not e[0] <= v <= e[-1]:
+            continue
+        b = min(int(np.searchsorted(e, v, side="right")) - 1, nb - 1)
+        n[b] += 1
+        ok[b] += int(bool(r["success"]))
+        p = peak_velocity_error(r)
+        if p is not None:
+            pv[b].append(p)
+    return {"runs": n, "success_rate": [k / m if m else None for k, m in zip(ok, n, strict=True)],
+            "ci95": [wilson(k, m) for k, m in zip(ok, n, strict=True)],
+            "peak_vel_error_median": [float(np.median(x)) if x else None for x in pv],
+            "peak_vel_error_p90": [float(np.percentile(x, 90)) if x else None for x in pv]}
+
+
+def summarize(rows: list[dict[str, Any]], runs: int, space: Space, controllers, runs_per_min, workers: int,
+              executor: str) -> dict[str, Any]:
+    """``sweep.json`` of the rows (the issue's schema)."""
+    mis = bin_mismatch(rows)
+    ctl: dict[str, Any] = {}
+    bins: dict[str, Any] = {"variable": "mismatch_ms", "edges": list(space.edges)}
+    for c in controllers:
+        mine = [r for r in rows if r["controller"] == c]
+        k = sum(bool(r["success"]) for r in mine)
+        ctl[c] = {"runs": len(mine), "success_rate": k / len(mine) if mine else None, "ci95": wilson(k, len(mine))}
+        b = _binned(mine, mis, space.edges)
+        bins[c] = {key: b[key] for key in ("success_rate", "ci95", "peak_vel_error_median", "peak_vel_error_p90")}
+    return {"runs": runs, "space": space.name, "controllers": ctl, "bins": bins, "runs_per_min": runs_per_min,
+            "workers": workers, "executor": executor}
+
+
+def all_success_interval(points: list[tuple[float, bool]]) -> dict[str, Any]:
+    """The interval of mismatch around 0 over which every run succeeded, and the nearest failures.
+
+    ``points``: (mismatch [ms], success). The interval spans the successful
+    runs between the nearest failure below 0 and the nearest at or above 0.
+    """
+    fails = [m for m, s in points if not s]
+    below = max((m for m in fails if m < 0), default=None)
+    above = min((m for m in fails if m >= 0), default=None)
+    inside = [m for m, s in points if s and (below is None or m > below) and (above is None or m < above)]
+    return {"interval_ms": [min(inside), max(inside)] if inside else None, "runs_inside": len(inside),
+            "nearest_failure_below_ms": below, "nearest_failure_above_ms": above,
+            "runs": len(points), "failures": len(fails)}
+
+
+def analyze(rows: list[dict[str, Any]], runs: int, space: Space, controllers,
+            calibration: dict[str, Any] | None = None) -> dict[str, Any]:
+    """``analysis.json``: what the README reports beyond ``sweep.json``."""
+    mis = bin_mismatch(rows)
+    by = {c: {int(r["index"]): r for r in rows if r["controller"] == c} for c in controllers}
+    out: dict[str, Any] = {"runs": runs, "space": space.to_dict(), "controllers": list(controllers),
+                           "rows": len(rows), "mismatch": {
+                               "binned_by": "requested" if "mismatch_ms" in space.knobs else "measured in RS's run",
+                               "unbinned": {c: sum(mis[_key(r)] is None for r in by[c].values())
+                                            for c in controllers}},
+                           "errors": {c: sum(r.get("error") is not None for r in by[c].values()) for c in controllers}}
+    out["all_success"] = {c: all_success_interval([(mis[_key(r)], bool(r["success"])) for r in by[c].values()
+                                                   if mis[_key(r)] is not None]) for c in controllers}
+    if "rs" in controllers:
+        ratio = {"min_abs_mismatch_ms": RATIO_MIN_MISMATCH_MS}
+        for b in [c for c in controllers if c != "rs"]:
+            pairs, missing = [], 0
+            rs_v, b_v = [], []
+            for i, r in by["rs"].items():
+                m = mis[_key(r)]
+                if m is None or abs(m) < RATIO_MIN_MISMATCH_MS or i not in by[b]:
+                    continue
+                x, y = peak_velocity_error(r), peak_velocity_error(by[b][i])
+                if x is not None:
+                    rs_v.append(x)
+                if y is not None:
+                    b_v.append(y)
+                if x is None or y is None:
+                    missing += 1
+                elif x > 0:
+                    pairs.append(y / x)
+            ratio[b] = {"ratio_of_medians": (float(np.median(b_v) / np.median(rs_v)) if rs_v and b_v else None),
+                        "median_of_ratios": float(np.median(pairs)) if pairs else None,
+                        "rs_median": float(np.median(rs_v)) if rs_v else None,
+                        "baseline_median": float(np.median(b_v)) if b_v else None,
+                        "pairs": len(pairs), "without_impact": missing}
+        out["peak_vel_error_ratio"] = ratio
+    knobs = {}
+    for k, lo, hi in space.variables:
+        if hi <= lo:
+            continue
+        edges = np.linspace(lo, hi, KNOB_BINS + 1).tolist()
+        vals = {_key(r): float(r["perturbation"][k]) for r in rows}
+        per = {"unit": KNOBS[k].unit, "edges": edges}
+        for c in controllers:
+            b = _binned(list(by[c].values()), vals, edges)
+            per[c] = {key: b[key] for key in ("runs", "success_rate", "ci95")}
+        knobs[k] = per
+    out["by_knob"] = knobs
+    if calibration is not None:
+        cal = {k: calibration[k] for k in ("shift_s", "measured_ms", "monotone", "controller")}
+        err = {}
+        for c in controllers:
+            d = [r["mismatch_ms"] - r["requested_mismatch_ms"] for r in by[c].values()
+                 if r.get("mismatch_ms") is not None and r.get("requested_mismatch_ms") is not None]
+            a = np.abs(d)
+            err[c] = {"runs": len(d), "mean_ms": float(np.mean(d)) if d else None,
+                      "median_abs_ms": float(np.median(a)) if d else None,
+                      "p95_abs_ms": float(np.percentile(a, 95)) if d else None,
+                      "max_abs_ms": float(np.max(a)) if d else None}
+        cal["error"] = err
+        out["calibration"] = cal
+    return out
+
+
+__all__ = ["ModelBlob", "Backend", "sweep", "summarize", "analyze", "wilson", "local_backend", "dask_backend",
+           "check_dask_address", "check_controllers", "timing_calibration", "plan", "run_job", "SweepStopped"]

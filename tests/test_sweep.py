@@ -1,0 +1,301 @@
+"""impact-lfd sweep: spaces, rows that survive a SIGKILL, failed runs, Dask = local, timing calibration, bad input."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from impact_lfd.cli import main
+from impact_lfd.errors import InputError
+from impact_lfd.params import Params
+from impact_lfd.perturbations import (
+    DEFAULT,
+    SHIFT_KEY,
+    DelayedStart,
+    Space,
+    build_run,
+    calibration_point,
+    load_space,
+    resolve_space,
+    shift_for_mismatch,
+)
+from impact_lfd.registry import CONTROLLERS, SPACES
+from impact_lfd.rows import RowWriter, read_rows
+from impact_lfd.sweep import Backend, ModelBlob, all_success_interval, sweep, timing_calibration, wilson
+
+ROOT = Path(__file__).resolve().parents[1]
+#: what differs between two runs of the same job: its timing and where it ran
+VOLATILE = ("wall_s", "worker")
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("IMPACT_LFD_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+@pytest.fixture(scope="module")
+def model_file(seed0_model, tmp_path_factory):
+    return seed0_model.save(tmp_path_factory.mktemp("model") / "model.npz")
+
+
+def _rows(d: Path) -> dict:
+    rows = read_rows(d / "runs.jsonl")
+    return {(r["index"], r["controller"]): {k: v for k, v in r.items() if k not in VOLATILE} for r in rows}
+
+
+def _thread_backend() -> Backend:
+    ex = ThreadPoolExecutor(max_workers=1)
+    return Backend(ex, "threads", 1, close=lambda: ex.shutdown(wait=True))
+
+
+# --------------------------------------------------------------------------
+# spaces and rows
+
+
+def test_registered_spaces_and_reproducible_sampling():
+    assert SPACES.names()[:3] == ["default", "timing", "disturbance"]
+    d = SPACES.get("default")
+    assert set(d.knobs) >= {"ee_dx1_mm", "box_dx_mm", "start_delay_ms", "box_mass_pct", "friction_pct",
+                            "shelf_height_mm"}
+    a, b = d.sample(3, 7), d.sample(3, 7)
+    assert a == b and a != d.sample(3, 8) and a != d.sample(4, 7)
+    for k, lo, hi in d.variables:
+        assert lo <= a[k] <= hi
+    assert SPACES.get("timing").calibrated and not d.calibrated
+
+
+def test_toml_space(tmp_path):
+    p = tmp_path / "mine.toml"
+    p.write_text('doc = "x"\nedges = [-20, 0, 20]\n[variables]\nmismatch_ms = [-20, 20]\n'
+                 '[fixed]\nbox_mass_pct = 5\n')
+    s = resolve_space(str(p))
+    assert s.name == "mine" and s.edges == (-20.0, 0.0, 20.0) and s.calibrated
+    assert s.sample(0, 0)["box_mass_pct"] == 5.0
+    p.write_text('[variables]\nmass = [0, 1]\n')
+    with pytest.raises(InputError, match="unknown knob"):
+        load_space(p)
+
+
+def test_build_run_changes_the_plant_only():
+    p = Params()
+    run = build_run({"box_mass_pct": 10.0, "friction_pct": -20.0, "shelf_height_mm": 20.0, "start_delay_ms": 30.0,
+                     "ee_dx1_mm": 5.0, "box_dx_mm": -2.0}, p)
+    assert run.plant_params.model.m_b == pytest.approx(1.1 * p.model.m_b)
+    assert run.plant_params.model.mu_w == pytest.approx(0.8 * p.model.mu_w)
+    assert run.plant_params.model.y_shelf == pytest.approx(p.model.y_shelf + 0.02)
+    assert run.start_delay == pytest.approx(0.03)
+    assert run.scenario.ee_offset[0] == pytest.approx(0.005) and run.scenario.box_dx == pytest.approx(-0.002)
+    assert p.model.m_b == 1.0      # frozen: nothing changed in place
+
+
+def test_delayed_start_holds_the_end_effectors(seed0_model):
+    from impact_lfd.execution import make_controller
+    from impact_lfd.plant import MujocoPlant
+    from impact_lfd.rollout import rollout
+
+    p = Params()
+    q0 = np.array(seed0_model.provenance["task"]["q0_mean"])
+    log = rollout(MujocoPlant(p), DelayedStart(make_controller("rs", seed0_model, p), 0.05), p, q0, t_end=0.1)
+    held = log.t < 0.05
+    assert np.abs(log.q[held][:, 3:] - q0[3:]).max() < 1e-4
+    assert np.abs(log.q[-1, 3:] - q0[3:]).max() > 1e-3      # and they move after
+
+
+def test_rows_survive_a_truncated_last_line(tmp_path):
+    p = tmp_path / "r.jsonl"
+    with RowWriter(p) as w:
+        w.write({"a": 1})
+        w.write({"a": float("nan")})
+    with p.open("a") as f:
+        f.write('{"a": 3, "b"')          # a writer killed mid-line
+    assert read_rows(p) == [{"a": 1}, {"a": None}]
+    with RowWriter(p) as w:
+        w.write({"a": 4})
+    assert read_rows(p) == [{"a": 1}, {"a": None}, {"a": 4}]
+
+
+def test_wilson_and_all_success_interval():
+    lo, hi = wilson(10, 10)
+    assert hi == pytest.approx(1.0) and 0.69 < lo < 0.73    # 0.722 (Wilson, not the exact 0.692)
+    assert wilson(0, 0) is None
+    pts = [(-50.0, False), (-30.0, True), (-5.0, True), (10.0, True), (35.0, False), (40.0, True)]
+    r = all_success_interval(pts)
+    assert r["interval_ms"] == [-30.0, 10.0] and r["nearest_failure_below_ms"] == -50.0
+    assert r["nearest_failure_above_ms"] == 35.0 and r["runs_inside"] == 3
+
+
+# --------------------------------------------------------------------------
+# failures, resume
+
+
+def test_a_run_that_raises_is_a_row_and_the_sweep_finishes(model_file, tmp_path):
+    def boom(model, params, solver=None):
+        raise RuntimeError("boom")
+
+    CONTROLLERS.register("boom", boom, "always raises (test)")
+    try:
+        s = sweep(model_file, 2, 0, tmp_path, controllers="rs,boom", backend=_thread_backend(), figures=False,
+                  progress=False)
+    finally:
+        CONTROLLERS.unregister("boom")
+    rows = _rows(tmp_path)
+    assert sorted(rows) == [(0, "boom"), (0, "rs"), (1, "boom"), (1, "rs")]
+    for i in (0, 1):
+        assert rows[(i, "boom")]["error"] == "RuntimeError: boom" and rows[(i, "boom")]["success"] is False
+        assert rows[(i, "rs")]["error"] is None and rows[(i, "rs")]["metrics"]["success"] is not None
+    assert s["controllers"]["boom"] == {"runs": 2, "success_rate": 0.0, "ci95": wilson(0, 2)}
+    assert json.loads((tmp_path / "analysis.json").read_text())["errors"] == {"rs": 0, "boom": 2}
+
+
+def test_a_perturbation_that_raises_in_a_worker_is_a_row(model_file, tmp_path):
+    space = tmp_path / "bad.toml"
+    space.write_text("[fixed]\nbox_mass_pct = -150\n")     # a negative box mass: ParameterError in the worker
+    s = sweep(model_file, 1, 0, tmp_path / "out", space=str(space), controllers="rs", workers=1, figures=False,
+              progress=False)
+    (row,) = _rows(tmp_path / "out").values()
+    assert row["error"].startswith("ParameterError") and "m_b" in row["error"]
+    assert s["controllers"]["rs"]["runs"] == 1 and s["controllers"]["rs"]["success_rate"] == 0.0
+
+
+def test_killed_sweep_resumes_with_every_run_once(model_file, tmp_path):
+    out = tmp_path / "out"
+    argv = [sys.executable, "-m", "impact_lfd", "sweep", str(model_file), "--runs", "5", "--seed", "1",
+            "--out", str(out), "--workers", "1", "--controllers", "rs", "--no-figures"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    rows_path = out / "runs.jsonl"
+    t0 = time.monotonic()
+    try:
+        while time.monotonic() - t0 < 120:
+            if rows_path.exists() and len(rows_path.read_text().splitlines()) >= 2:
+                break
+            assert proc.poll() is None, "the sweep ended before it could be killed"
+            time.sleep(0.02)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)          # the sweep and its worker
+        proc.wait()
+    n_killed = len(read_rows(rows_path, repair=False))
+    assert 2 <= n_killed < 5
+    with rows_path.open("a") as f:                   # as if it died mid-row
+        f.write('{"index": 4, "controller": "rs", "seed"')
+    r = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    keys = [(row["index"], row["controller"]) for row in read_rows(rows_path)]
+    assert sorted(keys) == [(i, "rs") for i in range(5)]          # every run exactly once
+    assert rows_path.read_text().count("\n") == 5
+    assert json.loads((out / "sweep.json").read_text())["controllers"]["rs"]["runs"] == 5
+
+
+# --------------------------------------------------------------------------
+# Dask
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_local_rows(model_file, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    kw = dict(controllers="rs,classical", figures=False, progress=False)
+    local = sweep(model_file, 3, 2, tmp_path / "local", workers=2, **kw)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        on_dask = sweep(model_file, 3, 2, tmp_path / "dask", dask=cluster.scheduler_address, **kw)
+    assert local["executor"] == "processes" and on_dask["executor"] == "dask" and on_dask["workers"] == 2
+    a, b = _rows(tmp_path / "local"), _rows(tmp_path / "dask")
+    assert len(a) == 6 and a == b
+    assert {k: v for k, v in local.items() if k not in ("runs_per_min", "executor")} == \
+        {k: v for k, v in on_dask.items() if k not in ("runs_per_min", "executor")}
+
+
+# --------------------------------------------------------------------------
+# the timing calibration
+
+
+@pytest.mark.slow
+def test_timing_calibration_within_5_ms(seed0_model, model_file, capsys):
+    table = timing_calibration(ModelBlob.from_path(model_file), None)
+    assert table["monotone"]
+    requested = [-60.0, -47.3, -31.1, -12.7, -2.2, 0.0, 1.4, 7.9, 26.6, 41.8, 60.0]
+    errors = []
+    for r in requested:
+        measured = calibration_point(seed0_model, shift_for_mismatch(table, r))
+        errors.append(measured - r)
+    with capsys.disabled():
+        print(f"\ntiming calibration: requested - measured max |error| {max(map(abs, errors)):.2f} ms "
+              f"over {len(requested)} points in [-60, 60] ms")
+    assert max(map(abs, errors)) <= 5.0, errors
+    # the timing space uses it: perturbation 0 of a sweep carries its calibrated shift
+    from impact_lfd.sweep import plan
+
+    (v,) = plan(SPACES.get("timing"), 1, 0, table)
+    assert v[SHIFT_KEY] == shift_for_mismatch(table, v["mismatch_ms"])
+
+
+# --------------------------------------------------------------------------
+# bad input: one line, exit code 2
+
+
+def _bad(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--runs", "0"], "--runs: count (a positive integer) must be an integer >= 1, got '0'"),
+    (["--runs", "many"], "must be an integer >= 1, got 'many'"),
+    (["--workers", "0"], "--workers: count (a positive integer) must be an integer >= 1"),
+    (["--space", "nope"], "unknown perturbation space 'nope'; valid spaces: default, timing, disturbance"),
+    (["--space", "missing.toml"], "no such file"),
+    (["--space", "BAD_TOML"], "is not valid TOML"),
+    (["--space", "BAD_KNOB"], "unknown knob(s) 'mass'"),
+    (["--controllers", "rs,nope"], "unknown controller(s) 'nope'; valid controllers: rs"),
+    (["--controllers", ""], "give a comma-separated list"),
+    (["--controllers", "rs,rs"], "names a controller twice"),
+    (["--dask", "http://127.0.0.1:8786"], "'http' is not a dask.distributed scheme"),
+    (["--dask", "somehost"], "give the scheduler as tcp://HOST:PORT"),
+    (["--dask", "tcp://127.0.0.1:8786", "--workers", "2"], "with --dask the cluster's workers run the jobs"),
+    (["--dask", "tcp://127.0.0.1:8786", "--dask-timeout", "0"], "positive number of seconds"),
+])
+def test_bad_values_are_one_line(extra, needle, model_file, tmp_path, capsys):
+    extra = [_bad(tmp_path, "bad.toml", "[variables\nx = 1") if a == "BAD_TOML" else
+             _bad(tmp_path, "knob.toml", "[variables]\nmass = [0, 1]\n") if a == "BAD_KNOB" else
+             str(tmp_path / a) if a == "missing.toml" else a for a in extra]
+    argv = ["sweep", str(model_file), "--runs", "2", "--out", str(tmp_path / "o"), *extra]
+    if "--runs" in extra:
+        argv[2:4] = []
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("impact-lfd: error: ") and needle in err[0], err
+    assert not (tmp_path / "o" / "runs.jsonl").exists()
+
+
+def test_dask_missing_or_unreachable_is_one_line(model_file, tmp_path, capsys, monkeypatch):
+    argv = ["sweep", str(model_file), "--runs", "1", "--out", str(tmp_path / "o"), "--dask", "tcp://127.0.0.1:9",
+            "--dask-timeout", "1"]
+    pytest.importorskip("distributed")
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no dask scheduler answered within 1 s" in err[0], err
+    monkeypatch.setitem(sys.modules, "distributed", None)       # as if dask were not installed
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "needs dask.distributed, which is not installed" in err[0] and "[cluster]" in err[0]
+
+
+def test_a_rerun_with_another_seed_is_refused(model_file, tmp_path):
+    (tmp_path / "sweep_config.json").write_text(json.dumps({"model_sha256": "x", "seed": 0, "space": {}}))
+    with pytest.raises(InputError, match="another model_sha256, space"):
+        sweep(model_file, 1, 0, tmp_path, backend=_thread_backend(), progress=False)
+
+
+def test_space_dataclass_rejects_bad_ranges():
+    with pytest.raises(InputError, match="finite low <= high"):
+        Space("x", "", (("box_mass_pct", 5.0, -5.0),))
+    assert DEFAULT.to_dict()["variables"]["box_mass_pct"] == [-20.0, 20.0]
