@@ -5,6 +5,9 @@
     python scripts/render_readme.py --from-run DIR --sweeps A.json B.json --ablation ABL/ablation.json
         # slim a reproduce run (DIR/summary.json, DIR/validation/validate.json), two seed
         # sweeps (scripts/seed_sweep.py) and an ablation into docs/results/, then re-render
+    python scripts/render_readme.py --robustness DEFAULT_DIR TIMING_DIR --scaling BENCH.json
+        # slim two 'impact-lfd sweep' outputs (--space default, --space timing) and
+        # scripts/bench_sweep.py's output into docs/results/, then re-render
 """
 
 import argparse
@@ -26,8 +29,11 @@ def main() -> int:
     ap.add_argument("--sweeps", type=Path, nargs=2, metavar=("SEEDS_0-9", "SEEDS_10-19"),
                     help="the two seed-sweep JSON files")
     ap.add_argument("--ablation", type=Path, help="DIR/ablation.json of 'impact-lfd ablate --seeds 0..19'")
+    ap.add_argument("--robustness", type=Path, nargs=2, metavar=("DEFAULT_DIR", "TIMING_DIR"),
+                    help="the output directories of 'impact-lfd sweep --space default' and '--space timing'")
+    ap.add_argument("--scaling", type=Path, help="the output of scripts/bench_sweep.py")
     args = ap.parse_args()
-    if args.from_run or args.sweeps or args.ablation:
+    if args.from_run or args.sweeps or args.ablation or args.robustness or args.scaling:
         RESULTS.mkdir(parents=True, exist_ok=True)
     if args.from_run:
         s = json.loads((args.from_run / "summary.json").read_text())
@@ -39,6 +45,13 @@ def main() -> int:
             write_json(RESULTS / results.FILES[key], results.slim_sweep(json.loads(path.read_text())))
     if args.ablation:
         write_json(RESULTS / results.FILES["ablation"], results.slim_ablation(json.loads(args.ablation.read_text())))
+    if args.robustness:
+        for key, d in zip(("sweep_default", "sweep_timing"), args.robustness, strict=True):
+            write_json(RESULTS / results.FILES[key],
+                       results.slim_robustness(json.loads((d / "sweep.json").read_text()),
+                                               json.loads((d / "analysis.json").read_text())))
+    if args.scaling:
+        write_json(RESULTS / results.FILES["sweep_scaling"], json.loads(args.scaling.read_text()))
     readme = (ROOT / "README.md").read_text()
     new = results.render(readme, results.load(RESULTS))
     if args.check:

@@ -164,24 +164,36 @@ def test_a_perturbation_that_raises_in_a_worker_is_a_row(model_file, tmp_path):
     assert s["controllers"]["rs"]["runs"] == 1 and s["controllers"]["rs"]["success_rate"] == 0.0
 
 
-def test_killed_sweep_resumes_with_every_run_once(model_file, tmp_path):
-    out = tmp_path / "out"
-    argv = [sys.executable, "-m", "impact_lfd", "sweep", str(model_file), "--runs", "5", "--seed", "1",
-            "--out", str(out), "--workers", "1", "--controllers", "rs", "--no-figures"]
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+def _start_and_signal(argv, env, rows_path: Path, sig, rows: int = 2) -> subprocess.Popen:
+    """Start the sweep in its own process group; once ``rows`` rows are written, send ``sig`` to the group
+    (SIGKILL: the sweep and its workers die; SIGINT: Ctrl-C in a terminal)."""
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
-    rows_path = out / "runs.jsonl"
     t0 = time.monotonic()
     try:
         while time.monotonic() - t0 < 120:
-            if rows_path.exists() and len(rows_path.read_text().splitlines()) >= 2:
+            if rows_path.exists() and len(rows_path.read_text().splitlines()) >= rows:
                 break
-            assert proc.poll() is None, "the sweep ended before it could be killed"
+            assert proc.poll() is None, "the sweep ended before it could be stopped"
             time.sleep(0.02)
     finally:
-        os.killpg(proc.pid, signal.SIGKILL)          # the sweep and its worker
-        proc.wait()
+        os.killpg(proc.pid, sig)
+    return proc
+
+
+def _argv(model_file, out: Path, runs: int) -> list[str]:
+    return [sys.executable, "-m", "impact_lfd", "sweep", str(model_file), "--runs", str(runs), "--seed", "1",
+            "--out", str(out), "--workers", "1", "--controllers", "rs", "--no-figures"]
+
+
+def test_killed_sweep_resumes_with_every_run_once(model_file, tmp_path):
+    out = tmp_path / "out"
+    argv = _argv(model_file, out, 5)
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    rows_path = out / "runs.jsonl"
+    proc = _start_and_signal(argv, env, rows_path, signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert proc.returncode == -signal.SIGKILL
     n_killed = len(read_rows(rows_path, repair=False))
     assert 2 <= n_killed < 5
     with rows_path.open("a") as f:                   # as if it died mid-row
@@ -192,6 +204,21 @@ def test_killed_sweep_resumes_with_every_run_once(model_file, tmp_path):
     assert sorted(keys) == [(i, "rs") for i in range(5)]          # every run exactly once
     assert rows_path.read_text().count("\n") == 5
     assert json.loads((out / "sweep.json").read_text())["controllers"]["rs"]["runs"] == 5
+
+
+def test_ctrl_c_keeps_the_rows_and_says_so(model_file, tmp_path):
+    out = tmp_path / "out"
+    argv = _argv(model_file, out, 4)
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    rows_path = out / "runs.jsonl"
+    proc = _start_and_signal(argv, env, rows_path, signal.SIGINT, rows=1)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and err.strip().splitlines()[-1] == "impact-lfd: interrupted", err
+    assert "Traceback" not in err
+    text = rows_path.read_text()
+    assert text.endswith("\n") and len(read_rows(rows_path, repair=False)) == text.count("\n") >= 1
+    assert subprocess.run(argv, env=env, capture_output=True, timeout=300).returncode == 0
+    assert sorted((r["index"], r["controller"]) for r in read_rows(rows_path)) == [(i, "rs") for i in range(4)]
 
 
 # --------------------------------------------------------------------------

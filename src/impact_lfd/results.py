@@ -32,6 +32,9 @@ FILES = {
     "seeds_a": "seed_sweep_0-9.json",        # scripts/seed_sweep.py --first 0 --seeds 10
     "seeds_b": "seed_sweep_10-19.json",      # scripts/seed_sweep.py --first 10 --seeds 10
     "ablation": "ablation.json",             # impact-lfd ablate --seeds 0..19
+    "sweep_default": "sweep_default.json",   # impact-lfd sweep --space default (slim sweep.json + analysis.json)
+    "sweep_timing": "sweep_timing.json",     # impact-lfd sweep --space timing
+    "sweep_scaling": "sweep_scaling.json",   # scripts/bench_sweep.py
 }
 _MARK = re.compile(r"(<!-- table: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end table: (?P=name) -->)", re.S)
 
@@ -75,6 +78,20 @@ def slim_ablation(a: dict[str, Any]) -> dict[str, Any]:
 
 def slim_sweep(sweep: dict[str, Any]) -> dict[str, Any]:
     return {k: sweep[k] for k in ("seeds", "table", "ratios", "demos_success", "demos_total")}
+
+
+#: what the robustness tables read from a sweep's analysis.json
+_ANALYSIS_KEYS = ("seed", "model_sha256", "space", "controllers", "runs", "rows", "errors", "mismatch", "all_success",
+                  "peak_vel_error_ratio", "calibration", "invocations", "by_knob")
+
+
+def slim_robustness(sweep: dict[str, Any], analysis: dict[str, Any]) -> dict[str, Any]:
+    """A sweep's ``sweep.json`` and the parts of its ``analysis.json`` the README uses."""
+    a = {k: analysis[k] for k in _ANALYSIS_KEYS if k in analysis}
+    if "calibration" in a:   # the table is in DIR/calibration.json; keep its error
+        a["calibration"] = {"error": a["calibration"]["error"], "controller": a["calibration"]["controller"],
+                            "monotone": a["calibration"]["monotone"]}
+    return {"sweep": sweep, "analysis": a}
 
 
 # --------------------------------------------------------------------------
@@ -268,6 +285,115 @@ def task(d: dict[str, Any]) -> str:
         f"{a['final_angle_difference_deg']:.3f}°.\n")
 
 
+def _ms(x) -> str:
+    return "–" if x is None else f"{x:+.1f}"
+
+
+def _pct(x) -> str:
+    return "–" if x is None else f"{100 * x:.1f} %"
+
+
+def _ci(ci) -> str:
+    return "–" if ci is None else f"[{100 * ci[0]:.1f}, {100 * ci[1]:.1f}] %"
+
+
+def robustness(d: dict[str, Any]) -> str:
+    """Per sweep and controller: success with its Wilson interval, the all-success mismatch interval, the
+    nearest failures, runs that raised."""
+    rows = []
+    for key in ("sweep_default", "sweep_timing"):
+        sw, an = d[key]["sweep"], d[key]["analysis"]
+        for c in [c for c in ORDER if c in sw["controllers"]]:
+            s, a = sw["controllers"][c], an["all_success"][c]
+            iv = a["interval_ms"]
+            rows.append([f"`{sw['space']}`", str(sw["runs"]), f"`{c}`", _pct(s["success_rate"]), _ci(s["ci95"]),
+                         "–" if iv is None else f"{iv[0]:+.1f} … {iv[1]:+.1f} ({a['runs_inside']} runs)",
+                         f"{_ms(a['nearest_failure_below_ms'])} / {_ms(a['nearest_failure_above_ms'])}",
+                         str(an["errors"][c])])
+    return _table(["space", "perturbations", "controller", "success", "Wilson 95 %",
+                   "all succeed over mismatch [ms]", "nearest failure below / above [ms]", "runs that raised"], rows)
+
+
+def robustness_timing(d: dict[str, Any]) -> str:
+    """The ``timing`` sweep per mismatch bin: success and median peak velocity error near the impacts."""
+    sw = d["sweep_timing"]["sweep"]
+    b = sw["bins"]
+    ctl = [c for c in ORDER if c in b]
+    e = b["edges"]
+    rows = []
+    for i in range(len(e) - 1):
+        row = [f"{e[i]:+.0f} … {e[i + 1]:+.0f}"]
+        row += [_f(b[c]["success_rate"][i] * 100 if b[c]["success_rate"][i] is not None else None, ".0f")
+                for c in ctl]
+        row += [_f(b[c]["peak_vel_error_median"][i]) for c in ctl]
+        rows.append(row)
+    return _table(["mismatch [ms]", *[f"`{c}` success [%]" for c in ctl],
+                   *[f"`{c}` median peak vel. error [m/s]" for c in ctl]], rows)
+
+
+def robustness_summary(d: dict[str, Any]) -> str:
+    """The robustness findings in sentences, from the two sweeps."""
+    dfl, tim = d["sweep_default"], d["sweep_timing"]
+    rs = dfl["sweep"]["controllers"]["rs"]
+    base = [c for c in ORDER[1:] if c in dfl["sweep"]["controllers"]]
+    lines = [f"- `default`, {dfl['sweep']['runs']} perturbations: RS succeeds in {_pct(rs['success_rate'])} "
+             f"(Wilson 95 % {_ci(rs['ci95'])}); " + ", ".join(
+                 f"`{c}` {_pct(dfl['sweep']['controllers'][c]['success_rate'])}" for c in base) + "."]
+    a = tim["analysis"]
+    iv = a["all_success"]["rs"]["interval_ms"]
+    lines.append(f"- `timing`, {tim['sweep']['runs']} perturbations: RS succeeds in every run over "
+                 + ("no interval" if iv is None else f"{iv[0]:+.1f} … {iv[1]:+.1f} ms") + " of requested mismatch ("
+                 f"nearest failures {_ms(a['all_success']['rs']['nearest_failure_below_ms'])} / "
+                 f"{_ms(a['all_success']['rs']['nearest_failure_above_ms'])} ms; – is none).")
+    for c in [c for c in ORDER[1:] if c in a["all_success"]]:
+        x = a["all_success"][c]
+        iv = x["interval_ms"]
+        lines.append(f"  `{c}`: the failures nearest to zero mismatch are at {_ms(x['nearest_failure_below_ms'])} "
+                     f"ms and {_ms(x['nearest_failure_above_ms'])} ms, so all its runs succeed over "
+                     + ("no interval around 0" if iv is None else f"{iv[0]:+.1f} … {iv[1]:+.1f} ms") + ".")
+    r = a.get("peak_vel_error_ratio", {})
+    for c in [c for c in ORDER[1:] if c in r]:
+        x = r[c]
+        lines.append(f"- Over |mismatch| ≥ {r['min_abs_mismatch_ms']:.0f} ms (`timing`), `{c}`'s median peak "
+                     f"velocity error near the impacts is {_f(x['ratio_of_medians'], '.2f')}× RS's "
+                     f"({_f(x['baseline_median'])} vs {_f(x['rs_median'])} m/s; median of the per-perturbation "
+                     f"ratios {_f(x['median_of_ratios'], '.2f')}, {x['pairs']} pairs; {x['without_impact']} "
+                     "perturbations where either run has no impact are left out).")
+    cal = a.get("calibration")
+    if cal:
+        e = cal["error"][cal["controller"]]
+        lines.append(f"- Timing calibration (`{cal['controller']}`, measured − requested mismatch over its "
+                     f"{e['runs']} runs): median |error| {e['median_abs_ms']:.2f} ms, 95th percentile "
+                     f"{e['p95_abs_ms']:.2f} ms, max {e['max_abs_ms']:.2f} ms.")
+    return "\n".join(lines) + "\n"
+
+
+def scaling(d: dict[str, Any]) -> str:
+    """Runs/min of the same sweep on 1 and 2 local processes and a 2-worker dask LocalCluster."""
+    s = d["sweep_scaling"]
+    r = s["runs_per_min"]
+    one = r["processes_1"]["median"]
+    labels = {"processes_1": ("local processes", 1), "processes_2": ("local processes", 2),
+              "dask_localcluster_2": ("dask.distributed LocalCluster", 2)}
+    rows = [[name, str(w), f"{r[k]['median']:.0f}", ", ".join(f"{x:.0f}" for x in r[k]["all"]),
+             f"{r[k]['median'] / one:.2f}×"] for k, (name, w) in labels.items()]
+    return _table(["executor", "workers", "runs/min (median)", f"each of {s['repeats']} repeats",
+                   "vs 1 local worker"], rows) + (
+        f"\n{s['perturbations']} perturbations of `{s['space']}` × {', '.join(s['controllers'])} "
+        f"({s['runs_per_sweep']} runs) per sweep, on {s['cores']} cores; 2 local workers give "
+        f"{s['speedup_2_over_1']:.2f}× one, the LocalCluster {s['dask_over_local_2']:.2f}× 2 local workers. "
+        f"The 1-minute load average during the benchmark was {min(s['load_average_1min']):.1f}–"
+        f"{max(s['load_average_1min']):.1f} (other work on the same 2 cores).\n")
+
+
+def scaling_full(d: dict[str, Any]) -> str:
+    """The invocations of the ``default`` sweep: rows, wall time and runs/min of each."""
+    inv = d["sweep_default"]["analysis"].get("invocations", [])
+    rows = [[", ".join(i["controllers"]), str(i["runs"]), str(i["new_rows"]), f"{i['wall_s']:.0f}",
+             f"{i['runs_per_min']:.0f}", f"{i['workers']} ({i['executor']})"] for i in inv]
+    return _table(["controllers", "perturbations", "new runs", "wall [s]", "runs/min", "workers"], rows)
+
+
 #: table name -> renderer
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "validation": validation, "per-event": per_event, "ratios": ratios, "success": success,
@@ -278,6 +404,11 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "lifting-force": lifting_force,
     "demos": demos,
     "task": task,
+    "robustness": robustness,
+    "robustness-timing": robustness_timing,
+    "robustness-summary": robustness_summary,
+    "scaling": scaling,
+    "scaling-full": scaling_full,
 }
 
 

@@ -15,7 +15,7 @@ Outputs in ``DIR``::
     runs.jsonl           one row per run, appended (flushed, fsynced) as each finishes
     sweep.json           success rates with Wilson 95 % intervals, bins over the mismatch, runs/min
     analysis.json        the intervals of all-success, the peak velocity error ratios, per-knob bins,
-                         the timing calibration and its error
+                         the timing calibration and its error, every invocation's rows, wall time, runs/min
     sweep_config.json    model hash, seed and space: a rerun must match it
     calibration.json     the timing calibration (spaces with mismatch_ms)
     figures/*.png        success and peak velocity error against the mismatch; success against each knob
@@ -478,14 +478,17 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFA
         if own:
             backend.shutdown()
     rpm = (60.0 * n_new / (t_last - t_first)) if n_new and t_last > t_first else None
-    if rpm is None and (out / SUMMARY).exists():
-        import json
-
-        rpm = json.loads((out / SUMMARY).read_text()).get("runs_per_min")
+    history = _invocations(out)
+    if rpm is None and history:
+        rpm = history[-1]["runs_per_min"]
+    wall = time.perf_counter() - t_all
+    if n_new:
+        history.append({"new_rows": n_new, "wall_s": wall, "runs_per_min": rpm, "workers": backend.workers,
+                        "executor": backend.kind, "controllers": list(controllers), "runs": runs})
     mine = [rows[k] for k in sorted(rows) if k[0] < runs and k[1] in controllers]
     summary = summarize(mine, runs, space, controllers, rpm, backend.workers, backend.kind)
     analysis = analyze(mine, runs, space, controllers, cal)
-    analysis.update(seed=seed, model_sha256=blob.sha256, wall_s=time.perf_counter() - t_all, new_rows=n_new)
+    analysis.update(seed=seed, model_sha256=blob.sha256, wall_s=wall, new_rows=n_new, invocations=history)
     write_json(out / SUMMARY, summary)
     write_json(out / ANALYSIS, analysis)
     if figures and mine:
@@ -496,6 +499,24 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFA
         raise SweepStopped(f"a worker process died ({type(stopped).__name__}); {len(mine)} of "
                            f"{runs * len(controllers)} runs are in {rows_path}: rerun the same command to finish")
     return summary
+
+
+def _invocations(out: Path) -> list[dict[str, Any]]:
+    """The earlier invocations that added rows to ``out`` (from its analysis.json and sweep.json)."""
+    import json
+
+    try:
+        prev = json.loads((out / ANALYSIS).read_text())
+        summ = json.loads((out / SUMMARY).read_text())
+    except (OSError, ValueError):
+        return []
+    if "invocations" in prev:
+        return list(prev["invocations"])
+    if not prev.get("new_rows"):     # written before invocations were recorded: its last one
+        return []
+    return [{"new_rows": prev["new_rows"], "wall_s": prev.get("wall_s"), "runs_per_min": summ.get("runs_per_min"),
+             "workers": summ.get("workers"), "executor": summ.get("executor"), "controllers": prev.get("controllers"),
+             "runs": prev.get("runs")}]
 
 
 # --------------------------------------------------------------------------
