@@ -80,6 +80,11 @@ CASES: list[tuple[str, list[str]]] = [
     ("import-demos: no impacts", ["import-demos", "{tmp}/still.csv", "--out", "{tmp}/d2.npz"]),
     ("view: missing run", ["view", "{tmp}/none.npz"]),
     ("export-model: output not .xml", ["export-model", "--out", "{tmp}/scene.txt"]),
+    ("sweep: zero runs", ["sweep", "{tmp}/none.npz", "--runs", "0", "--out", "{tmp}/s"]),
+    ("sweep: unknown space", ["sweep", "{tmp}/none.npz", "--runs", "2", "--space", "chaos", "--out", "{tmp}/s"]),
+    ("sweep: unknown controller", ["sweep", "{tmp}/none.npz", "--runs", "2", "--controllers", "rs,pid",
+                                   "--out", "{tmp}/s"]),
+    ("sweep: bad Dask address", ["sweep", "{tmp}/none.npz", "--runs", "2", "--dask", "http://x", "--out", "{tmp}/s"]),
 ]
 
 

@@ -1,9 +1,11 @@
-"""Registers the built-in controllers, plants, scenarios and detectors (imported by the registries)."""
+"""Registers the built-in controllers, plants, scenarios, detectors and perturbation spaces (imported by the
+registries)."""
 
 from __future__ import annotations
 
+from impact_lfd import perturbations as _pt
 from impact_lfd import scenarios as _sc
-from impact_lfd.registry import CONTROLLERS, DETECTORS, PLANTS, SCENARIOS
+from impact_lfd.registry import CONTROLLERS, DETECTORS, PLANTS, SCENARIOS, SPACES
 
 
 def _mujoco(params):
@@ -90,3 +92,6 @@ for _s in (_sc.DisturbedEEPush(), _sc.ImpactTimingLatePulse()):
 # runs that a figure needs and the reproduction's scenario table leaves out (fig. 4-13)
 SCENARIOS.register("lift_offset", _sc.LiftOffset(), _sc.LiftOffset.__doc__.strip().splitlines()[0],
                    tags=("figure",))
+
+for _space in (_pt.DEFAULT, _pt.TIMING, _pt.DISTURBANCE):
+    SPACES.register(_space.name, _space, _space.doc)
