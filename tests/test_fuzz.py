@@ -79,7 +79,8 @@ def test_the_parameter_parser_accepts_or_says_why(item):
 
 
 _HEAD = "demo,t,x_b,y_b,theta_b,x_1,y_1,x_2,y_2,u_1x,u_1y,u_2x,u_2y"
-_CELL = st.one_of(st.floats(-2, 2).map(repr), st.sampled_from(["nan", "", "x", "1e400", "-0"]), st.integers(0, 3).map(str))
+_CELL = st.one_of(st.floats(-2, 2).map(repr), st.sampled_from(["nan", "", "x", "1e400", "-0"]),
+                  st.integers(0, 3).map(str))
 
 
 @FUZZ

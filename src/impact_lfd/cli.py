@@ -406,7 +406,8 @@ def cmd_execute(args) -> int:
     _config(out, params)
     ev = " ".join(f"{k}={v:.3f}" if v is not None else f"{k}=--" for k, v in m["events"].items())
     pk = m["peak_error_near_impacts"]
-    print(f"{args.scenario} / {args.controller} / {args.plant} / detector {args.detector}: {'ok' if m['success'] else 'FAIL'} {ev}")
+    print(f"{args.scenario} / {args.controller} / {args.plant} / detector {args.detector}: "
+          f"{'ok' if m['success'] else 'FAIL'} {ev}")
     if not m["success"]:
         print(f"  failure: {m['failure']}")
     place = f"{m['placement_error_m'] * 1e3:.2f} mm" if m["success"] else "–"
@@ -514,6 +515,9 @@ def cmd_import_demos(args) -> int:
     npz, js = save_demos(out, logs, params, None, "imported")
     _config(npz, params)
     print(f"imported {len(logs)} demonstrations from {args.csv}; wrote {npz} and {js}")
+    return 0
+
+
 def cmd_sweep(args) -> int:
     from impact_lfd.sweep import sweep
 
@@ -536,7 +540,8 @@ def cmd_bench(args) -> int:
     from impact_lfd.io import check_output_file, write_json
 
     out = check_output_file(args.out, suffix=".json", force=args.force)
-    res = bench(solver=args.solver or "piqp", quick=args.quick, progress=lambda s: print(f"  bench: {s}", file=sys.stderr))
+    res = bench(solver=args.solver or "piqp", quick=args.quick,
+                progress=lambda s: print(f"  bench: {s}", file=sys.stderr))
     write_json(out, res)
     for k, v in res["step_us"].items():
         print(f"{k:>12s} step {v['median']:6.1f} us (floor {res['floor_us'][k]:6.1f} us, "

@@ -36,7 +36,7 @@ import numpy as np
 from impact_lfd.errors import InputError
 from impact_lfd.log import EVENTS, RolloutLog
 from impact_lfd.params import Params
-from impact_lfd.state import NQ, Q_NAMES, U_NAMES
+from impact_lfd.state import Q_NAMES, U_NAMES
 
 __all__ = ["COLUMNS", "FORCE_COLUMNS", "VELOCITY_COLUMNS", "export_csv", "import_csv", "logs_from_rows"]
 

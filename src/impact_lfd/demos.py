@@ -52,8 +52,9 @@ def generate_demos(n: int, seed: int, params: Params | None = None, plant_name: 
 
     ``detector``: the registered impact detector that drives the mode switches (default ``contact``).
     """
-    from impact_lfd.registry import DETECTORS
     from tqdm import tqdm
+
+    from impact_lfd.registry import DETECTORS
 
     params = params or Params()
     logs = []

@@ -511,7 +511,8 @@ class DetectorParams(_Validated):
     eval_noise_vel: float = 1e-3
     match_window: float = 0.05
 
-    _positive = ("observer_gain", "observer_gain_noisy", "ee_force_threshold", "shelf_force_threshold", "jerk_margin", "jerk_bound_ee",
+    _positive = ("observer_gain", "observer_gain_noisy", "ee_force_threshold", "shelf_force_threshold", "jerk_margin",
+                 "jerk_bound_ee",
                  "jerk_bound_corner", "match_window")
     _nonneg = ("noise_sigmas", "sensor_noise_pos", "sensor_noise_vel", "sensor_noise_seed", "eval_noise_pos",
                "eval_noise_vel")

@@ -25,7 +25,6 @@ from impact_lfd.model import ACTUATOR_NAMES, build_model, dof_adr, qpos_adr
 from impact_lfd.params import Params
 from impact_lfd.state import BOX, NQ, THETA, Contacts, Plant, State, check_box_force, check_input
 
-
 _SKIP_VEL = mujoco.mjtStage.mjSTAGE_VEL
 
 
