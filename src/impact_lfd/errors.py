@@ -22,6 +22,18 @@ class InputError(ImpactLfdError, ValueError):
     """Bad user input (command-line argument, output path, ...)."""
 
 
+class ConditioningError(InputError):
+    """A new task instance (box offset, shelf offset) is outside what the conditioned references can reach.
+
+    Attributes:
+        supported: ``{"box_x_offset": (lo, hi), "shelf_height_offset": (lo, hi)}`` [m].
+    """
+
+    def __init__(self, message: str, supported: dict | None = None):
+        self.supported = dict(supported or {})
+        super().__init__(message)
+
+
 class DataFileError(ImpactLfdError):
     """A data file (demonstrations, model, run) is unreadable or of another schema.
 

@@ -306,6 +306,96 @@ class ProMP:
         m = np.array(mean_w, dtype=float).reshape(self.Z, self.Q)
         return ProMP(m, None, self.centres.copy(), self.h, self.t_bw, self.t_fw, self.names, m[None].copy())
 
+    def condition(self, t, y, names: Sequence[str] | None = None, sigma_y: float = 1e-4, *,
+                  yd=None, sigma_yd: float | None = None, prior_cov: np.ndarray | None = None) -> ProMP:
+        """Gaussian conditioning of the weight distribution on via points (Paraschos et al., beyond the thesis).
+
+        The thesis fits ``w ~ N(mu_w, Sigma_w)`` (2-10, 2-11) and evaluates
+        ``mu_xi(t) = psi(t) mu_w`` (2-13), ``Sigma_xi(t) = psi(t) Sigma_w psi(t)^T`` (2-14)
+        and ``d mu_xi / dt = dpsi(t) mu_w`` (2-15, 2-16); it never conditions. Observing
+        ``y* = Psi^T w + eps``, ``eps ~ N(0, Sigma_y*)``, where the columns of ``Psi`` are
+        the rows of ``psi(t_k)`` (2-6) (or of ``dpsi(t_k)`` for a velocity) picked out by
+        the conditioned signals, Bayes' rule for jointly Gaussian variables gives::
+
+            mu_w'    = mu_w + Sigma_w Psi (Sigma_y* + Psi^T Sigma_w Psi)^-1 (y* - Psi^T mu_w)
+            Sigma_w' = Sigma_w - Sigma_w Psi (Sigma_y* + Psi^T Sigma_w Psi)^-1 Psi^T Sigma_w
+
+        and the conditioned trajectory distribution follows from (2-13, 2-14) with
+        ``mu_w', Sigma_w'``. Solved with :func:`numpy.linalg.solve` (no explicit inverse).
+
+        Args:
+            t: via-point time(s) [s], scalar or (n,), inside the domain.
+            y: desired values, (len(names),) for scalar t or (n, len(names)); NaN entries
+                are not conditioned.
+            names: the conditioned signals (default: all, in order).
+            sigma_y: standard deviation of the via-point noise Sigma_y* = sigma_y^2 I
+                [unit of the signal] (> 0).
+            yd: optional desired time derivatives, same shape as ``y`` (NaN: free),
+                conditioned through ``dpsi`` (2-16).
+            sigma_yd: their noise std [unit/s] (default ``sigma_y``).
+            prior_cov: optional (Z Q, Z Q) covariance added to Sigma_w before
+                conditioning. Sigma_w (2-11) has rank <= D - 1: with five
+                demonstrations it can only move the mean inside the demonstrated
+                spread; a prior such as :meth:`smooth_prior` lets a via point far
+                outside it be reached with a smooth deformation.
+
+        Returns:
+            A new ProMP (same basis) with ``mean_w = mu_w'`` and ``cov_w = Sigma_w'``
+            (explicit, no per-demonstration weights).
+        """
+        names = self.names if names is None else tuple(names)
+        cols = [self.index(n) for n in names]
+        ta = np.atleast_1d(self.check_domain(t))
+        rows, targets, noise = [], [], []
+        sy = float(sigma_y)
+        syd = sy if sigma_yd is None else float(sigma_yd)
+        if not (math.isfinite(sy) and sy > 0 and math.isfinite(syd) and syd > 0):
+            raise LearningError(f"conditioning: sigma_y = {sigma_y!r}, sigma_yd = {sigma_yd!r} must be finite and > 0")
+        phi, dphi = rbf_basis(ta, self.centres, self.h, derivative=True)
+        for vals, B, s in ((y, phi, sy), (yd, dphi, syd)):
+            if vals is None:
+                continue
+            v = np.asarray(vals, dtype=float).reshape(ta.size, len(cols))
+            for k in range(ta.size):
+                for j, q in enumerate(cols):
+                    if math.isfinite(v[k, j]):
+                        row = np.zeros((self.Z, self.Q))
+                        row[:, q] = B[k]
+                        rows.append(row.reshape(-1))
+                        targets.append(v[k, j])
+                        noise.append(s * s)
+        if not rows:
+            raise LearningError("conditioning: no finite via-point value given")
+        Psi = np.array(rows).T                                  # (Z Q, m)
+        S = self.cov_w if prior_cov is None else self.cov_w + np.asarray(prior_cov, dtype=float)
+        mu = self.mean_w.reshape(-1)
+        SPsi = S @ Psi                                          # Sigma_w Psi
+        G = Psi.T @ SPsi + np.diag(noise)                       # Sigma_y* + Psi^T Sigma_w Psi
+        G = 0.5 * (G + G.T)
+        K = np.linalg.solve(G, SPsi.T).T                        # Sigma_w Psi G^-1
+        mu_c = mu + K @ (np.array(targets) - Psi.T @ mu)
+        S_c = S - K @ SPsi.T
+        S_c = 0.5 * (S_c + S_c.T)
+        return ProMP(mu_c.reshape(self.Z, self.Q), S_c, self.centres.copy(), self.h, self.t_bw, self.t_fw,
+                     self.names)
+
+    def smooth_prior(self, std, length: float, names: Sequence[str] | None = None) -> np.ndarray:
+        """A (Z Q, Z Q) prior covariance for :meth:`condition`: per signal, independent
+        weights correlated over the centres, ``std^2 exp(-(c_u - c_v)^2 / (2 length^2))``.
+
+        ``std`` [unit]: a scalar or one per name; ``length`` [s] the time scale of the
+        deformation that conditioning may add; signals not named get no prior.
+        """
+        names = self.names if names is None else tuple(names)
+        stds = np.broadcast_to(np.asarray(std, dtype=float), (len(names),))
+        d = self.centres[:, None] - self.centres[None, :]
+        C = np.exp(-(d * d) / (2.0 * float(length) ** 2))
+        P = np.zeros((self.Z, self.Q, self.Z, self.Q))
+        for n, s in zip(names, stds, strict=True):
+            q = self.index(n)
+            P[:, q, :, q] = s * s * C
+        return P.reshape(self.Z * self.Q, self.Z * self.Q)
+
     # -- shape ---------------------------------------------------------------
 
     @property
