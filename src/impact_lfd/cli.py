@@ -101,6 +101,22 @@ def _add_plant(p: argparse.ArgumentParser) -> None:
                    help="physics (default mujoco): " + ", ".join(PLANTS.names()))
 
 
+def _offset(what: str):
+    """argparse type: a finite offset in metres, with a one-line message naming ``what``."""
+    import math
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            v = math.nan
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{what} must be a finite number of metres, got {text!r}")
+        return v
+
+    return parse
+
+
 def _solver(text: str) -> str:
     from impact_lfd.control.solvers import solver_names
 
@@ -218,6 +234,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="overwrite an existing --out")
     _add_params(p)
     _add_detector(p)
+    p.add_argument("--box-x-offset", type=_offset("--box-x-offset"), default=None, metavar="DX",
+                   help="new task instance: the box starts DX [m] to the side of the nominal task; the "
+                        "references are conditioned on it (beyond the thesis)")
+    p.add_argument("--shelf-height-offset", type=_offset("--shelf-height-offset"), default=None, metavar="DH",
+                   help="new task instance: the shelf top moves DH [m] up (the plant changes); the references "
+                        "are conditioned on it")
+    p.add_argument("--no-condition", action="store_true",
+                   help="run the offsets with the unconditioned mean, for comparison")
 
     p = sub.add_parser("reproduce", help="run the whole pipeline and write a report")
     p.add_argument("--out", default="reproduce_out", help="output directory (default: reproduce_out)")
@@ -349,12 +373,31 @@ def cmd_execute(args) -> int:
     params = _with_ref_acceleration(_overridden(_params_of(model), args), args)
     t0 = time.perf_counter()
     params = _with_detector(params, args)
-    log, m = run_execution(model, args.scenario, args.controller, args.plant, params, solver=args.solver,
-                           detector=args.detector)
+    offsets = args.box_x_offset is not None or args.shelf_height_offset is not None
+    header = {"model": str(args.model), "scenario": args.scenario, "controller": args.controller,
+              "plant": args.plant}
+    if offsets:
+        from impact_lfd.execution import run_conditioned
+        from impact_lfd.generalization import task_params
+
+        if args.scenario != "nominal":
+            raise InputError("--box-x-offset / --shelf-height-offset run the nominal scenario on a new task "
+                             f"instance; drop --scenario {args.scenario}")
+        dx, dh = args.box_x_offset or 0.0, args.shelf_height_offset or 0.0
+        log, m = run_conditioned(model, dx, dh, condition=not args.no_condition, controller=args.controller,
+                                 plant=args.plant, params=params, solver=args.solver, detector=args.detector)
+        args.scenario = m["scenario"]
+        header.update(scenario=m["scenario"], box_x_offset=dx, shelf_height_offset=dh,
+                      conditioned=not args.no_condition)
+        params = task_params(params, dh)
+    elif args.no_condition:
+        raise InputError("--no-condition needs --box-x-offset and/or --shelf-height-offset")
+    else:
+        log, m = run_execution(model, args.scenario, args.controller, args.plant, params, solver=args.solver,
+                               detector=args.detector)
+    header["params"] = params.to_dict()
     js = out.with_suffix(".json")
-    save_rollouts(out, [log], kind="execution",
-                  header={"model": str(args.model), "scenario": args.scenario, "controller": args.controller,
-                          "plant": args.plant, "params": params.to_dict()})
+    save_rollouts(out, [log], kind="execution", header=header)
     write_json(js, m)
     _config(out, params)
     ev = " ".join(f"{k}={v:.3f}" if v is not None else f"{k}=--" for k, v in m["events"].items())

@@ -248,3 +248,18 @@ def run_execution(model, scenario, controller: str = "rs", plant: str = "mujoco"
     m["description"] = setup.description
     log.meta["metrics"] = m
     return log, m
+
+
+def run_conditioned(model, dx: float, dh: float, condition: bool = True, controller: str = "rs",
+                    plant: str = "mujoco", params: Params | None = None, *, solver: str | None = None,
+                    detector="contact") -> tuple[RolloutLog, dict[str, Any]]:
+    """One execution on a new task instance: the box ``dx`` [m] to the side, the shelf top ``dh`` [m] up.
+
+    With ``condition`` the ProMPs are conditioned on the instance (Gaussian conditioning of the weights,
+    :mod:`impact_lfd.generalization`); without, the unconditioned mean runs on it. Raises
+    :class:`~impact_lfd.errors.ConditioningError` (with the supported range) before any rollout when
+    (dx, dh) is out of reach.
+    """
+    from impact_lfd.generalization import run_conditioned as _run
+
+    return _run(model, dx, dh, condition, controller, plant, params, solver=solver, detector=detector)
