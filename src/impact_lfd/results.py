@@ -35,6 +35,7 @@ FILES = {
     "bench": "bench.json",                   # impact-lfd bench --out docs/results/bench.json (full, quiet machine)
     "detect": "detect.json",                 # slim detect.json of impact-lfd detect-eval --seeds 0..19
     "bad_inputs": "bad_inputs.json",         # python scripts/bad_inputs.py (checked by tests/test_bad_inputs.py)
+    "generalization": "generalization.json",  # scripts/generalization_map.py --model SEED0_MODEL --n 11
 }
 _MARK = re.compile(r"(<!-- table: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end table: (?P=name) -->)", re.S)
 
@@ -348,6 +349,42 @@ def bad_inputs(d: dict[str, Any]) -> str:
     return _table(["bad input", "command", "exit", "message"], rows)
 
 
+def _reason(f: str | None) -> str:
+    """A failure reason in a few words: the error's type, or the success check that failed."""
+    if not f:
+        return ""
+    head = f.split(":", 1)[0]
+    if head.endswith("Error") or head.endswith("Diverged"):
+        return head
+    return f.split(" at ", 1)[0].split(" (", 1)[0]
+
+
+def generalization(d: dict[str, Any]) -> str:
+    """RS success per shelf-height offset over the box offsets (``scripts/generalization_map.py``),
+    conditioned references against the unconditioned mean."""
+    g = d["generalization"]
+    dxs = g["box_x_offsets"]
+    rows = []
+    for k, dh in enumerate(g["shelf_height_offsets"]):
+        c, u = g["conditioned"]["success"][k], g["unconditioned"]["success"][k]
+        why = sorted({_reason(f) for f, ok in zip(g["unconditioned"]["failure"][k], u, strict=True) if not ok})
+        whyc = sorted({_reason(f) for f, ok in zip(g["conditioned"]["failure"][k], c, strict=True) if not ok})
+        rows.append([f"{dh * 100:+.0f}", f"{sum(c)}/{len(c)}", ", ".join(whyc) or "–", f"{sum(u)}/{len(u)}",
+                     ", ".join(why) or "–"])
+    s = g["summary"]
+    r = g["supported_range"]
+    out = _table(["shelf offset [cm]", "conditioned: success", "conditioned: failures",
+                  "unconditioned mean: success", "unconditioned: failures"], rows)
+    return out + (f"\nBox x offsets {dxs[0] * 100:+.0f} … {dxs[-1] * 100:+.0f} cm in {len(dxs)} steps per row; "
+                  f"{s['cells']} task instances. Conditioned {s['conditioned_success']}/{s['cells']}, "
+                  f"unconditioned {s['unconditioned_success']}/{s['cells']}; within ±5 cm of both: conditioned "
+                  f"{s['conditioned_success_within_5cm']}, unconditioned {s['unconditioned_success_within_5cm']}; "
+                  f"{len(s['conditioned_only'])} instances succeed conditioned only, "
+                  f"{len(s['unconditioned_only'])} unconditioned only. Supported range: box "
+                  f"{r['box_x_offset'][0] * 100:+.1f} … {r['box_x_offset'][1] * 100:+.1f} cm, shelf "
+                  f"{r['shelf_height_offset'][0] * 100:+.1f} … {r['shelf_height_offset'][1] * 100:+.1f} cm.\n")
+
+
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "validation": validation, "per-event": per_event, "ratios": ratios, "success": success,
     "ratios-10-19": lambda d: ratios(d, "seeds_b", seed0=False),
@@ -360,6 +397,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "speed": speed,
     "bad-inputs": bad_inputs,
     "detect": detect,
+    "generalization": generalization,
 }
 
 
