@@ -71,7 +71,7 @@ def test_zero_offset_leaves_the_mean_unchanged(seed0_model):
 
 
 def test_offsets_move_the_via_points(seed0_model):
-    from impact_lfd.generalization import crossing_time, condition_model
+    from impact_lfd.generalization import condition_model, crossing_time
 
     dx, dh = 0.04, -0.03
     c = condition_model(seed0_model, dx, dh)
