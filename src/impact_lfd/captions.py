@@ -202,9 +202,50 @@ def _fig_C_5(stem: str, s: Summary) -> str:
             "against the pose tasks', as in the thesis.")
 
 
+def _fig_3_2(stem: str, s: Summary) -> str:
+    return ("Fig. 3-2. First-order-hold extension of a position (x_1 of demonstration 0) around the grasp: "
+            "the data of mode 0 (free motion) is continued past its end along its last velocity, and the data "
+            "of mode 1 (lifting) back before its start, so that each mode's ProMP has data on both sides of "
+            "the impact. Look for: the crosses (impact-phase samples) are not used by either mode.")
+
+
+def _fig_3_3(stem: str, s: Summary) -> str:
+    return ("Fig. 3-3. Zero-order-hold extension of a force (lambda_N1 of demonstration 0) around the grasp: "
+            "each mode's force is held constant beyond its own data. Look for: the mode-0 force stays at zero "
+            "up to and past the contact, the mode-1 force is held at its first value before the grasp.")
+
+
+def _fig_3_7(stem: str, s: Summary) -> str:
+    return ("Fig. 3-7. Every demonstration extended to the same instants (the mode's domain, dashed), so that "
+            "one ProMP can be fit per mode over a common time axis although the demonstrations reach their "
+            "impacts at different times. Look for: filled markers are recorded data, open markers the "
+            "extension; the legend gives how many samples were added backwards and forwards per demonstration.")
+
+
+def _fig_D(stem: str, s: Summary) -> str:
+    what = {"figD-1": "the inputs u of mode 0 (free motion)", "figD-2": "the end-effector positions of mode 0",
+            "figD-3": "the inputs u of mode 1 (lifting)",
+            "figD-4": "the box pose and normal forces of mode 1"}.get(stem[:6], "the learned signals")
+    return (f"Fig. {stem[3:6]}. Every learned signal: {what}, the extended data of each demonstration "
+            "and the ProMP's mean +- 2 sigma band over the mode's domain. Look for: the band is narrow where "
+            "the demonstrations agree and widens near the impacts, where their timing differs.")
+
+
+def _validate(stem: str, s: Summary) -> str:
+    case = stem[len("validate_"):]
+    return (f"Cross-validation case '{case}': the same open-loop test simulated in MuJoCo and in the "
+            "thesis's ODE model (eq. 4-2). Look for: the two curves lie on top of each other; the table above "
+            "gives the relative error of each compared quantity.")
+
+
 def _peaking(stem: str, s: Summary) -> str:
-    return ("RS vs the classical baselines: tracking-error norms and input norm over time (peaking phenomenon; an "
-            "error is blank where its controller feeds none back).")
+    sc = stem.split("_vs_classical_")[-1].removesuffix("_zoom") if "_vs_classical_" in stem else "?"
+    zoom = " Zoomed on the impacts." if stem.endswith("_zoom") else ""
+    return (f"Peaking, scenario '{sc}': RS vs the classical baselines, the norms of the position and velocity "
+            "tracking errors and of the input over time (an error is blank where its controller feeds none "
+            "back). Look for: the classical errors and input spike near the demonstrated impact times, RS's "
+            "do not; event lines are drawn per controller, and a controller that never reached an event is "
+            "marked so in the legend." + zoom)
 
 
 #: file-stem prefix -> caption function; a stem matches its prefix exactly or followed by "_"
@@ -213,6 +254,8 @@ CAPTIONS: dict[str, Callable[[str, Summary], str]] = {
     "fig4-9": _fig_4_9, "fig4-10": _fig_4_10, "fig4-11": _fig_4_11, "fig4-12": _fig_4_12, "fig4-13": _fig_4_13,
     "fig4-14": _fig_4_14, "fig4-15": _fig_4_15, "fig4-16": _fig_4_16, "figC-1": _fig_C_1, "figC-2": _fig_C_2,
     "figC-3": _fig_C_3, "figC-4": _fig_C_4, "figC-5": _fig_C_5, "peaking": _peaking,
+    "fig3-2": _fig_3_2, "fig3-3": _fig_3_3, "fig3-7": _fig_3_7, "figD-1": _fig_D, "figD-2": _fig_D,
+    "figD-3": _fig_D, "figD-4": _fig_D, "validate": _validate,
 }
 
 

@@ -7,7 +7,7 @@
     DIR/runs/<scenario>_<controller>_<plant>.npz (+ .json)   every execution log and its metrics
     DIR/validation/                    ODE vs MuJoCo cross-validation
     DIR/figures/*.png                  learning and execution figures
-    DIR/report.md                      a self-contained report
+    DIR/report.md, DIR/report.html     the report (the HTML self-contained: figures embedded, videos linked)
     DIR/videos/*.mp4                   unless ``video=False``
     DIR/summary.json                   every number, written after each stage ("complete": false/true)
 """
@@ -28,7 +28,7 @@ MARKER = "summary.json"
 N_DEMOS = 5
 #: what a previous run leaves in DIR (removed with ``force``)
 RUN_OUTPUTS = ("demos.npz", "demos.json", "model.npz", "model.json", "runs", "validation", "figures",
-               "videos", "report.md", MARKER)
+               "videos", "report.md", "report.html", MARKER)
 #: the scenario shown in the RS vs classical videos
 VIDEO_SCENARIO = "disturbed"
 #: further RS vs classical side-by-side videos (late contacts: the classical baseline stalls short of the box)

@@ -8,8 +8,14 @@ RS / baseline comparisons the report and the command line print.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
+
+#: what a table shows for a value a run does not have (a failed run, a missing event)
+DASH = "–"
+#: no table in the report is wider than this (tests/test_report.py checks it)
+MAX_COLUMNS = 9
 
 
 def _placement(m) -> str:
@@ -19,7 +25,7 @@ def _placement(m) -> str:
 
 def _f(x, fmt: str = ".3g", scale: float = 1.0) -> str:
     if x is None:
-        return "--"
+        return DASH
     if isinstance(x, bool):
         return "yes" if x else "**no**"
     try:
@@ -120,8 +126,106 @@ def header_section(summary: dict[str, Any]) -> list[str]:
     if summary.get("stages_failed"):
         L.append("**Failed stages:** " + "; ".join(f"{k}: {v}" for k, v in summary["stages_failed"].items())
                  + "\n")
-    L.append(INTRO)
+    L += headline_section(summary) + departures_section(summary) + [HOW_TO_READ, INTRO]
     return L
+
+
+HOW_TO_READ = """\
+## How to read this
+
+Two robot "hands" (points) must catch a box by hitting its sides at speed, lift it
+and put it on a shelf. Each hit is an *impact*: the velocity jumps within a few
+milliseconds, and never at exactly the time the demonstrations had it. A controller
+that compares the robot with a *time-indexed* reference (the classical baselines)
+sees a huge velocity error whenever robot and reference are on opposite sides of an
+impact, and pushes hard against it (the *peaking phenomenon*). Reference spreading
+(RS) keeps one reference per contact mode, each extended beyond its impact, and
+switches between them when the contact is detected, so its error stays small. So:
+in the tables, **lower peak errors and input near the impacts are better, and a ratio
+RS / baseline below 1 means RS peaks less**; "success" means the box ended on the
+shelf. In the figures, the vertical lines are the impact events; in the videos the
+badge says whether the run placed the box, and the strip chart under the scene shows
+the velocity-error and input norms over time. A "–" means the run has no such value
+(it failed, or never reached that event); the reason is given beside it.
+"""
+
+
+def _success_count(ex: dict[str, Any], ctl: str) -> tuple[int, int]:
+    runs = [d[ctl] for d in ex.values() if ctl in d]
+    return sum(bool(m.get("success")) for m in runs), len(runs)
+
+
+def headline_section(summary: dict[str, Any]) -> list[str]:
+    """RS against each baseline: success counts and peak-velocity-error ratios, and the seeds they hold over."""
+    ex = summary.get("executions") or {}
+    if not ex:
+        return ["## Headline\n", f"{DASH} (no executions in this run)\n"]
+    seed = summary.get("seed")
+    seeds = summary.get("seeds")
+    seed_text = (f"seeds {', '.join(map(str, seeds))}" if seeds else
+                 f"seed {seed} only: this run holds no multi-seed data (`impact-lfd ablate` and "
+                 "`scripts/seed_sweep.py` run more seeds)")
+    n_rs, n = _success_count(ex, "rs")
+    L = ["## Headline\n",
+         f"Over the {n} execution scenarios of this run ({seed_text}), RS placed the box in "
+         f"**{n_rs} of {n}**. Against each baseline (ratio < 1: RS's velocity error peaks less near the "
+         "impacts; median and range over the scenarios both controllers completed):\n"]
+    rows = []
+    for b in _baselines():
+        nb, nn = _success_count(ex, b)
+        if not nn:
+            continue
+        failed = {sc: r for sc, r in baseline_failed(summary, b).items() if r}
+        both = [sc for sc, d in ex.items() if d.get("rs", {}).get("success") and d.get(b, {}).get("success")]
+        ratios = peak_velocity_ratios(summary, b)
+        r = sorted(ratios[sc] for sc in both if ratios.get(sc) is not None)
+        med = _f(_median(r), ".3f") if r else DASH
+        rng = f"{r[0]:.3f}–{r[-1]:.3f}" if r else DASH
+        rows.append([f"`{b}`", f"{n_rs}/{n}", f"{nb}/{nn}", med, rng, str(len(r)),
+                     "; ".join(f"{sc} ({why})" for sc, why in failed.items()) or "none"])
+    L.append(_table(["baseline", "RS placed [runs]", "baseline placed [runs]",
+                     "RS / baseline peak vel. error, median [-]", "range [-]", "scenarios compared [-]",
+                     "baseline failed in (reason)"], rows) + "\n")
+    return L
+
+
+def _median(v: list[float]) -> float:
+    v = sorted(v)
+    k = len(v) // 2
+    return v[k] if len(v) % 2 else 0.5 * (v[k - 1] + v[k])
+
+
+#: per departure key: (unit, what it changes); the sizes come from the run's parameters
+DEPARTURE_TEXT = {
+    "ee_joint_damping": ("N s/m", "viscous damping on the end-effector slides (the QPs compensate for it)"),
+    "ground_damping": ("N s/m", "extra linear damping of each box-corner contact with the floor or shelf"),
+    "loop_baumgarte_kd": ("1/s", "Baumgarte velocity gain on the kinematic loops (4-19)"),
+    "loop_point": ("-", "the box-fixed point each kinematic loop and contact Jacobian uses"),
+}
+
+
+def departures_section(summary: dict[str, Any]) -> list[str]:
+    """The departures from the thesis model, their sizes read from the run's parameters."""
+    from impact_lfd.params import Departures
+
+    dep = (summary.get("params") or {}).get("departures")
+    if not dep:
+        return ["## Departures from the thesis model\n", f"{DASH} (the run's parameters are not in its summary)\n"]
+    thesis = Departures.as_written()
+    rows = []
+    for k, v in dep.items():
+        if k == "name":
+            continue
+        unit, what = DEPARTURE_TEXT.get(k, ("", k.replace("_", " ")))
+        tv = getattr(thesis, k, None)
+        mark = "" if v == tv else " (departs)"
+        rows.append([f"`{k}`", f"{_f(v, 'g')}{mark}", _f(tv, "g"), unit, what])
+    name = dep.get("name", "?")
+    return ["## Departures from the thesis model\n",
+            f"This run uses the `{name}` variant. The thesis's contact law is nearly elastic and has no joint "
+            "damping; as written its closed loop does not settle, so these terms are added (the thesis value "
+            "is the `as_written` variant; `impact-lfd ablate` measures each one's effect):\n",
+            _table(["departure", "this run", "thesis", "unit", "what it changes"], rows) + "\n"]
 
 
 def demos_section(summary: dict[str, Any]) -> list[str]:
@@ -139,8 +243,8 @@ def demos_section(summary: dict[str, Any]) -> list[str]:
         rows.append([d, _f(s.get("success")), *(_f(ev.get(k), ".3f") for k in
                      ("first_ee_contact", "grasp_complete", "first_shelf_contact", "placed")),
                      s.get("first_ee"), s.get("first_corner")])
-    L.append(_table(["demo", "success", "first EE contact", "grasp complete", "first shelf contact",
-                     "placed", "first EE", "first corner"], rows) + "\n")
+    L.append(_table(["demo", "success", "first EE contact [s]", "grasp complete [s]", "first shelf contact [s]",
+                     "placed [s]", "first EE [side]", "first corner [side]"], rows) + "\n")
     return L
 
 
@@ -157,7 +261,8 @@ def learning_section(summary: dict[str, Any]) -> list[str]:
         for name, sg in md["signals"].items():
             rows.append([i, f"`{name}`", _f(sg["rms_residual"], ".3e"), _f(sg["range"], ".3g"),
                          sg["unit"], _f(sg.get("velocity_error_rel"), ".2e")])
-    L.append(_table(["mode", "signal", "RMS residual", "range", "unit", "rel. velocity error"], rows))
+    L.append(_table(["mode", "signal", "RMS residual [unit]", "range [unit]", "unit",
+                     "rel. velocity error [-]"], rows))
     L.append(f"\n**Boundary-issue ratio** (velocity error of the mode-0 fit at the end of the original "
              f"data, without / with extension): {_f(lrn.get('boundary_issue_ratio'))} "
              "(> 1: the extension removes the ProMP boundary issue).\n")
@@ -184,38 +289,48 @@ def _executions_intro(ex: dict[str, Any]) -> list[str]:
     return L
 
 
-def _metrics_row(sc: str, ctl: str, m: dict[str, Any]) -> list[str]:
-    """One row of the metrics table: success, events reached, placement, forces, peaks, RMS errors."""
+def _outcome_row(sc: str, ctl: str, m: dict[str, Any]) -> list[str]:
+    """One row of the outcome table: success (or the failure's reason), events reached, placement, grip."""
     ev = m.get("events") or {}
     nev = sum(v is not None for v in ev.values()) if ev else 0
+    ok = "yes" if m.get("success") else f"**no**: {m.get('failure') or 'unknown reason'}"
+    return [sc, f"`{ctl}`", ok, f"{nev}/4", m.get("first_ee") or DASH, m.get("first_corner") or DASH,
+            _placement(m), _f(m.get("min_normal_force_N_mode1"), ".2f")]
+
+
+def _errors_row(sc: str, ctl: str, m: dict[str, Any]) -> list[str]:
+    """One row of the error table: peaks near the impacts and RMS tracking errors per mode."""
     pk = m.get("peak_error_near_impacts") or {}
     rms = m.get("rms_tracking_error") or {}
     r0, r1 = rms.get("mode0") or {}, rms.get("mode1") or {}
-    fail = "" if m.get("success") else f" ({m.get('failure')})"
-    return [sc, ctl, _f(m.get("success")) + fail, f"{nev}/4", m.get("first_ee"),
-            m.get("first_corner"), _placement(m), _f(m.get("min_normal_force_N_mode1"), ".2f"),
-            _f(pk.get("position"), ".2f", 1e3),
+    return [sc, f"`{ctl}`", _f(pk.get("position"), ".2f", 1e3),
             _f(pk.get("velocity"), ".3f"), _f(m.get("peak_input_near_impacts_N"), ".1f"),
             _f(r0.get("position"), ".2f", 1e3), _f(r0.get("velocity"), ".3f"),
             _f(r1.get("position"), ".2f", 1e3), _f(r1.get("velocity"), ".3f")]
 
 
-def _metrics_table(ex: dict[str, Any]) -> list[str]:
-    """Every (scenario, controller) run's metrics, controllers in :data:`execution.CONTROLLERS` order."""
+def _runs(ex: dict[str, Any]):
     from impact_lfd.execution import CONTROLLERS
 
-    rows = []
     for sc, d in ex.items():
         for ctl in CONTROLLERS:
-            m = d.get(ctl)
-            if m is None:
-                continue
-            rows.append(_metrics_row(sc, ctl, m))
-    return [_table(["scenario", "ctrl", "success", "events", "first EE", "first corner",
-                    "placement err [mm]", "min lambda_N mode 1 [N]", "peak pos err near impacts [mm]",
-                    "peak vel err near impacts [m/s]", "peak input near impacts [N]",
-                    "RMS pos mode 0 [mm]", "RMS vel mode 0", "RMS pos mode 1 [mm]", "RMS vel mode 1"],
-                   rows) + "\n"]
+            if d.get(ctl) is not None:
+                yield sc, ctl, d[ctl]
+
+
+def _metrics_table(ex: dict[str, Any]) -> list[str]:
+    """Every (scenario, controller) run's metrics, in two tables (outcome; errors), controllers in
+    :data:`execution.CONTROLLERS` order."""
+    return ["**Outcome** of each run:\n",
+            _table(["scenario", "controller", "box placed", "events reached [of 4]", "first EE [side]",
+                    "first corner [side]", "placement error [mm]", "min lambda_N while lifting [N]"],
+                   [_outcome_row(sc, ctl, m) for sc, ctl, m in _runs(ex)]) + "\n",
+            "**Tracking errors** of each run (peaks within +-50 ms of the events it reached; RMS over each "
+            "mode):\n",
+            _table(["scenario", "controller", "peak pos. error [mm]", "peak vel. error [m/s]",
+                    "peak input [N]", "RMS pos. mode 0 [mm]", "RMS vel. mode 0 [m/s]", "RMS pos. mode 1 [mm]",
+                    "RMS vel. mode 1 [m/s]"],
+                   [_errors_row(sc, ctl, m) for sc, ctl, m in _runs(ex)]) + "\n"]
 
 
 def _event_times_table(ex: dict[str, Any]) -> list[str]:
@@ -226,16 +341,16 @@ def _event_times_table(ex: dict[str, Any]) -> list[str]:
             ev = m.get("events") or {}
             rows.append([sc, ctl, *(_f(ev.get(k), ".3f") for k in
                                     ("first_ee_contact", "grasp_complete", "first_shelf_contact", "placed"))])
-    return ["Event times per run [s]:\n",
-            _table(["scenario", "ctrl", "first EE contact", "grasp complete", "first shelf contact",
-                    "placed"], rows) + "\n"]
+    return ["Event times per run (– where the run never reached the event):\n",
+            _table(["scenario", "controller", "first EE contact [s]", "grasp complete [s]",
+                    "first shelf contact [s]", "placed [s]"], rows) + "\n"]
 
 
 def _ratio_section(summary: dict[str, Any], ex: dict[str, Any]) -> list[str]:
     """RS / baseline ratios of the peak velocity error near impacts, both windows, failures marked."""
     L = ["### RS / baseline ratio of the peak velocity error near impacts\n",
          "(< 1: RS's error peaks less. Where a baseline failed, its peaks are taken near the "
-         "events it reached, so the ratio is not a like-for-like comparison and is marked; -- where it "
+         "events it reached, so the ratio is not a like-for-like comparison and is marked; – where it "
          "reached no event at all.)\n",
          "Two windows: +-50 ms around the events each run reached (`peak_error_near_impacts`), and "
          "+-50 ms around the mean *demonstrated* event times (`peak_error_near_demonstrated_impacts`), "
@@ -250,7 +365,8 @@ def _ratio_section(summary: dict[str, Any], ex: dict[str, Any]) -> list[str]:
                 row.append(_f(r, ".3f") + (" (baseline failed)" if f and metric == "peak_error_near_impacts"
                                            else ""))
         rows.append(row)
-    L.append(_table(["scenario"] + [h for b in _baselines() for h in (f"RS / {b}", f"RS / {b}, demonstrated windows")],
+    L.append(_table(["scenario"] + [h for b in _baselines() for h in (f"RS / {b} [-]",
+                                                                     f"RS / {b}, demonstrated windows [-]")],
                     rows) + "\n")
     return L
 
@@ -263,7 +379,7 @@ def _per_event_section(ex: dict[str, Any]) -> list[str]:
     L = [f"### Peak velocity error per event, {' / '.join(CONTROLLERS)} [m/s]\n",
          "(within +-50 ms of each event; where a time-indexed reference, averaged over "
          "demonstrations with different event times, changes velocity before the actual event, or "
-         "is tracked through an impact, its error peaks; -- where the run never reached the event.)\n"]
+         "is tracked through an impact, its error peaks; – where the run never reached the event.)\n"]
     rows = []
     for sc, d in ex.items():
         row = [sc]
@@ -273,10 +389,10 @@ def _per_event_section(ex: dict[str, Any]) -> list[str]:
                 try:
                     vals.append(_f(d[ctl]["peak_error_near_impacts"]["per_event"][e]["velocity"], ".3f"))
                 except (KeyError, TypeError):
-                    vals.append("--")
+                    vals.append(DASH)
             row.append(" / ".join(vals))
         rows.append(row)
-    L.append(_table(["scenario", *EVENTS], rows) + "\n")
+    L.append(_table(["scenario", *(f"{e.replace('_', ' ')} [m/s]" for e in EVENTS)], rows) + "\n")
     return L
 
 
@@ -310,10 +426,11 @@ def ode_executions_section(summary: dict[str, Any]) -> list[str]:
     for sc, d in exo.items():
         for ctl, m in d.items():
             pk = m.get("peak_error_near_impacts") or {}
-            rows.append([sc, ctl, _f(m.get("success")), _placement(m),
+            ok = "yes" if m.get("success") else f"**no**: {m.get('failure') or 'unknown reason'}"
+            rows.append([sc, f"`{ctl}`", ok, _placement(m),
                          _f(pk.get("velocity"), ".3f"), _f(m.get("peak_input_near_impacts_N"), ".1f")])
     return ["### Nominal executions on the ODE plant\n",
-            _table(["scenario", "ctrl", "success", "placement err [mm]", "peak vel err [m/s]",
+            _table(["scenario", "controller", "box placed", "placement error [mm]", "peak vel. error [m/s]",
                     "peak input [N]"], rows) + "\n"]
 
 
@@ -343,16 +460,27 @@ def cross_validation_section(summary: dict[str, Any], out: Path) -> list[str]:
     L = ["## Cross-validation: MuJoCo vs the ODE model\n",
          "Open-loop test cases simulated on both plants; relative error |MuJoCo - ODE| / |ODE| per "
          "quantity, and whether it is within the tolerance.\n",
-         _table(["case", "quantity", "ODE", "MuJoCo", "rel. error", "tolerance", ""],
+         _table(["case", "quantity", "ODE [unit of the quantity]", "MuJoCo [same unit]", "rel. error [-]",
+                 "tolerance [-]", "within tolerance"],
                 _cross_validation_rows(cv)) + "\n"]
-    figs = [Path(f) for f in cv.get("figures", [])]
-    for f in figs:
-        try:
-            L.append(f"![{f.stem}]({f.relative_to(out).as_posix()})")
-        except ValueError:
-            pass
+    for f in (Path(f) for f in cv.get("figures", [])):
+        rel = _relative(f, out)
+        if rel is not None:
+            L.append(_figure(rel, summary))
     L.append("")
     return L
+
+
+def _relative(f: Path, out: Path) -> str | None:
+    """``f`` relative to the report's directory ``out`` (``f`` absolute, relative to the working directory,
+    or already relative to ``out``); None if it lies elsewhere."""
+    for base in (Path.cwd(), None):
+        g = f if f.is_absolute() or base is None else base / f
+        try:
+            return g.resolve().relative_to(out.resolve()).as_posix()
+        except ValueError:
+            continue
+    return f.as_posix() if not f.is_absolute() and (out / f).exists() else None
 
 
 def wall_times_section(summary: dict[str, Any]) -> list[str]:
@@ -360,7 +488,13 @@ def wall_times_section(summary: dict[str, Any]) -> list[str]:
     wt = summary.get("wall_time_s") or {}
     if not wt:
         return []
-    return ["## Wall times\n", _table(["stage", "s"], [[k, _f(v, ".1f")] for k, v in wt.items()]) + "\n"]
+    rows = [[k.replace("_", " "), _f(v, ".1f")] for k, v in wt.items() if k in STAGES]
+    return ["## Wall times\n", _table(["stage", "wall time [s]"], rows) + "\n"]
+
+
+#: the pipeline stages the wall-time table shows (the summary's other timing keys are internal)
+STAGES = ("demos", "learning", "executions", "learning_figures", "cross_validation", "figures", "videos",
+          "report", "total")
 
 
 def figures_section(summary: dict[str, Any]) -> list[str]:
@@ -379,17 +513,32 @@ def figures_section(summary: dict[str, Any]) -> list[str]:
 
 
 def _figure(f: str, summary: dict[str, Any]) -> str:
-    """One figure's Markdown: its caption in bold (where it has one) and the image."""
+    """One figure's Markdown: the image, then its caption paragraph ``*Figure `stem`.* ...``."""
     from impact_lfd.captions import caption
 
     stem = Path(f).stem
-    c = caption(stem, summary)
-    head = f"**{c} (`{stem}`)**\n\n" if c else ""
-    return f"{head}![{stem}]({Path(f).as_posix()})\n"
+    c = caption(stem, summary) or f"{stem.replace('_', ' ')}."
+    return f"![{stem}]({Path(f).as_posix()})\n\n*Figure `{stem}`.* {c}\n"
+
+
+#: what each video shows (by name prefix)
+VIDEO_TEXT = {
+    "demo_": "a demonstration (the scripted noisy demonstrator the ProMPs learn from)",
+    "side_by_side": "RS (left) and the textbook `classical` baseline (right) on a common clock",
+    "rs_": "RS alone", "classical_": "the textbook `classical` baseline alone",
+}
+
+
+def _video_text(name: str) -> str:
+    for k, v in VIDEO_TEXT.items():
+        if name.startswith(k):
+            sc = name[len(k):].lstrip("_")
+            return v + (f", scenario `{sc}`" if sc and not k == "demo_" else "")
+    return name
 
 
 def videos_section(summary: dict[str, Any]) -> list[str]:
-    """Links to the rendered videos, or why none were rendered."""
+    """Links to the rendered videos (the HTML report plays them), or why none were rendered."""
     v = summary.get("videos") or {}
     L = ["## Videos\n"]
     if "error" in v:
@@ -397,24 +546,40 @@ def videos_section(summary: dict[str, Any]) -> list[str]:
     elif "skipped" in v:
         L.append(f"Not rendered ({v['skipped']}).\n")
     else:
+        L.append("Each video plays in real time and 10x slower within 40 ms of every impact event; the strip "
+                 "chart under the scene shows the velocity-error and input norms with the events marked, the "
+                 "badge whether the run placed the box.\n")
         for name, info in (v.get("files") or {}).items():
             if "path" in info:
-                L.append(f"* [{name}]({Path(info['path']).as_posix()}) ({info.get('frames')} frames)")
+                size = f"{info['width']}x{info['height']}, " if info.get("width") else ""
+                L.append(f"* [{name}]({Path(info['path']).as_posix()}): {_video_text(name)} "
+                         f"({size}{info.get('frames')} frames)")
             else:
-                L.append(f"* {name}: failed ({info.get('error')})")
+                L.append(f"* {name}: {DASH} failed ({info.get('error')})")
         L.append("")
     return L
 
 
-def write_report(path, summary: dict[str, Any]) -> Path:
-    """The self-contained Markdown report of one :func:`impact_lfd.pipeline.reproduce` run.
-
-    Figure paths of the cross-validation are written relative to the report's directory.
-    """
-    path = Path(path)
+def report_markdown(summary: dict[str, Any], out: Path) -> str:
+    """The report's Markdown text; paths relative to the report's directory ``out``."""
     L = (header_section(summary) + demos_section(summary) + learning_section(summary)
          + executions_section(summary) + ode_executions_section(summary)
-         + cross_validation_section(summary, path.parent) + wall_times_section(summary)
+         + cross_validation_section(summary, Path(out)) + wall_times_section(summary)
          + figures_section(summary) + videos_section(summary))
-    path.write_text("\n".join(L) + "\n")
+    return "\n".join(L) + "\n"
+
+
+def write_report(path, summary: dict[str, Any]) -> Path:
+    """The Markdown report of one :func:`impact_lfd.pipeline.reproduce` run, and beside it the same as a
+    self-contained ``report.html`` (figures embedded, videos playable; :func:`impact_lfd.report_html.to_html`).
+
+    Figure paths of the cross-validation are written relative to the report's directory.
+    Returns the Markdown file's path.
+    """
+    from impact_lfd.report_html import to_html
+
+    path = Path(path)
+    text = report_markdown(summary, path.parent)
+    path.write_text(text)
+    path.with_suffix(".html").write_text(to_html(text, path.parent))
     return path
