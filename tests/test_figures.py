@@ -7,7 +7,7 @@ import copy
 import numpy as np
 import pytest
 
-from impact_lfd import captions, plots_exec, plots_learning, plots_refs
+from impact_lfd import captions, figstyle, plots_exec, plots_learning, plots_refs
 from impact_lfd.errors import InputError
 from impact_lfd.log import LIFT
 from impact_lfd.params import Params
@@ -18,8 +18,7 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(autouse=True)
 def _low_dpi(monkeypatch):
-    for mod in (plots_exec, plots_learning, plots_refs):     # the content, not the resolution, is under test
-        monkeypatch.setattr(mod, "DPI", 40)
+    monkeypatch.setattr(figstyle, "DPI", 40)     # the content, not the resolution, is under test
 
 
 def _png(paths, name: str) -> None:

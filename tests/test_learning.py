@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 
+from impact_lfd import figstyle
 from impact_lfd import learning as L
 from impact_lfd.errors import (
     DataFileError,
@@ -494,7 +495,7 @@ def test_event_order_checked():
 def test_plots_render(tmp_path, monkeypatch):
     from impact_lfd import plots_learning as PL
 
-    monkeypatch.setattr(PL, "DPI", 40)            # the content, not the resolution, is under test
+    monkeypatch.setattr(figstyle, "DPI", 40)      # the content, not the resolution, is under test
     logs = make_demos(2, seed=3)
     paths = PL.plot_all(L.learn(logs, Params()), logs, tmp_path / "figs")
     assert [p.name for p in paths] == [

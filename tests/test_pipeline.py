@@ -81,7 +81,7 @@ def test_report_mentions_every_scenario(tmp_path):
     assert peak_velocity_ratios(s) == {sc: 0.25 for sc in SCENARIOS}          # the textbook baseline
     # a failed baseline's ratio is marked, a successful one's is not (baselines in registry order)
     rows = [ln for ln in text.splitlines() if ln.startswith("| nominal | 0.250")]
-    assert rows == ["| nominal | 0.250 (baseline failed) | -- | 0.500 | -- |"]
+    assert rows == ["| nominal | 0.250 (baseline failed) | – | 0.500 | – |"]
 
 
 def test_reproduce_refuses_previous_run(tmp_path, capsys):

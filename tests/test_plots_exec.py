@@ -6,7 +6,7 @@ import pickle
 
 import pytest
 
-from impact_lfd import execution, plots_exec
+from impact_lfd import execution, figstyle, plots_exec
 from impact_lfd.demos import generate_demos, task_statistics
 from impact_lfd.learning import fit_classical, learn
 from impact_lfd.params import Params
@@ -34,7 +34,7 @@ def counted(monkeypatch):
         return real(log, controller, **kw)
 
     monkeypatch.setattr(execution, "tracking_error", counting)
-    monkeypatch.setattr(plots_exec, "DPI", 40)
+    monkeypatch.setattr(figstyle, "DPI", 40)
     return calls
 
 

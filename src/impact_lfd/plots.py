@@ -9,22 +9,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from impact_lfd.state import C_CORNER, C_EE  # noqa: E402
+from impact_lfd import figstyle
+from impact_lfd.state import C_CORNER, C_EE
 
 PLANT_STYLE = {"ode": dict(color="k", lw=1.6, label="ODE (eq. 4-2)"),
                "mujoco": dict(color="tab:orange", lw=1.2, ls="--", label="MuJoCo")}
-
-
-def _finish(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 def plot_validation(traces, out_dir) -> list[Path]:
@@ -32,7 +21,8 @@ def plot_validation(traces, out_dir) -> list[Path]:
     out_dir = Path(out_dir)
     paths = []
     for case, per_plant in traces.items():
-        fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+        fig, ax = figstyle.new(1, 3, size=(13, 3.6), sharex=False)
+        axes = ax[0]
         for plant, runs in per_plant.items():
             tr = next(iter(runs.values()))
             st = PLANT_STYLE[plant]
@@ -67,9 +57,7 @@ def plot_validation(traces, out_dir) -> list[Path]:
                 axes[1].set(xlabel="t [s]", ylabel="floor friction λT3 + λT4 [N]")
                 axes[2].plot(tr.t, tr.qd[:, 0], **st)
                 axes[2].set(xlabel="t [s]", ylabel="box velocity [m/s]")
-        for a in axes:
-            a.grid(alpha=0.3)
         axes[-1].legend(loc="best", fontsize=8)
         fig.suptitle(f"validation case '{case}': MuJoCo vs the ODE model")
-        paths.append(_finish(fig, out_dir / f"validate_{case}.png"))
+        paths.append(figstyle.save(fig, out_dir, f"validate_{case}.png"))
     return paths

@@ -21,11 +21,14 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from impact_lfd.log import EVENTS, FREE, IMPACT1, IMPACT2, LIFT, RolloutLog
+from impact_lfd import figstyle
+from impact_lfd.figstyle import EVENT_COLORS, coincide  # noqa: F401  (re-exported)
+from impact_lfd.figstyle import events as _events
+from impact_lfd.figstyle import new as _new
+from impact_lfd.figstyle import save as _save
+from impact_lfd.log import FREE, IMPACT1, IMPACT2, LIFT, RolloutLog
 from impact_lfd.plots_refs import DEMO_COLORS, REFERENCE_FIGURES, fig_4_5  # noqa: F401  (re-exported)
 from impact_lfd.state import BOX, Q_NAMES
-
-DPI = 120
 
 
 class _Styles(dict):
@@ -53,29 +56,8 @@ class _Styles(dict):
 
 C_CTRL = _Styles("color", lambda i, n: f"C{i}")
 L_CTRL = _Styles("label", lambda i, n: n)
-EVENT_COLORS = {"first_ee_contact": "tab:green", "grasp_complete": "tab:purple",
-                "first_shelf_contact": "tab:olive", "placed": "tab:brown"}
+LS_CTRL = _Styles("linestyle", lambda i, n: ("-", "--", ":", "-.")[i % 4])
 
-
-def _new(nrows=1, ncols=1, size=(8.0, 4.2), sharex=True):
-    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig, fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
-
-
-def _save(fig: Figure, out_dir: Path, name: str) -> Path:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    p = out_dir / name
-    fig.savefig(p, dpi=DPI)
-    return p
-
-
-def _events(ax, log: RolloutLog, *, style="--", label=True, color=None, names=EVENTS) -> None:
-    for e in names:
-        te = log.events.get(e, math.nan)
-        if math.isfinite(te):
-            ax.axvline(te, color=color or EVENT_COLORS[e], ls=style, lw=0.9, alpha=0.8,
-                       label=e.replace("_", " ") if label else None)
 
 
 def _ref_series(controller, log: RolloutLog, mode) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -159,31 +141,47 @@ def fig_4_11(model, log: RolloutLog, params, out_dir: Path, scenario: str) -> li
 
 
 def _indent_fig(runs: dict[str, RolloutLog], mode, cols, names, fname: str, title: str,
-                out_dir: Path, margin=0.03) -> list[Path]:
+                out_dir: Path, margin=0.03, contact_mm: float = 2.0) -> list[Path]:
     """Indentations over an impact phase, every run in the window of RS's phase (the thesis's figures show
-    RS; a baseline that never closes the phase would stretch the window over the rest of its run)."""
-    fig, ax = _new(len(cols), 1, size=(8, 5.5))
+    RS; a baseline that never closes the phase would stretch the window over the rest of its run).
+
+    The axes show the contact scale (-0.1 * ``contact_mm`` .. ``contact_mm`` mm, or the largest
+    indentation), an inset the full range (separations of tens of mm); a run that never entered the
+    phase is drawn in the window and says so in the legend."""
+    fig, ax = _new(len(cols), 1, size=(10.5, 6.0))
     ref = runs.get("rs") or next(iter(runs.values()))
     w = _window(ref, mode, margin)
-    for ctl, lg in runs.items():
-        if w is None or not lg.mode_mask(mode).any():
+    insets = [a.inset_axes([0.70, 0.50, 0.28, 0.45]) for a in ax[:, 0]]
+    top = contact_mm
+    for n, (ctl, lg) in enumerate(runs.items()):
+        if w is None:
             continue
         k = (lg.t >= w[0]) & (lg.t <= w[1])
+        reached = bool(lg.mode_mask(mode).any())
+        lab = L_CTRL[ctl] + ("" if reached else " (never reached this impact phase)")
         for r, c in enumerate(cols):
             a = ax[r, 0]
-            a.plot(lg.t[k], lg.delta[k, c] * 1e3, color=C_CTRL[ctl], label=L_CTRL[ctl])
+            y = lg.delta[k, c] * 1e3
+            a.plot(lg.t[k], y, color=C_CTRL[ctl], ls=LS_CTRL[ctl], lw=2.0 - 0.4 * n, alpha=0.9, label=lab)
+            insets[r].plot(lg.t[k], y, color=C_CTRL[ctl], ls=LS_CTRL[ctl], lw=1.0)
+            if y.size and np.isfinite(y).any():
+                top = max(top, float(np.nanmax(y)) * 1.1)
             m = lg.mode_mask(mode) & k
             if m.any():
-                a.axvspan(lg.t[m][0], lg.t[m][-1], color=C_CTRL[ctl], alpha=0.1,
+                a.axvspan(lg.t[m][0], lg.t[m][-1], color=C_CTRL[ctl], alpha=0.06, zorder=0,
                           label=f"impact phase, {L_CTRL[ctl]}")
     for r, n in enumerate(names):
-        ax[r, 0].set_ylabel(f"{n} [mm]")
-        ax[r, 0].axhline(0, color="k", lw=0.6)
-        ax[r, 0].grid(alpha=0.3)
+        a = ax[r, 0]
+        a.set_ylabel(f"{n} [mm]\n(> 0: in contact)")
+        a.axhline(0, color="k", lw=0.6)
+        a.set_ylim(-0.1 * contact_mm, top)
+        insets[r].axhline(0, color="k", lw=0.5)
+        insets[r].set_title("full range [mm]", fontsize=7)
+        insets[r].tick_params(labelsize=6)
     ax[-1, 0].set_xlabel("t [s]")
-    ax[0, 0].legend(fontsize=8)
-    fig.suptitle(title + "  (> 0: in contact)\nwindow: RS's impact phase +- "
-                 f"{margin * 1e3:.0f} ms")
+    ax[0, 0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle(title + f"\naxis at the contact scale (0-{contact_mm:g} mm; below 0: a gap; inset: full "
+                 f"range), window: RS's impact phase +- {margin * 1e3:.0f} ms", fontsize=9)
     return [_save(fig, out_dir, fname)]
 
 
@@ -335,7 +333,7 @@ def fig_4_16(model, log: RolloutLog, params, out_dir: Path, scenario="nominal") 
     (i = 1) red, as in the thesis. Right: the same distributions against time over their extended
     domains, with the executed run.
     """
-    fig = Figure(figsize=(13, 6.5), dpi=DPI, layout="constrained")
+    fig = Figure(figsize=(13, 6.5), dpi=figstyle.DPI, layout="constrained")
     FigureCanvasAgg(fig)
     left, right = fig.subfigures(1, 2, width_ratios=[1.25, 1])
     a = left.subplots()
@@ -373,22 +371,24 @@ def fig_peaking(model, runs: dict[str, RolloutLog], params, out_dir: Path, scena
         if errors.get(ctl) is None:
             errors[ctl] = run_tracking_error(model, lg, ctl, params)
 
-    fig, ax = _new(3, 1, size=(10, 8))
-    for ctl, lg in runs.items():
-        t, (ep, ev) = lg.t, errors[ctl]
-        col = C_CTRL[ctl]
-        ax[0, 0].plot(t, ep * 1e3, color=col, label=L_CTRL[ctl])
-        ax[1, 0].plot(t, ev, color=col, label=L_CTRL[ctl])
-        ax[2, 0].plot(t, np.linalg.norm(lg.u, axis=1), color=col, label=L_CTRL[ctl])
-        for r in range(3):
-            _events(ax[r, 0], lg, style="--" if ctl == "rs" else ":", label=False, color=col)
-    ax[0, 0].set_ylabel(r"$\|e_{pos}\|$ [mm]")
-    ax[1, 0].set_ylabel(r"$\|e_{vel}\|$ [m/s]")
-    ax[2, 0].set_ylabel(r"$\|u\|$ [N]")
-    ax[2, 0].set_xlabel("t [s]   (vertical lines: events; dashed RS, dotted baselines)")
+    fig, ax = _new(3, 1, size=(13, 8.5))
+    curves = {ctl: (errors[ctl][0] * 1e3, errors[ctl][1], np.linalg.norm(lg.u, axis=1))
+              for ctl, lg in runs.items()}
     for r in range(3):
-        ax[r, 0].grid(alpha=0.3)
-    ax[0, 0].legend(fontsize=8)
+        for n, (ctl, lg) in enumerate(runs.items()):
+            same = [L_CTRL[o] for o in list(runs)[:n] if len(runs[o].t) == len(lg.t)
+                    and coincide(curves[o][r], curves[ctl][r])]
+            lab = L_CTRL[ctl] + (f" (coincides with {', '.join(same)})" if same else "")
+            ax[r, 0].plot(lg.t, curves[ctl][r], color=C_CTRL[ctl], ls=LS_CTRL[ctl], alpha=0.85,
+                          lw=2.2 - 0.5 * n, marker=(None, None, "o")[min(n, 2)],
+                          markevery=max(1, len(lg.t) // 40), ms=3, label=lab)
+        for n, (ctl, lg) in enumerate(runs.items()):
+            _events(ax[r, 0], lg, style=LS_CTRL[ctl], who=L_CTRL[ctl], label=(r == 0), text=(r == 0 and n == 0))
+    ax[0, 0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax[0, 0].set_ylabel("position error\n" r"$\|e_{pos}\|$ [mm]")
+    ax[1, 0].set_ylabel("velocity error\n" r"$\|e_{vel}\|$ [m/s]")
+    ax[2, 0].set_ylabel("input\n" r"$\|u\|$ [N]")
+    ax[2, 0].set_xlabel("t [s]   (vertical lines: the events of each run, in that run's line style)")
     fig.suptitle(f"Error peaking: RS vs classical, scenario '{scenario}' "
                  "(errors blank where none is fed back)")
     paths = [_save(fig, out_dir, f"peaking_rs_vs_classical_{scenario}.png")]
@@ -413,11 +413,6 @@ def fig_peaking(model, runs: dict[str, RolloutLog], params, out_dir: Path, scena
                     ymax = max(ymax, float(np.max(y[k])))
             if ymax > 0:
                 ax[r, 0].set_ylim(0, ymax * 1.1)
-        ax[0, 0].text(te, 1.0, " first EE contact", transform=ax[0, 0].get_xaxis_transform(), va="top",
-                      fontsize=8)
-        if math.isfinite(tg):
-            ax[0, 0].text(tg, 1.0, " grasp complete", transform=ax[0, 0].get_xaxis_transform(), va="top",
-                          fontsize=8)
         fig.suptitle(f"Error peaking around the first impact: RS vs classical, '{scenario}'")
         paths.append(_save(fig, out_dir, f"peaking_rs_vs_classical_{scenario}_zoom.png"))
     return paths

@@ -18,20 +18,16 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from impact_lfd import figstyle
 from impact_lfd import learning as L
+from impact_lfd.figstyle import new as _new
+from impact_lfd.figstyle import save as _save
 from impact_lfd.log import IMPACT1, RolloutLog
 
 C_MODE = {0: "tab:blue", 1: "tab:red"}
 C_DATA, C_EXT, C_MEAN, C_BAND = "tab:blue", "tab:red", "black", "0.6"
-EVENT_STYLE = {"first_ee_contact": ("tab:green", "first EE contact (per demo)"),
-               "grasp_complete": ("tab:purple", "grasp complete (per demo)"),
-               "first_shelf_contact": ("tab:orange", "first shelf contact (per demo)"),
-               "placed": ("tab:brown", "placed (per demo)")}
-DPI = 120
 
 
 def label(name: str) -> str:
@@ -54,29 +50,8 @@ def _unit(name: str) -> str:
     return "rad" if name.startswith("theta") else "m"
 
 
-def _new(nrows: int = 1, ncols: int = 1, size=(8.0, 4.2), sharex: bool = True):
-    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
-    return fig, axes
-
-
-def _save(fig: Figure, out_dir: Path, name: str) -> Path:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / name
-    fig.savefig(path, dpi=DPI)
-    return path
-
-
 def _events(ax, logs: Sequence[RolloutLog], names: Sequence[str], legend: bool = True) -> None:
-    for ev in names:
-        color, lab = EVENT_STYLE[ev]
-        first = True
-        for lg in logs:
-            v = lg.events.get(ev, np.nan)
-            if np.isfinite(v):
-                ax.axvline(v, color=color, ls=":", lw=1.0, label=lab if (first and legend) else None)
-                first = False
+    figstyle.events(ax, logs, names, who="per demo", label=legend)
 
 
 def _domain_lines(ax, t_bw: float, t_fw: float, i: int, legend: bool = True) -> None:

@@ -20,15 +20,14 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from impact_lfd import figstyle
 from impact_lfd.errors import InputError
 from impact_lfd.log import FREE, LIFT, RolloutLog
 from impact_lfd.references import BOX_REF_NAMES, EE_REF_NAMES, DemoReference, QuinticSpline
 from impact_lfd.state import Q_NAMES
 
-DPI = 120
 DEMO_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
 VIA = dict(ls="none", marker="*", ms=10, mec="k", mew=0.6, zorder=5)
 UNITS = {"x": "m", "y": "m", "theta": "rad"}
@@ -38,17 +37,11 @@ TEX = {"x_1": r"$\bar{x}_1^{ref}(t, 0)$", "y_1": r"$\bar{y}_1^{ref}(t, 0)$", "x_
 
 
 def _new(nrows=1, ncols=1, size=(8.0, 4.2), sharex=False):
-    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig, fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
+    return figstyle.new(nrows, ncols, size, sharex)
 
 
 def _save(fig: Figure, out_dir, name: str) -> list[Path]:
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    p = out_dir / name
-    fig.savefig(p, dpi=DPI)
-    return [p]
+    return [figstyle.save(fig, out_dir, name)]
 
 
 def demo_references(demos: Sequence[RolloutLog]) -> list[DemoReference]:

@@ -8,7 +8,6 @@ RS / baseline comparisons the report and the command line print.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
