@@ -158,6 +158,28 @@ def test_ten_frame_video_round_trip(gl, tmp_path):
     assert video.max() > 50 and video.mean() > 10  # not all black
 
 
+def test_ten_frame_video_at_1280x720_with_strip_chart_and_badge(gl, tmp_path):
+    lg = make_log(T=0.3, events={"first_ee_contact": 0.1})
+    lg.u[:] = np.linspace(0, 50, lg.t.size)[:, None]
+    lg.success = False
+    lg.failure = "missing event(s): placed"
+    ev = np.abs(np.sin(lg.t * 20))
+    n = len(render.frame_times(lg, fps=30, slow_window=0.0))
+    path = render.render_rollout(lg, None, tmp_path / "v720.mp4", fps=30, slow_window=0.0,
+                                 series={"||e_vel|| [m/s]": ev})
+    video = render.read_video(path)
+    assert video.shape == (n, 720, 1280, 3) and n == 10
+    assert video.std() > 10                                          # not blank
+    h = render._chart_height(720)
+    chart = video[:, -h:].astype(int)
+    red = (chart[..., 0] > 150) & (chart[..., 1] < 90) & (chart[..., 2] < 90)
+    blue = (chart[..., 2] > 120) & (chart[..., 0] < 80)
+    assert red.sum() > 100 and blue.sum() > 100                    # ||u|| and ||e_vel|| drawn
+    assert not np.array_equal(chart[0], chart[-1])                 # the cursor moves
+    top = video[:, :60, -400:].astype(int)                         # the FAIL badge, red, top right
+    assert ((top[..., 0] > 150) & (top[..., 1] < 80) & (top[..., 2] < 80)).sum() > 200
+
+
 def test_render_frames_shape_and_contacts_visible(gl):
     frames = render.render_frames(make_log(T=0.0), None, width=640, height=360, overlay=False)
     assert frames.shape == (1, 360, 640, 3) and frames.dtype == np.uint8

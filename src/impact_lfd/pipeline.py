@@ -32,7 +32,7 @@ RUN_OUTPUTS = ("demos.npz", "demos.json", "model.npz", "model.json", "runs", "va
 #: the scenario shown in the RS vs classical videos
 VIDEO_SCENARIO = "disturbed"
 #: further RS vs classical side-by-side videos (late contacts: the classical baseline stalls short of the box)
-VIDEO_EXTRA_SIDE_BY_SIDE = ("impact_timing_late",)
+VIDEO_EXTRA_SIDE_BY_SIDE = ("impact_timing_late", "impact_timing_early")
 
 
 def _say(progress: bool, msg: str) -> None:
@@ -343,12 +343,31 @@ def _videos(out: Path, demo_logs, logs, params, progress: bool, scenario: str = 
     vdir.mkdir(exist_ok=True)
     files: dict[str, Any] = {}
 
+    try:  # the velocity-error norm of each run, for the strip charts (skipped without the model)
+        from impact_lfd.api import load
+        from impact_lfd.plots_exec import run_tracking_error
+
+        model = load(out / "model.npz")
+    except Exception:
+        model = None
+
+    def _series(lg, ctl):
+        if model is None or lg is None:
+            return None
+        try:
+            return {"||e_vel|| [m/s]": run_tracking_error(model, lg, ctl, params)[1]}
+        except Exception:
+            return None
+
     def _one(name: str, fn, *a, **kw):
         try:
             p = fn(*a, **kw)
-            files[name] = {"path": str(Path(p).relative_to(out)), "frames": _frame_count(p)}
-            if fn is render.render_rollout:  # frames the slow-motion timeline asks for
-                files[name]["expected_frames"] = int(len(render.frame_times(a[0])))
+            files[name] = {"path": str(Path(p).relative_to(out)), **_decoded(p)}
+            lgs = a[0] if isinstance(a[0], (list, tuple)) else [a[0]]  # frames the slow-motion timeline asks for
+            files[name]["expected_frames"] = int(len(render._times(
+                min(float(g.t[0]) for g in lgs), max(float(g.t[-1]) for g in lgs),
+                [e for g in lgs for e in g.events.values()], render.DEFAULT_FPS, render.DEFAULT_SLOW_FACTOR,
+                render.DEFAULT_SLOW_WINDOW)[0]))
         except ImpactLfdError as e:
             files[name] = {"error": f"{type(e).__name__}: {e}"}
         _say(progress, f"  video {name}: {files[name]}")
@@ -360,16 +379,30 @@ def _videos(out: Path, demo_logs, logs, params, progress: bool, scenario: str = 
     for kind, lg in (("rs", rs), ("classical", cl)):
         if lg is not None:
             _one(f"{kind}_{sc}", render.render_rollout, lg, params, vdir / f"{kind}_{sc}.mp4",
-                 label=f"{'RS' if kind == 'rs' else 'classical'} - {sc}")
+                 label=f"{'RS' if kind == 'rs' else 'classical'} - {sc}", series=_series(lg, kind))
     if rs is not None and cl is not None:
         _one("side_by_side", render.render_side_by_side, [rs, cl], [f"RS - {sc}", f"classical - {sc}"],
-             params, vdir / "side_by_side.mp4")
+             params, vdir / "side_by_side.mp4", series=[_series(rs, "rs"), _series(cl, "classical")])
     for sc2 in VIDEO_EXTRA_SIDE_BY_SIDE:
         rs2, cl2 = logs.get((sc2, "rs", "mujoco")), logs.get((sc2, "classical", "mujoco"))
         if sc2 != sc and rs2 is not None and cl2 is not None:
             _one(f"side_by_side_{sc2}", render.render_side_by_side, [rs2, cl2],
-                 [f"RS - {sc2}", f"classical - {sc2}"], params, vdir / f"side_by_side_{sc2}.mp4")
+                 [f"RS - {sc2}", f"classical - {sc2}"], params, vdir / f"side_by_side_{sc2}.mp4",
+                 series=[_series(rs2, "rs"), _series(cl2, "classical")])
     return {"scenario": sc, "files": files}
+
+
+def _decoded(path) -> dict[str, Any]:
+    """Frames, width and height of the MP4 ``path`` as ffmpeg decodes it (None where it cannot)."""
+    try:
+        import imageio_ffmpeg
+
+        gen = imageio_ffmpeg.read_frames(str(path))
+        w, h = next(gen)["size"]
+        n = sum(1 for _ in gen)   # every frame decoded, one at a time
+        return {"frames": n, "width": int(w), "height": int(h)}
+    except Exception:
+        return {"frames": _frame_count(path), "width": None, "height": None}
 
 
 def _frame_count(path) -> int | None:

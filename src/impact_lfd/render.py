@@ -393,6 +393,82 @@ def _status(t: float, mode: tuple[int, int] | None, slow: bool, slow_factor: flo
 
 
 # --------------------------------------------------------------------------
+# strip chart (matplotlib Agg, drawn once per log; a cursor per frame) and the SUCCESS / FAIL badge
+
+CHART_FRACTION = 0.25   # share of the frame height the strip chart takes
+
+
+def _chart_height(height: int) -> int:
+    return max(16, int(round(height * CHART_FRACTION / 2)) * 2)
+
+
+def _chart_image(log: RolloutLog, series: dict | None, width: int, height: int, t0: float, t1: float):
+    """The strip chart of ``log`` (||u|| and the given ``series``, events marked) as (H, W, 3) uint8,
+    and the function that maps a time to its pixel column."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from impact_lfd.figstyle import EVENT_COLORS, EVENT_LABELS
+
+    t1 = t1 if t1 > t0 else t0 + 1e-3
+    dpi = 100
+    fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_axes((0.06, 0.2, 0.88, 0.72))
+    t = np.asarray(log.t, float)
+    u = np.linalg.norm(np.nan_to_num(np.asarray(log.u, float)), axis=1) if np.asarray(log.u).ndim == 2 else None
+    if u is not None:
+        ax.plot(t, u, color="tab:red", lw=1.2, label="||u|| [N]")
+        ax.set_ylabel("||u|| [N]", fontsize=7, color="tab:red")
+    ax2 = ax.twinx()
+    for k, (name, y) in enumerate((series or {}).items()):
+        y = np.asarray(y, float)
+        if y.shape == t.shape:
+            ax2.plot(t, y, color=("tab:blue", "tab:green")[k % 2], lw=1.2, label=name)
+            ax2.set_ylabel(name, fontsize=7, color="tab:blue")
+    for e, te in log.events.items():
+        if te is not None and math.isfinite(te):
+            ax.axvline(te, color=EVENT_COLORS.get(e, "0.4"), lw=1.0, ls="--")
+            ax.text(te, 1.0, EVENT_LABELS.get(e, e), transform=ax.get_xaxis_transform(), fontsize=6,
+                    color=EVENT_COLORS.get(e, "0.4"), ha="center", va="bottom")
+    ax.set_xlim(t0, t1)
+    ax.tick_params(labelsize=6)
+    ax2.tick_params(labelsize=6)
+    ax.set_xlabel("t [s]", fontsize=7, labelpad=0)
+    canvas.draw()
+    img = np.asarray(canvas.buffer_rgba())[..., :3].copy()
+    x0, x1 = ax.transData.transform([(t0, 0), (t1, 0)])[:, 0]
+    return img, (lambda tt: int(round(x0 + (x1 - x0) * (tt - t0) / (t1 - t0 or 1.0))))
+
+
+def _with_chart(scene: np.ndarray, chart: tuple, t: float) -> np.ndarray:
+    img, col = chart
+    c = img.copy()
+    x = min(max(col(t), 0), c.shape[1] - 2)
+    c[:, x:x + 2] = (0, 0, 0)
+    return np.concatenate([scene, c], axis=0)
+
+
+def _badge(img: np.ndarray, log: RolloutLog, height: int) -> np.ndarray:
+    """SUCCESS (green) or FAIL (red, with the reason) at the top right of ``img``."""
+    try:
+        from PIL import Image, ImageDraw
+    except ImportError:
+        return img
+    ok = bool(log.success)
+    text = "SUCCESS: box placed" if ok else "FAIL" + (f": {log.failure}" if log.failure else "")
+    text = text if len(text) < 60 else text[:57] + "..."
+    font = _font(max(10, height // 22))
+    im = Image.fromarray(img)
+    d = ImageDraw.Draw(im)
+    w = d.textbbox((0, 0), text, font=font)
+    x = img.shape[1] - (w[2] - w[0]) - 12
+    d.rectangle((x - 6, 6, img.shape[1] - 6, 12 + w[3] - w[1] + 6), fill=(30, 150, 30) if ok else (200, 30, 30))
+    d.text((x, 10), text, fill=(255, 255, 255), font=font)
+    return np.asarray(im)
+
+
+# --------------------------------------------------------------------------
 # rendering
 
 
@@ -404,8 +480,14 @@ def _check_size(width: int, height: int) -> None:
 
 def _iter_panels(logs: Sequence[RolloutLog], params: Params | None, labels: Sequence[str] | None, *,
                  width: int, height: int, fps: float, slow_factor: float, slow_window: float,
-                 overlay: bool, shadows: bool) -> Iterator[np.ndarray]:
-    """Frames (H, n*W, 3) of the logs side by side on a common time axis."""
+                 overlay: bool, shadows: bool, chart: bool | None = None,
+                 series: Sequence[dict | None] | None = None) -> Iterator[np.ndarray]:
+    """Frames (H, n*W, 3) of the logs side by side on a common time axis.
+
+    ``chart`` (default: ``overlay``) puts a strip chart under each scene (the bottom
+    :data:`CHART_FRACTION` of the panel): ||u||, the panel's ``series`` ({label: values at log.t},
+    e.g. the velocity-error norm) and the events, with a cursor at the frame's time; ``overlay``
+    also draws the SUCCESS / FAIL badge."""
     _check_size(width, height)
     if not logs:
         raise ParameterError("no logs to render")
@@ -417,12 +499,16 @@ def _iter_panels(logs: Sequence[RolloutLog], params: Params | None, labels: Sequ
     events = [e for lg in logs for e in lg.events.values()]
     t_k, slow_k = _times(t0, t1, events, fps, slow_factor, slow_window)
 
+    chart = overlay if chart is None else chart
+    scene_h = height - _chart_height(height) if chart else height
+    charts = ([_chart_image(lg, None if series is None else series[k], width, height - scene_h, t0, t1)
+               for k, lg in enumerate(logs)] if chart else None)
     model = build_model(params)
-    configure_model(model, width, height)
+    configure_model(model, width, scene_h)
     data = mujoco.MjData(model)
     players = [_LogPlayer(lg, model) for lg in logs]
     opt = _scene_option()
-    renderer = _new_renderer(model, width, height)
+    renderer = _new_renderer(model, width, scene_h)
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(shadows)  # shadows: ~4x slower on llvmpipe
     try:
         for t, slow in zip(t_k, slow_k, strict=True):
@@ -436,17 +522,20 @@ def _iter_panels(logs: Sequence[RolloutLog], params: Params | None, labels: Sequ
                     t_shown = min(float(t), float(player.t[-1]))
                     lines = [] if labels is None else [str(labels[p])]
                     lines.append(_status(t_shown, mode, bool(slow), slow_factor))
-                    img = _overlay(img, lines, height)
+                    img = _badge(_overlay(img, lines, height), player.log, height)
+                if charts is not None:
+                    img = _with_chart(img, charts[p], min(float(t), float(player.t[-1])))
                 panels.append(img)
             yield panels[0] if len(panels) == 1 else np.concatenate(panels, axis=1)
     finally:
         renderer.close()
 
 
-def render_frames(log: RolloutLog, params: Params | None = None, *, width: int = 640, height: int = 360,
+def render_frames(log: RolloutLog, params: Params | None = None, *, width: int = 1280, height: int = 720,
                   fps: float = DEFAULT_FPS, slow_factor: float = DEFAULT_SLOW_FACTOR,
                   slow_window: float = DEFAULT_SLOW_WINDOW, overlay: bool = True,
-                  label: str | None = None, shadows: bool = False) -> np.ndarray:
+                  label: str | None = None, shadows: bool = False, chart: bool | None = None,
+                  series: dict | None = None) -> np.ndarray:
     """Render ``log`` to frames, shape (F, height, width, 3) uint8, F = len(frame_times(...)).
 
     ``overlay`` draws the time, the mode and the slow-motion factor (and
@@ -458,7 +547,7 @@ def render_frames(log: RolloutLog, params: Params | None = None, *, width: int =
     """
     it = _iter_panels([log], params, None if label is None else [label], width=width, height=height,
                       fps=fps, slow_factor=slow_factor, slow_window=slow_window, overlay=overlay,
-                      shadows=shadows)
+                      shadows=shadows, chart=chart, series=None if series is None else [series])
     return np.stack(list(it)).astype(np.uint8, copy=False)
 
 
@@ -513,7 +602,7 @@ def write_video(path, frames, fps: float = DEFAULT_FPS) -> Path:
     return path
 
 
-_RENDER_KW = {"width": 640, "height": 360, "slow_factor": DEFAULT_SLOW_FACTOR,
+_RENDER_KW = {"width": 1280, "height": 720, "chart": None, "series": None, "slow_factor": DEFAULT_SLOW_FACTOR,
               "slow_window": DEFAULT_SLOW_WINDOW, "overlay": True, "shadows": False}
 
 
@@ -532,7 +621,10 @@ def render_rollout(log: RolloutLog, params: Params | None, path, *, fps: float =
     (see :func:`render_frames`).
     """
     label = kw.pop("label", None)
-    frames = _iter_panels([log], params, None if label is None else [label], fps=fps, **_defaults(kw))
+    kw = _defaults(kw)
+    if kw["series"] is not None:
+        kw["series"] = [kw["series"]]
+    frames = _iter_panels([log], params, None if label is None else [label], fps=fps, **kw)
     return write_video(path, frames, fps)
 
 
@@ -542,9 +634,11 @@ def render_side_by_side(logs: Sequence[RolloutLog], labels: Sequence[str], param
 
     The time axis spans all logs; slow motion applies around the events of
     any log; a log that ends earlier holds its last frame. Each panel is
-    width x height (default 640 x 360) and carries its label.
+    width x height (default: 1280 / len(logs) x 720, so that two panels make a 1280 x 720 frame) and
+    carries its label; ``series``: one {label: values} per log for its strip chart.
     """
     if len(labels) != len(logs):
         raise ParameterError(f"{len(logs)} logs but {len(labels)} labels")
+    kw = {"width": 1280 // max(1, len(logs)) // 2 * 2, **kw}
     frames = _iter_panels(list(logs), params, list(labels), fps=fps, **_defaults(kw))
     return write_video(path, frames, fps)
