@@ -263,7 +263,7 @@ def configure_model(model: mujoco.MjModel, width: int = 640, height: int = 360) 
     model.cam_mode[cam] = mujoco.mjtCamLight.mjCAMLIGHT_FIXED
     model.cam_pos[cam] = CAMERA["pos"]
     model.cam_quat[cam] = quat
-    model.cam_fovy[cam] = CAMERA["fovy"]
+    model.cam_fovy[cam] = CAMERA["fovy"] * max(1.0, (16 / 9) / (width / height))  # the same width shown
     ortho = bool(CAMERA.get("orthographic", False))
     if hasattr(model, "cam_projection"):  # mujoco >= 3.3
         model.cam_projection[cam] = (mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC if ortho
@@ -456,8 +456,7 @@ def _badge(img: np.ndarray, log: RolloutLog, height: int) -> np.ndarray:
     except ImportError:
         return img
     ok = bool(log.success)
-    text = "SUCCESS: box placed" if ok else "FAIL" + (f": {log.failure}" if log.failure else "")
-    text = text if len(text) < 60 else text[:57] + "..."
+    text = "SUCCESS" if ok else "FAIL"
     font = _font(max(10, height // 22))
     im = Image.fromarray(img)
     d = ImageDraw.Draw(im)
@@ -522,6 +521,9 @@ def _iter_panels(logs: Sequence[RolloutLog], params: Params | None, labels: Sequ
                     t_shown = min(float(t), float(player.t[-1]))
                     lines = [] if labels is None else [str(labels[p])]
                     lines.append(_status(t_shown, mode, bool(slow), slow_factor))
+                    if not player.log.success and player.log.failure:
+                        f = f"failed: {player.log.failure}"
+                        lines.append(f if len(f) <= width // 14 else f[:width // 14 - 3] + "...")
                     img = _badge(_overlay(img, lines, height), player.log, height)
                 if charts is not None:
                     img = _with_chart(img, charts[p], min(float(t), float(player.t[-1])))
