@@ -337,3 +337,21 @@ def test_tracking_error_over_arrays_of_times_equals_the_per_sample_definition(mo
         assert angle or np.isfinite(ep).sum() > 100
         np.testing.assert_allclose(ep, ep0, rtol=0, atol=1e-12)
         np.testing.assert_allclose(ev, ev0, rtol=0, atol=1e-12)
+
+
+def test_tracking_error_of_a_run_that_ran_past_its_reference(model):
+    """A run ended by a DomainError (past the end of mode 1's reference) gets metrics, NaN where undefined."""
+    import dataclasses
+
+    from impact_lfd.execution import make_controller
+
+    log, _ = run_execution(model, "nominal", "rs")
+    lo, hi = model.promps[1].domain
+    n = len(log)
+    t = log.t.copy()
+    t[-1] = hi + 0.5                      # the last sample beyond the reference's domain, in mode DONE...
+    mode = log.mode.copy()
+    mode[-1] = (1, 0)                     # ...tracked in lifting, as a run that never reached the shelf
+    late = dataclasses.replace(log, t=t, mode=mode)
+    _, ep, ev = tracking_error(late, make_controller("rs", model, Params()))
+    assert np.isnan(ep[-1]) and np.isnan(ev[-1]) and np.isfinite(ep[: n - 1]).sum() > 100

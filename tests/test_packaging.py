@@ -36,6 +36,7 @@ def test_the_wheel_carries_the_assets_and_builds_the_model(tmp_path):
     (wheel,) = tmp_path.glob("impact_lfd-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert "impact_lfd/assets/box_shelf.xml" in names and "impact_lfd/py.typed" in names
+    assert "impact_lfd/impact_lfd.mplstyle" in names
     target = tmp_path / "site"
     r = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target),
                         str(wheel)], capture_output=True, text=True, timeout=600)

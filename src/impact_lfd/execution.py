@@ -88,7 +88,7 @@ def tracking_error(log: RolloutLog, controller, *, angle: bool = False
     groups, inverse = np.unique(key, axis=0, return_inverse=True)
     for g, (mi, mk, gr) in enumerate(groups.tolist()):
         rows = np.flatnonzero(inverse.reshape(-1) == g)
-        ref = controller.tracking_reference(log.t[rows], (int(mi), int(mk)), bool(gr))
+        ref, rows = _tracking_rows(controller, log.t, rows, (int(mi), int(mk)), bool(gr))
         if ref is None:
             continue
         ee_task = ref[0].shape[1] == 4      # end-effector tasks: x_1, y_1, x_2, y_2; box tasks: 3
@@ -103,6 +103,30 @@ def tracking_error(log: RolloutLog, controller, *, angle: bool = False
         ep[rows] = np.linalg.norm(ref[0][:, idx] - log.q[rows, sl], axis=1)
         ev[rows] = np.linalg.norm(ref[1][:, idx] - log.qd[rows, sl], axis=1)
     return log.t, ep, ev
+
+
+def _tracking_rows(controller, t: np.ndarray, rows: np.ndarray, mode, grasped: bool):
+    """(reference, rows) at the samples ``rows``; the samples outside the reference's domain are dropped.
+
+    A run that ended past the end of a learned reference (a DomainError ended it) logs that last
+    sample; the controller fed back no error there, so it gets none (NaN).
+    """
+    from impact_lfd.errors import DomainError
+
+    try:
+        return controller.tracking_reference(t[rows], mode, grasped), rows
+    except DomainError:
+        keep = []
+        for k in rows.tolist():
+            try:
+                controller.tracking_reference(float(t[k]), mode, grasped)
+            except DomainError:
+                continue
+            keep.append(k)
+        if not keep:
+            return None, rows
+        keep = np.array(keep)
+        return controller.tracking_reference(t[keep], mode, grasped), keep
 
 
 def impact_phase_contact(log: RolloutLog, params: Params) -> dict[str, Any]:
