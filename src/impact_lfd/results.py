@@ -34,6 +34,7 @@ FILES = {
     "ablation": "ablation.json",             # impact-lfd ablate --seeds 0..19
     "bench": "bench.json",                   # impact-lfd bench --out docs/results/bench.json (full, quiet machine)
     "detect": "detect.json",                 # slim detect.json of impact-lfd detect-eval --seeds 0..19
+    "loop_point": "loop_point.json",         # python scripts/loop_point_contact.py --seeds 10
     "bad_inputs": "bad_inputs.json",         # python scripts/bad_inputs.py (checked by tests/test_bad_inputs.py)
     "sweep_default": "sweep_default.json",   # impact-lfd sweep --space default (slim sweep.json + analysis.json)
     "sweep_timing": "sweep_timing.json",     # impact-lfd sweep --space timing
@@ -463,6 +464,22 @@ def speed(d: dict[str, Any]) -> str:
     return out
 
 
+def loop_point(d: dict[str, Any]) -> str:
+    """RS's second impact phase with each loop point of (4-19), over seeds and scenarios."""
+    r = d["loop_point"]
+    rows = []
+    for lp, v in r["summary"].items():
+        rows.append([f"`{lp}`" + (" ★" if lp == "grasp" else ""), str(v["runs"]), f"{100 * v['success']:.0f} %",
+                     f"{v['separations_median']:g} [{v['separations_max']}]",
+                     f"{100 * v['contact_fraction_median']:.0f} %", _f(v["duration_ms_median"], ".1f"),
+                     _f(v["longest_gap_ms_max"], ".0f"), _f(v["largest_separation_mm_max"], ".2f")])
+    head = ["loop point", "RS runs", "success", "separations, median [max]", "in contact, median",
+            "phase duration, median [ms]", "longest gap, max [ms]", "largest separation, max [mm]"]
+    return _table(head, rows) + (f"\nSeeds {r['seeds'][0]}–{r['seeds'][-1]}, scenarios "
+                                 f"{', '.join(r['scenarios'])}; the first corner through the second impact "
+                                 "phase (`scripts/loop_point_contact.py`).\n")
+
+
 def bad_inputs(d: dict[str, Any]) -> str:
     """Every bad input tried (``scripts/bad_inputs.py``): the command, and the one line it answers (exit code 2)."""
     rows = []
@@ -520,6 +537,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "task": task,
     "speed": speed,
     "bad-inputs": bad_inputs,
+    "loop-point": loop_point,
     "detect": detect,
     "robustness": robustness,
     "robustness-timing": robustness_timing,
