@@ -464,6 +464,21 @@ def speed(d: dict[str, Any]) -> str:
     return out
 
 
+def what_you_get(d: dict[str, Any]) -> str:
+    """The README's opening list: what the main job writes, and how long it takes (``bench.json``)."""
+    b = d["bench"]
+    rep = b.get("reproduce_no_video_s")
+    took = ("" if not rep else f" (on the benchmark machine, {b['machine']['cores']} cores: "
+            f"`reproduce --no-video` takes {rep:.0f} s, the median of {len(b.get('reproduce_no_video_runs_s') or [])} "
+            "runs; the videos add the rendering time, software OpenGL)")
+    return ("- `summary.json`, `report.md` and a self-contained `report.html`: RS against both baselines in "
+            "six scenarios, the departures from the thesis, every figure of chapters 3, 4 and Appendix C "
+            "with its caption\n"
+            "- `demos.npz`, `model.npz`, every run's log (`runs/`), the cross-validation against the ODE "
+            "model (`validation/`)\n"
+            "- MP4 videos at 1280×720 with a strip chart of the tracking error and the input" + took + "\n")
+
+
 def loop_point(d: dict[str, Any]) -> str:
     """RS's second impact phase with each loop point of (4-19), over seeds and scenarios."""
     r = d["loop_point"]
@@ -538,6 +553,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "speed": speed,
     "bad-inputs": bad_inputs,
     "loop-point": loop_point,
+    "what-you-get": what_you_get,
     "detect": detect,
     "robustness": robustness,
     "robustness-timing": robustness_timing,
