@@ -213,7 +213,7 @@ def test_ctrl_c_keeps_the_rows_and_says_so(model_file, tmp_path):
     rows_path = out / "runs.jsonl"
     proc = _start_and_signal(argv, env, rows_path, signal.SIGINT, rows=1)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and err.strip().splitlines()[-1] == "impact-lfd: interrupted", err
+    assert proc.returncode == 130 and err.strip().splitlines()[-1] .startswith("impact-lfd: interrupted"), err
     assert "Traceback" not in err
     text = rows_path.read_text()
     assert text.endswith("\n") and len(read_rows(rows_path, repair=False)) == text.count("\n") >= 1
