@@ -166,171 +166,219 @@ def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bo
 
 def _reproduce(out_dir, seed, params, video, force, progress, scenarios, validation_cases, workers
                ) -> dict[str, Any]:
-    from concurrent.futures import as_completed
-
-    from tqdm import tqdm
-
-    from impact_lfd.demos import generate_demos, save_demos
-    from impact_lfd.io import check_output_dir, package_version, write_json
-    from impact_lfd.learning import learn_command, load_model
-    from impact_lfd.log import save_rollouts
+    from impact_lfd.io import check_output_dir
     from impact_lfd.params import Params
 
-    params = params or Params()
     out = check_output_dir(out_dir, force=force, marker=MARKER)
     clear_previous(out)
-    t_all = time.perf_counter()
-    summary: dict[str, Any] = {"complete": False, "seed": seed, "package_version": package_version(),
-                               "params": params.to_dict(), "out_dir": str(out), "stages_failed": {},
-                               "wall_time_s": {}}
+    return _Run(out, seed, params or Params(), progress).run(video, scenarios, validation_cases, workers)
 
-    def save() -> None:
-        summary["wall_time_s"]["total"] = time.perf_counter() - t_all
-        write_json(out / MARKER, summary)
 
-    def stage(name: str, fatal: bool = False):
-        """Time a stage and record it; a failed non-fatal stage is recorded and the run goes on."""
-        class _Stage:
-            def __enter__(self):
-                _say(progress, f"stage {name} ...")
-                self.t0 = time.perf_counter()
-                return self
+class _Stage:
+    """A timed stage of a :class:`_Run`: recorded in the summary; a failed non-fatal stage lets the run go on."""
 
-            def __exit__(self, et, ev, tb):
-                dt = time.perf_counter() - self.t0
-                summary["wall_time_s"][name] = dt
-                if ev is not None:
-                    summary["stages_failed"][name] = f"{type(ev).__name__}: {ev}"
-                    _say(progress, f"stage {name} FAILED after {dt:.1f} s: {type(ev).__name__}: {ev}")
-                else:
-                    _say(progress, f"stage {name} done in {dt:.1f} s")
-                save()
-                return ev is not None and not fatal and isinstance(ev, Exception)
-        return _Stage()
+    def __init__(self, run: _Run, name: str, fatal: bool):
+        self.run, self.name, self.fatal = run, name, fatal
 
-    save()
-    from impact_lfd.plots_exec import PEAKING_SCENARIOS
-    from impact_lfd.validate import CASES
+    def __enter__(self):
+        _say(self.run.progress, f"stage {self.name} ...")
+        self.t0 = time.perf_counter()
+        return self
 
-    pool = make_pool(workers)
-    logs: dict[tuple[str, str, str], Any] = {}
-    errors: dict[tuple[str, str, str], Any] = {}
-    try:
-        # the cross-validation needs only the parameters: start it at once, one job per case, the
-        # longest (the closed-loop task) first
-        (out / "validation").mkdir(exist_ok=True)
-        t_cv = time.perf_counter()
-        cases = tuple(validation_cases or CASES)
-        fut_cv = {case: pool.submit(_validation_case_job, out / "validation", params.to_dict(), case)
-                  for case in sorted(cases, key=lambda c: c != "task")}
-        # ------------------------------------------------------------ demos
-        with stage("demos", fatal=True):
-            demo_logs = generate_demos(N_DEMOS, seed, params, "mujoco", progress=progress)
-            save_demos(out / "demos.npz", demo_logs, params, seed, "mujoco")
+    def __exit__(self, et, ev, tb):
+        r, dt = self.run, time.perf_counter() - self.t0
+        r.summary["wall_time_s"][self.name] = dt
+        if ev is not None:
+            r.summary["stages_failed"][self.name] = f"{type(ev).__name__}: {ev}"
+            _say(r.progress, f"stage {self.name} FAILED after {dt:.1f} s: {type(ev).__name__}: {ev}")
+        else:
+            _say(r.progress, f"stage {self.name} done in {dt:.1f} s")
+        r.save()
+        return ev is not None and not self.fatal and isinstance(ev, Exception)
+
+
+class _Run:
+    """One ``reproduce`` into ``out``: the stages in order, the pool beside them, the summary saved after each.
+
+    The demonstrations and the learning run in this process; the cross-validation (one job per case),
+    the executions and the figures run in the pool, so the stage wall times overlap.
+    """
+
+    def __init__(self, out: Path, seed: int, params, progress: bool):
+        from impact_lfd.io import package_version
+
+        self.out, self.seed, self.params, self.progress = out, seed, params, progress
+        self.t_all = time.perf_counter()
+        self.summary: dict[str, Any] = {"complete": False, "seed": seed, "package_version": package_version(),
+                                        "params": params.to_dict(), "out_dir": str(out), "stages_failed": {},
+                                        "wall_time_s": {}}
+        self.logs: dict[tuple[str, str, str], Any] = {}
+        self.errors: dict[tuple[str, str, str], Any] = {}
+        self.demo_logs: list = []
+
+    def save(self) -> None:
+        from impact_lfd.io import write_json
+
+        self.summary["wall_time_s"]["total"] = time.perf_counter() - self.t_all
+        write_json(self.out / MARKER, self.summary)
+
+    def stage(self, name: str, fatal: bool = False) -> _Stage:
+        return _Stage(self, name, fatal)
+
+    def run(self, video: bool, scenarios, validation_cases, workers: int) -> dict[str, Any]:
+        from impact_lfd import plots_exec, plots_learning
+        from impact_lfd.validate import CASES
+
+        self.save()
+        pool = make_pool(workers)
+        try:
+            cases = tuple(validation_cases or CASES)
+            fut_cv = self._submit_validation(pool, cases)
+            self._demos()
+            model = self._learn()
+            plan = executions_plan(scenarios)
+            futs = self._submit_executions(pool, plan)
+            fut_lf = [pool.submit(_figure_job, *job)       # the learning figures queue behind them
+                      for job in plots_learning.figure_jobs(model, self.demo_logs, self.out / "figures")]
+            self._collect_executions(futs, plan)
+            t_fig = time.perf_counter()
+            try:                                           # the execution figures, behind the learning ones
+                fut_ef: Any = [pool.submit(_figure_job, *job) for job in plots_exec.figure_jobs(
+                    model, self.demo_logs, self.logs, self.params, self.out / "figures", self.errors)]
+            except Exception as e:  # recorded as the failure of the figures stage below
+                fut_ef = e
+            with self.stage("learning_figures"):
+                self.summary["figures_learning"] = [str(p.relative_to(self.out)) for f in fut_lf
+                                                    for p in f.result()]
+            self._collect_validation(fut_cv, cases)
+            with self.stage("figures"):
+                if isinstance(fut_ef, Exception):
+                    raise fut_ef
+                self.summary["figures_execution"] = [str(p.relative_to(self.out)) for f in fut_ef
+                                                     for p in f.result()]
+                self.summary["wall_time_s"]["figures_since_submit"] = time.perf_counter() - t_fig
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+        self._videos(video)
+        return self._report()
+
+    # -- the stages -----------------------------------------------------------
+    def _submit_validation(self, pool, cases) -> dict:
+        """The cross-validation needs only the parameters: one job per case, at once, the longest (task) first."""
+        (self.out / "validation").mkdir(exist_ok=True)
+        self.t_cv = time.perf_counter()
+        return {case: pool.submit(_validation_case_job, self.out / "validation", self.params.to_dict(), case)
+                for case in sorted(cases, key=lambda c: c != "task")}
+
+    def _demos(self) -> None:
+        from impact_lfd.demos import generate_demos, save_demos
+
+        with self.stage("demos", fatal=True):
+            self.demo_logs = generate_demos(N_DEMOS, self.seed, self.params, "mujoco", progress=self.progress)
+            save_demos(self.out / "demos.npz", self.demo_logs, self.params, self.seed, "mujoco")
             # with the Bernoulli sign of each demonstration's theta_b via points (fig. C-4's caption)
-            summary["demos"] = [dict(lg.summary(), theta_sign=lg.meta["reference"]["theta_sign"])
-                                for lg in demo_logs]
-        # ------------------------------------------------------------ learning
-        with stage("learning", fatal=True):
-            summary["learning"] = learn_command(out / "demos.npz", out / "model.npz")
-            model = load_model(out / "model.npz")
-        # ------------------------------------------------------------ executions (in the pool)
-        (out / "runs").mkdir(exist_ok=True)
-        summary["executions"], summary["executions_ode"], summary["executions_figures"] = {}, {}, {}
-        plan = executions_plan(scenarios)
-        t_ex = time.perf_counter()
-        # the ODE runs (the longest) first; the results are reported in the plan's order
-        futs = {pool.submit(_execution_job, out / "model.npz", sc, ctl, pl, params.to_dict(),
+            self.summary["demos"] = [dict(lg.summary(), theta_sign=lg.meta["reference"]["theta_sign"])
+                                     for lg in self.demo_logs]
+
+    def _learn(self):
+        from impact_lfd.learning import learn_command, load_model
+
+        with self.stage("learning", fatal=True):
+            self.summary["learning"] = learn_command(self.out / "demos.npz", self.out / "model.npz")
+            return load_model(self.out / "model.npz")
+
+    def _submit_executions(self, pool, plan) -> dict:
+        """Every planned execution as a pool job, the ODE runs (the longest) first."""
+        from impact_lfd.plots_exec import PEAKING_SCENARIOS
+
+        (self.out / "runs").mkdir(exist_ok=True)
+        for key in ("executions", "executions_ode", "executions_figures"):
+            self.summary[key] = {}
+        self.t_ex = time.perf_counter()
+        return {pool.submit(_execution_job, self.out / "model.npz", sc, ctl, pl, self.params.to_dict(),
                             pl == "mujoco" and sc in PEAKING_SCENARIOS): (sc, ctl, pl)
                 for sc, ctl, pl in sorted(plan, key=lambda r: r[2] != "ode")}
-        # the learning figures queue behind them
-        from impact_lfd import plots_exec, plots_learning
 
-        fut_lf = [pool.submit(_figure_job, *job)
-                  for job in plots_learning.figure_jobs(model, demo_logs, out / "figures")]
-        with stage("executions"):
+    def _collect_executions(self, futs: dict, plan) -> None:
+        from concurrent.futures import as_completed
+
+        from tqdm import tqdm
+
+        with self.stage("executions"):
             for fut in tqdm(as_completed(futs), total=len(futs), desc="executions", unit="run",
-                            disable=not progress, leave=False):
-                sc, ctl, pl = futs[fut]
-                name = run_name(sc, ctl, pl)
-                try:
-                    log, m, err = fut.result()
-                except Exception as e:  # a worker died: record it, keep the rest
-                    log, m, err = None, _failed_metrics(sc, ctl, pl, e), None
-                if log is not None:
-                    logs[(sc, ctl, pl)] = log
-                    save_rollouts(out / "runs" / f"{name}.npz", [log], kind="execution",
-                                  header={"params": params.to_dict(), "seed": seed, "scenario": sc,
-                                          "controller": ctl, "plant": pl})
-                if err is not None:
-                    errors[(sc, ctl, pl)] = err
-                write_json(out / "runs" / f"{name}.json", m)
-                summary[_summary_key((sc, ctl, pl))].setdefault(sc, {})[ctl] = m
-                if progress:
-                    tqdm.write(f"  {name}: {'ok' if m.get('success') else 'FAIL'}"
-                               + ("" if m.get("success") else f" ({m.get('failure')})"), file=sys.stderr)
-                save()
+                            disable=not self.progress, leave=False):
+                self._record(futs[fut], fut)
             # report in the plan's order, not in completion order
+            s = self.summary
             for key in ("executions", "executions_ode", "executions_figures"):
-                order = [sc for sc, _, _ in plan if sc in summary[key]]
-                summary[key] = {sc: {c: summary[key][sc][c] for _, c, _ in plan if c in summary[key][sc]}
-                                for sc in dict.fromkeys(order)}
-            summary["wall_time_s"]["executions_since_submit"] = time.perf_counter() - t_ex
-        # the execution figures, in the pool too, behind the learning figures
-        t_fig = time.perf_counter()
-        try:
-            fut_ef: Any = [pool.submit(_figure_job, *job)
-                           for job in plots_exec.figure_jobs(model, demo_logs, logs, params, out / "figures",
-                                                             errors)]
-        except Exception as e:  # recorded as the failure of the figures stage below
-            fut_ef = e
-        # ------------------------------------------------------------ learning figures
-        with stage("learning_figures"):
-            figs = [p for f in fut_lf for p in f.result()]
-            summary["figures_learning"] = [str(p.relative_to(out)) for p in figs]
-        # ------------------------------------------------------------ cross-validation
-        with stage("cross_validation"):
-            from impact_lfd.validate import assemble_validation
+                order = [sc for sc, _, _ in plan if sc in s[key]]
+                s[key] = {sc: {c: s[key][sc][c] for _, c, _ in plan if c in s[key][sc]}
+                          for sc in dict.fromkeys(order)}
+            s["wall_time_s"]["executions_since_submit"] = time.perf_counter() - self.t_ex
 
+    def _record(self, run: tuple[str, str, str], fut) -> None:
+        """One finished execution: its log and metrics written, its place in the summary."""
+        from tqdm import tqdm
+
+        from impact_lfd.io import write_json
+        from impact_lfd.log import save_rollouts
+
+        sc, ctl, pl = run
+        name = run_name(sc, ctl, pl)
+        try:
+            log, m, err = fut.result()
+        except Exception as e:  # a worker died: record it, keep the rest
+            log, m, err = None, _failed_metrics(sc, ctl, pl, e), None
+        if log is not None:
+            self.logs[run] = log
+            save_rollouts(self.out / "runs" / f"{name}.npz", [log], kind="execution",
+                          header={"params": self.params.to_dict(), "seed": self.seed, "scenario": sc,
+                                  "controller": ctl, "plant": pl})
+        if err is not None:
+            self.errors[run] = err
+        write_json(self.out / "runs" / f"{name}.json", m)
+        self.summary[_summary_key(run)].setdefault(sc, {})[ctl] = m
+        if self.progress:
+            tqdm.write(f"  {name}: {'ok' if m.get('success') else 'FAIL'}"
+                       + ("" if m.get("success") else f" ({m.get('failure')})"), file=sys.stderr)
+        self.save()
+
+    def _collect_validation(self, fut_cv: dict, cases) -> None:
+        from impact_lfd.validate import assemble_validation
+
+        with self.stage("cross_validation"):
             per_case, dt_cv = [], 0.0
             for case in cases:
                 res, cv_figs, dt = fut_cv[case].result()
                 per_case.append((case, res, cv_figs))
                 dt_cv += dt
-            summary["cross_validation"] = assemble_validation(out / "validation", params, per_case)
-            summary["wall_time_s"]["cross_validation_worker"] = dt_cv
-            summary["wall_time_s"]["cross_validation_since_start"] = time.perf_counter() - t_cv
-        # ------------------------------------------------------------ execution figures
-        with stage("figures"):
-            if isinstance(fut_ef, Exception):
-                raise fut_ef
-            figs = [p for f in fut_ef for p in f.result()]
-            summary["figures_execution"] = [str(p.relative_to(out)) for p in figs]
-            summary["wall_time_s"]["figures_since_submit"] = time.perf_counter() - t_fig
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-    # ---------------------------------------------------------------- videos
-    if video:
-        with stage("videos"):
-            summary["videos"] = _videos(out, demo_logs, logs, params, progress)
-    else:
-        summary["videos"] = {"skipped": "video=False (--no-video)"}
-    # ---------------------------------------------------------------- report
-    with stage("report"):
-        summary["wall_time_s"]["total"] = time.perf_counter() - t_all
-        write_report(out / "report.md", summary)
-    summary["complete"] = not summary["stages_failed"]
-    save()
-    # the report shows the final total
-    if "report" not in summary["stages_failed"]:
-        write_report(out / "report.md", summary)
-    if isinstance(summary.get("videos"), dict) and "error" in summary["videos"]:
-        print(f"impact-lfd: videos not rendered: {summary['videos']['error']}\n"
-              "  everything else was written; install/enable offscreen GL (see the message) or pass "
-              "--no-video", file=sys.stderr)
-    _say(progress, f"wrote {out / MARKER} and {out / 'report.md'} "
-                   f"({summary['wall_time_s']['total']:.1f} s total)")
-    return summary
+            w = self.summary["wall_time_s"]
+            self.summary["cross_validation"] = assemble_validation(self.out / "validation", self.params, per_case)
+            w["cross_validation_worker"] = dt_cv
+            w["cross_validation_since_start"] = time.perf_counter() - self.t_cv
+
+    def _videos(self, video: bool) -> None:
+        if not video:
+            self.summary["videos"] = {"skipped": "video=False (--no-video)"}
+            return
+        with self.stage("videos"):
+            self.summary["videos"] = _videos(self.out, self.demo_logs, self.logs, self.params, self.progress)
+
+    def _report(self) -> dict[str, Any]:
+        s, out = self.summary, self.out
+        with self.stage("report"):
+            s["wall_time_s"]["total"] = time.perf_counter() - self.t_all
+            write_report(out / "report.md", s)
+        s["complete"] = not s["stages_failed"]
+        self.save()
+        if "report" not in s["stages_failed"]:              # the report shows the final total
+            write_report(out / "report.md", s)
+        if isinstance(s.get("videos"), dict) and "error" in s["videos"]:
+            print(f"impact-lfd: videos not rendered: {s['videos']['error']}\n"
+                  "  everything else was written; install/enable offscreen GL (see the message) or pass "
+                  "--no-video", file=sys.stderr)
+        _say(self.progress, f"wrote {out / MARKER} and {out / 'report.md'} ({s['wall_time_s']['total']:.1f} s total)")
+        return s
 
 
 def _videos(out: Path, demo_logs, logs, params, progress: bool, scenario: str = VIDEO_SCENARIO
