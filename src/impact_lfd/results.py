@@ -29,6 +29,7 @@ ORDER = ("rs", "classical_interim", "classical")
 FILES = {
     "reproduce": "reproduce_seed0.json",     # slim summary.json of `impact-lfd reproduce` (seed 0)
     "validate": "validate.json",             # slim validate.json of the same run
+    "validate_as_written": "validate_as_written.json",  # impact-lfd validate --variant as_written (slim)
     "seeds_a": "seed_sweep_0-9.json",        # scripts/seed_sweep.py --first 0 --seeds 10
     "seeds_b": "seed_sweep_10-19.json",      # scripts/seed_sweep.py --first 10 --seeds 10
     "ablation": "ablation.json",             # impact-lfd ablate --seeds 0..19
@@ -204,6 +205,23 @@ def validation(d: dict[str, Any]) -> str:
                  f"{cd['mujoco']['first_contact_corner']} / "
                  f"{1e3 * cd['mujoco']['time_between_corner_contacts_s']:.0f} ms", "–", "–"])
     return _table(["case", "quantity", "ODE", "MuJoCo", "rel. error", "target"], rows)
+
+
+def validation_as_written(d: dict[str, Any]) -> str:
+    """The same cases with the thesis model as written, and what its closed loop does."""
+    v = d["validate_as_written"]
+    text = validation({"validate": v})
+    task = v.get("task") or {}
+    parts = []
+    for plant in ("ode", "mujoco"):
+        t = task.get(plant) or {}
+        ev = t.get("events") or {}
+        first = ev.get("first_ee_contact")
+        missing = [e for e, x in ev.items() if x is None]
+        parts.append(f"{plant.upper() if plant == 'ode' else 'MuJoCo'}: first contact at "
+                     f"{_f(first, '.3f')} s, then no {', '.join(missing) or '–'} "
+                     f"({(t.get('failure') or 'ok').split(' (t =')[0]})")
+    return text + "\nThe closed-loop `task` as written: " + "; ".join(parts) + ".\n"
 
 
 def impact_phase(d: dict[str, Any]) -> str:
@@ -553,6 +571,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "speed": speed,
     "bad-inputs": bad_inputs,
     "loop-point": loop_point,
+    "validation-as-written": validation_as_written,
     "what-you-get": what_you_get,
     "detect": detect,
     "robustness": robustness,
