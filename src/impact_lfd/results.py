@@ -67,7 +67,7 @@ def _seeds(sweep: dict[str, Any]) -> str:
 def slim_summary(summary: dict[str, Any]) -> dict[str, Any]:
     """The per-run numbers the tables use, from a ``summary.json``."""
     keep = ("success", "failure", "first_corner", "peak_error_near_impacts", "peak_error_near_demonstrated_impacts",
-            "impact_phase_contact", "min_normal_force_N_mode1_after_ramp")
+            "impact_phase_contact", "min_normal_force_N_mode1_after_ramp", "ee_contact_times", "description")
     ex = {sc: {c: {k: m.get(k) for k in keep} for c, m in d.items()} for sc, d in summary["executions"].items()}
     return {"seed": summary["seed"], "package_version": summary.get("package_version"), "executions": ex,
             "learning": summary.get("learning")}
@@ -482,6 +482,22 @@ def speed(d: dict[str, Any]) -> str:
     return out
 
 
+def scenarios(d: dict[str, Any]) -> str:
+    """Seed 0: each scenario as the run describes it, and when RS's end effectors touch against nominal."""
+    ex = d["reproduce"]["executions"]
+    nom = (ex.get("nominal", {}).get("rs") or {}).get("ee_contact_times")
+
+    def shift(sc: str) -> str:
+        t = (ex[sc].get("rs") or {}).get("ee_contact_times")
+        if not t or not nom or None in t or None in nom:
+            return "–"
+        return ", ".join(f"{1e3 * (a - b):+.0f}" for a, b in zip(t, nom, strict=True))
+
+    rows = [[f"`{sc}`", (v.get("rs") or {}).get("description") or "–", shift(sc)] for sc, v in ex.items()]
+    return _table(["scenario", "what it does (as the run records it)",
+                   "RS's first contacts of EE 1, EE 2 vs nominal [ms]"], rows)
+
+
 def what_you_get(d: dict[str, Any]) -> str:
     """The README's opening list: what the main job writes, and how long it takes (``bench.json``)."""
     b = d["bench"]
@@ -573,6 +589,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "loop-point": loop_point,
     "validation-as-written": validation_as_written,
     "what-you-get": what_you_get,
+    "scenarios": scenarios,
     "detect": detect,
     "robustness": robustness,
     "robustness-timing": robustness_timing,
