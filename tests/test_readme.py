@@ -34,3 +34,19 @@ def test_no_table_is_wider_than_nine_columns():
 def test_an_unknown_marked_table_is_an_error():
     with pytest.raises(KeyError, match="unknown table 'nope'"):
         results.render("<!-- table: nope -->\n<!-- end table: nope -->\n", {})
+
+
+def test_no_merge_conflict_markers_in_tracked_text():
+    import re
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        files = subprocess.run(["git", "-C", str(root), "ls-files"], capture_output=True, text=True,
+                               check=True).stdout.split()
+    except (OSError, subprocess.CalledProcessError):
+        files = [str(p.relative_to(root)) for p in root.rglob("*.py")] + ["README.md"]
+    marker = re.compile(r"^(<{7} |>{7} |={7}$)", re.M)
+    bad = [f for f in files if f.endswith((".py", ".md", ".toml", ".cff", ".json"))
+           and (root / f).is_file() and marker.search((root / f).read_text(errors="replace"))]
+    assert not bad, f"merge-conflict markers in {bad}"
