@@ -85,7 +85,7 @@ def test_plant_faults(files, tmp_path, monkeypatch, fault):
     log = il.load(out)
     assert log.failure.startswith("SimulationDiverged") and len(log) >= 299
     assert ("BADQPOS" in log.failure or "BADQVEL" in log.failure) if fault == "nan" else "BADQACC" in log.failure
-    assert f"from t = {log.t[-1]:.4f} s" in log.failure
+    assert f"starting at (t = {log.t[-1]:.4f} s)" in log.failure
     _intact(*files)
 
 

@@ -693,12 +693,23 @@ class _warnings_as_lines:
 
         self._cm = warnings.catch_warnings()
         self._cm.__enter__()
+        self._mj = None
         if not self.debug:
             def show(message, category, filename, lineno, file=None, line=None):
                 print(f"impact-lfd: warning: {message}", file=sys.stderr)
 
             warnings.showwarning = show
+            # MuJoCo's own warnings (printed to stdout by default) as one line on stderr as well; the
+            # plants still turn them into SimulationDiverged through the data's warning counters
+            import mujoco
+
+            self._mj = (mujoco, mujoco.get_mju_user_warning())
+            mujoco.set_mju_user_warning(lambda msg: print(f"impact-lfd: warning: MuJoCo: {str(msg).strip()}",
+                                                          file=sys.stderr))
         return self
 
     def __exit__(self, *exc):
+        if self._mj is not None:
+            mujoco, old = self._mj
+            mujoco.set_mju_user_warning(old)
         return self._cm.__exit__(*exc)

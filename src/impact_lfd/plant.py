@@ -139,7 +139,7 @@ class MujocoPlant(Plant):
             # MuJoCo has reset the data (and its time) on a bad state: report the control period's start
             names = [mujoco.mjtWarning(i).name for i, k in enumerate(d.warning.number) if k]
             raise SimulationDiverged(f"MuJoCo warnings {names} (NaN, Inf or a huge value in the state or its "
-                                     f"acceleration) in the control period from t = {t_start:.4f} s", t=t_start)
+                                     "acceleration) in the control period starting at", t=t_start)
 
     @property
     def state(self) -> State:
