@@ -280,7 +280,7 @@ def _bad(tmp_path, name, text):
     (["--workers", "0"], "--workers: count (a positive integer) must be an integer >= 1"),
     (["--space", "nope"], "unknown perturbation space 'nope'; valid spaces: default, timing, disturbance"),
     (["--space", "missing.toml"], "no such file"),
-    (["--space", "BAD_TOML"], "is not valid TOML"),
+    (["--space", "BAD_TOML"], "not valid TOML"),
     (["--space", "BAD_KNOB"], "unknown knob(s) 'mass'"),
     (["--controllers", "rs,nope"], "unknown controller(s) 'nope'; valid controllers: rs"),
     (["--controllers", ""], "give a comma-separated list"),

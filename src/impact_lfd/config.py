@@ -145,13 +145,10 @@ def _merge(params: Params, changes: dict[str, dict[str, Any]], source: str) -> P
 
 def load_params_file(path: str | os.PathLike, base: Params | None = None) -> Params:
     """``base`` (default :class:`Params`) updated with the TOML file ``path`` (see the module docstring)."""
+    from impact_lfd.io import read_toml
+
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"--params {path}: no such file")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise InputError(f"--params {path}: not valid TOML ({e})") from None
+    data = read_toml(path, f"--params {path}")
     changes = {name: _check_group(name, vals, f"--params {path}")
                for name, vals in data.items() if name not in _SKIPPED}
     return _merge(base or Params(), changes, f"--params {path}")

@@ -99,6 +99,19 @@ def read_header(path: str | os.PathLike) -> dict[str, Any]:
     return header
 
 
+def read_toml(path: str | os.PathLike, what: str, missing: str = "no such file") -> dict[str, Any]:
+    """The TOML file ``path`` as a dict; :class:`InputError` ``"{what}: ..."`` when missing or not TOML."""
+    import tomllib
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{what}: {missing}")
+    try:
+        return tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"{what}: not valid TOML ({e})") from None
+
+
 def write_json(path: str | os.PathLike, obj: Any) -> Path:
     """Write ``obj`` as indented JSON atomically; NaN becomes null."""
     path = Path(path)

@@ -49,7 +49,6 @@ registered scenarios, so a sweep runs the same physics as ``execute``.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, ClassVar
@@ -168,13 +167,10 @@ class Space:
 
 def load_space(path) -> Space:
     """A space from a TOML file (see the module docstring); InputError on any problem."""
+    from impact_lfd.io import read_toml
+
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"--space {str(path)!r}: no such file (and not a registered space)")
-    try:
-        d = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise InputError(f"--space {str(path)!r} is not valid TOML: {e}") from None
+    d = read_toml(path, f"--space {str(path)!r}", "no such file (and not a registered space)")
     extra = set(d) - {"name", "doc", "variables", "fixed", "edges"}
     if extra:
         raise InputError(f"--space {str(path)!r}: unknown key(s) {', '.join(sorted(extra))}; "
