@@ -194,8 +194,18 @@ def _add_detector(p: argparse.ArgumentParser) -> None:
 
 def _with_detector(params, args):
     """``params`` with ``--sensor-noise`` applied (InputError for a bad value or the contact detector)."""
-    if args.sensor_noise is None:
+    noise = _sensor_noise(args)
+    if noise is None:
         return params
+    pos, vel = noise
+    return params.replace(detector=params.detector.replace(sensor_noise_pos=pos, sensor_noise_vel=vel))
+
+
+def _sensor_noise(args) -> tuple[float, float] | None:
+    """``--sensor-noise POS,VEL`` as two stds (None when not given); InputError for a bad value or the contact
+    detector."""
+    if args.sensor_noise is None:
+        return None
     if args.detector == "contact":
         raise InputError("--sensor-noise applies to the kinematic detectors only (the contact detector reads "
                          f"the simulator's indentations); pick --detector {' or '.join(DETECTORS.names('kinematic'))}")
@@ -208,7 +218,7 @@ def _with_detector(params, args):
 
     if not (math.isfinite(pos) and math.isfinite(vel) and pos >= 0 and vel >= 0):
         raise InputError(f"--sensor-noise {args.sensor_noise!r}: the stds must be finite and >= 0")
-    return params.replace(detector=params.detector.replace(sensor_noise_pos=pos, sensor_noise_vel=vel))
+    return pos, vel
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -274,6 +284,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_variant(p)
     _add_ref_acceleration(p)
     _add_params(p)
+    _add_detector(p)
 
     p = sub.add_parser("ablate", help="success and cost of each departure from the thesis, over seeds")
     p.add_argument("--seeds", required=True, help="seed range A..B (inclusive), e.g. 0..19")
@@ -327,6 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="perturbation space (default 'default'): " + ", ".join(SPACES.names())
                         + ", or a TOML file")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    _add_detector(p)
 
     p = sub.add_parser("bench", help="time a control step against its floor (mj_step + bare QP solve)")
     p.add_argument("--out", default="bench.json", help="output JSON (default bench.json)")
@@ -478,9 +490,9 @@ def _fmt(x, scale: float = 1.0) -> str:
 def cmd_reproduce(args) -> int:
     from impact_lfd.pipeline import baseline_failed, peak_velocity_ratios, reproduce
 
-    params = _with_ref_acceleration(_params(args.variant, args), args)
+    params = _with_detector(_with_ref_acceleration(_params(args.variant, args), args), args)
     s = reproduce(args.out, seed=args.seed, params=params, video=not args.no_video, force=args.force,
-                  progress=True)
+                  progress=True, detector=args.detector)
     _config(Path(args.out), params)
     ok = {sc: {c: bool(m.get("success")) for c, m in d.items()} for sc, d in s.get("executions", {}).items()}
     for sc, d in ok.items():
@@ -490,6 +502,9 @@ def cmd_reproduce(args) -> int:
         print(f"peak velocity error near impacts, RS / {b}: "
               + ", ".join(f"{sc} {_fmt(r)}{' (baseline failed)' if failed.get(sc) else ''}"
                           for sc, r in rat.items()))
+    if args.detector != "contact":
+        print(f"impact detector: {args.detector} (demonstrations, learning and every execution)"
+              + "".join(f"; {k} keeps contact" for k in s.get("detector_fallback") or {}))
     print(f"wrote {Path(args.out) / 'summary.json'} and {Path(args.out) / 'report.md'} "
           f"({s['wall_time_s']['total']:.1f} s)")
     if s.get("stages_failed"):
@@ -566,7 +581,8 @@ def cmd_sweep(args) -> int:
 
     out = Path(args.out)
     s = sweep(args.model, args.runs, args.seed, out, space=args.space, controllers=args.controllers,
-              workers=args.workers, dask=args.dask, dask_timeout=args.dask_timeout, figures=not args.no_figures)
+              workers=args.workers, dask=args.dask, dask_timeout=args.dask_timeout, figures=not args.no_figures,
+              detector=args.detector, sensor_noise=_sensor_noise(args))
     for c, d in s["controllers"].items():
         ci = d["ci95"]
         print(f"{c:>18s}: {d['runs']} runs, success {_fmt(d['success_rate'])}"

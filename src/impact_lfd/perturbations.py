@@ -405,12 +405,13 @@ def build_run(values: dict[str, float], params: Params) -> RunSetup:
 
 
 def run_perturbed(model, values: dict[str, float], controller: str = "rs", params: Params | None = None, *,
-                  t_end: float | None = None):
+                  t_end: float | None = None, detector: str = "contact"):
     """One execution of ``model`` under the perturbation ``values``; returns (log, metrics).
 
     As :func:`impact_lfd.execution.run_execution` on MuJoCo, except that the
     plant (and the success check) get the perturbed parameters while the
-    controller and the impact detector keep ``params`` (the model's), the
+    controller and the impact detector (the registered ``detector``, with the
+    sensor noise of ``params.detector``) keep ``params`` (the model's), the
     controller may start late (:class:`DelayedStart`), and the rollout may end
     at ``t_end``.
     """
@@ -431,7 +432,7 @@ def run_perturbed(model, values: dict[str, float], controller: str = "rs", param
     log = rollout(PLANTS.get("mujoco")(run.plant_params), ctrl, run.plant_params, setup.q0,
                   disturbance=setup.disturbance, t_end=t_end,
                   meta={"scenario": "perturbed", "description": setup.description},
-                  detector=DETECTORS.get("contact")(params))
+                  detector=DETECTORS.get(detector)(params))
     m = metrics(log, ctrl, task, run.plant_params)
     m["scenario"], m["controller"], m["plant"] = "perturbed", controller, "mujoco"
     m["description"] = setup.description

@@ -110,11 +110,13 @@ def _validation_case_job(out_dir, params_dict, case):
     return res, figs, time.perf_counter() - t0
 
 
-def _execution_job(model_path, scenario, controller, plant, params_dict, errors: bool = False):
+def _execution_job(model_path, scenario, controller, plant, params_dict, errors: bool = False,
+                   detector: str = "contact"):
     """Worker: one execution; returns (log or None, metrics, tracking error or None).
 
     With ``errors``, also the run's (e_pos, e_vel) of
     :func:`impact_lfd.plots_exec.run_tracking_error`, for the figures (computed once, here).
+    ``detector``: the registered impact detector driving the mode switches (a name: jobs stay picklable).
     """
     from impact_lfd.execution import run_execution
     from impact_lfd.learning import load_model
@@ -124,7 +126,7 @@ def _execution_job(model_path, scenario, controller, plant, params_dict, errors:
     params = Params.from_dict(params_dict)
     model = load_model(model_path)
     try:
-        log, m = run_execution(model, scenario, controller, plant, params)
+        log, m = run_execution(model, scenario, controller, plant, params, detector=detector)
     except ImpactLfdError as e:
         log, m = None, _failed_metrics(scenario, controller, plant, e)
     m["wall_time_s"] = time.perf_counter() - t0
@@ -142,7 +144,8 @@ def _figure_job(fn, args, kwargs):
 
 
 def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bool = False,
-              progress: bool = True, scenarios=None, validation_cases=None, workers: int = 2) -> dict[str, Any]:
+              progress: bool = True, scenarios=None, validation_cases=None, workers: int = 2,
+              detector: str = "contact") -> dict[str, Any]:
     """Run the whole pipeline into ``out_dir``; returns the summary (also in ``DIR/summary.json``).
 
     The demonstrations and the learning run in this process; the cross-validation (one job
@@ -154,24 +157,32 @@ def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bo
         scenarios: subset of :data:`impact_lfd.execution.SCENARIOS` (default all; for tests).
         validation_cases: subset of :data:`impact_lfd.validate.CASES` (default all; for tests).
         workers: processes of the pool.
+        detector: the registered impact detector (:data:`impact_lfd.registry.DETECTORS`) that drives the
+            mode switches of the demonstrations (so their segmentation, hence the learning) and of every
+            execution; its sensor noise is ``params.detector.sensor_noise_pos/vel``. A kinematic detector
+            starts in free motion only: the runs that start in the lifting mode (:data:`FIGURE_RUNS`) keep
+            the ``contact`` detector (``summary["detector_fallback"]`` says which).
 
     Raises:
-        InputError: ``out_dir`` holds a previous run and not ``force``.
+        InputError: ``out_dir`` holds a previous run and not ``force``, or an unknown ``detector``.
     """
     from impact_lfd import _blas
+    from impact_lfd.registry import DETECTORS
 
+    DETECTORS.check([detector])
     with _blas.limited():
-        return _reproduce(out_dir, seed, params, video, force, progress, scenarios, validation_cases, workers)
+        return _reproduce(out_dir, seed, params, video, force, progress, scenarios, validation_cases, workers,
+                          detector)
 
 
-def _reproduce(out_dir, seed, params, video, force, progress, scenarios, validation_cases, workers
-               ) -> dict[str, Any]:
+def _reproduce(out_dir, seed, params, video, force, progress, scenarios, validation_cases, workers,
+               detector="contact") -> dict[str, Any]:
     from impact_lfd.io import check_output_dir
     from impact_lfd.params import Params
 
     out = check_output_dir(out_dir, force=force, marker=MARKER)
     clear_previous(out)
-    return _Run(out, seed, params or Params(), progress).run(video, scenarios, validation_cases, workers)
+    return _Run(out, seed, params or Params(), progress, detector).run(video, scenarios, validation_cases, workers)
 
 
 class _Stage:
@@ -204,14 +215,15 @@ class _Run:
     the executions and the figures run in the pool, so the stage wall times overlap.
     """
 
-    def __init__(self, out: Path, seed: int, params, progress: bool):
+    def __init__(self, out: Path, seed: int, params, progress: bool, detector: str = "contact"):
         from impact_lfd.io import package_version
 
         self.out, self.seed, self.params, self.progress = out, seed, params, progress
+        self.detector = detector
         self.t_all = time.perf_counter()
         self.summary: dict[str, Any] = {"complete": False, "seed": seed, "package_version": package_version(),
                                         "params": params.to_dict(), "out_dir": str(out), "stages_failed": {},
-                                        "wall_time_s": {}}
+                                        "wall_time_s": {}, "detector": detector}
         self.logs: dict[tuple[str, str, str], Any] = {}
         self.errors: dict[tuple[str, str, str], Any] = {}
         self.demo_logs: list = []
@@ -274,7 +286,8 @@ class _Run:
         from impact_lfd.demos import generate_demos, save_demos
 
         with self.stage("demos", fatal=True):
-            self.demo_logs = generate_demos(N_DEMOS, self.seed, self.params, "mujoco", progress=self.progress)
+            self.demo_logs = generate_demos(N_DEMOS, self.seed, self.params, "mujoco", progress=self.progress,
+                                            detector=self.detector)
             save_demos(self.out / "demos.npz", self.demo_logs, self.params, self.seed, "mujoco")
             # with the Bernoulli sign of each demonstration's theta_b via points (fig. C-4's caption)
             self.summary["demos"] = [dict(lg.summary(), theta_sign=lg.meta["reference"]["theta_sign"])
@@ -296,8 +309,17 @@ class _Run:
             self.summary[key] = {}
         self.t_ex = time.perf_counter()
         return {pool.submit(_execution_job, self.out / "model.npz", sc, ctl, pl, self.params.to_dict(),
-                            pl == "mujoco" and sc in PEAKING_SCENARIOS): (sc, ctl, pl)
-                for sc, ctl, pl in sorted(plan, key=lambda r: r[2] != "ode")}
+                            pl == "mujoco" and sc in PEAKING_SCENARIOS, self._detector_of((sc, ctl, pl))):
+                (sc, ctl, pl) for sc, ctl, pl in sorted(plan, key=lambda r: r[2] != "ode")}
+
+    def _detector_of(self, run: tuple[str, str, str]) -> str:
+        """The detector of one execution: the run's, but ``contact`` for the runs that start in the lifting
+        mode (a kinematic detector starts in free motion only); recorded in the summary."""
+        if self.detector == "contact" or run not in FIGURE_RUNS:
+            return self.detector
+        self.summary.setdefault("detector_fallback", {})[run_name(*run)] = (
+            "contact: the run starts in the lifting mode, and the kinematic detectors start in free motion only")
+        return "contact"
 
     def _collect_executions(self, futs: dict, plan) -> None:
         from concurrent.futures import as_completed

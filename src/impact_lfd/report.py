@@ -122,6 +122,15 @@ def header_section(summary: dict[str, Any]) -> list[str]:
          f"seed {summary.get('seed')}, impact-lfd {summary.get('package_version')}, variant "
          f"`{summary.get('params', {}).get('departures', {}).get('name', '?')}`; "
          f"{'complete' if summary.get('complete') else 'INCOMPLETE'} run.\n"]
+    det = summary.get("detector", "contact")
+    if det != "contact":
+        dp = summary.get("params", {}).get("detector", {})
+        noise = (dp.get("sensor_noise_pos", 0.0), dp.get("sensor_noise_vel", 0.0))
+        L.append(f"**Impact detector: `{det}`** (kinematic: no contact sensing) drives the demonstrations' mode "
+                 "switches, hence their segmentation and the learning, and every execution's; sensor noise "
+                 + (f"{noise[0]:g} m / {noise[1]:g} m/s" if any(noise) else "none") + "."
+                 + "".join(f" `{k}` keeps {v}." for k, v in (summary.get("detector_fallback") or {}).items())
+                 + "\n")
     if summary.get("stages_failed"):
         L.append("**Failed stages:** " + "; ".join(f"{k}: {v}" for k, v in summary["stages_failed"].items())
                  + "\n")

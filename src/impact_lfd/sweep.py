@@ -30,7 +30,8 @@ Row fields: ``index`` (the perturbation), ``controller``, ``seed``, ``space``,
 ``requested_mismatch_ms``, ``mismatch_ms`` (measured: the run's first
 end-effector contact minus the demonstrated mean first contact), ``success``,
 ``failure``, ``error``, ``metrics`` (:func:`impact_lfd.execution.metrics`),
-``wall_s`` and ``worker``.
+``wall_s``, ``worker``, and the run settings ``detector`` (``--detector``, default
+``contact``) and ``sensor_noise`` (``--sensor-noise``: [pos, vel] stds, or null).
 
 The mismatch that bins a perturbation (the same for all its controllers) is
 the requested one where the space sets it, else the mismatch measured in its
@@ -173,7 +174,9 @@ def run_job(blob: ModelBlob, spec: dict[str, Any]) -> dict[str, Any]:
     row.update(mismatch_ms=None, success=False, failure=None, error=None, metrics=None)
     try:
         model = load_blob(blob)
-        _, m = run_perturbed(model, spec["perturbation"], spec["controller"])
+        params = run_params(model, spec.get("sensor_noise"))
+        _, m = run_perturbed(model, spec["perturbation"], spec["controller"], params,
+                             detector=spec.get("detector", "contact"))
         row.update(mismatch_ms=measured_mismatch_ms(m, model.provenance["task"]), success=bool(m["success"]),
                    failure=m["failure"], metrics=m)
     except Exception as e:  # a run that raises is a row with its error; the sweep goes on
@@ -182,6 +185,38 @@ def run_job(blob: ModelBlob, spec: dict[str, Any]) -> dict[str, Any]:
     row["wall_s"] = time.perf_counter() - t0
     row["worker"] = _worker_name()
     return row
+
+
+def run_params(model, sensor_noise=None):
+    """The model's parameters (None: as the model holds them), with ``sensor_noise`` = (pos, vel) stds applied."""
+    if sensor_noise is None:
+        return None
+    from impact_lfd.params import Params
+
+    p = Params.from_dict(model.params) if model.params else Params()
+    pos, vel = (float(x) for x in sensor_noise)
+    return p.replace(detector=p.detector.replace(sensor_noise_pos=pos, sensor_noise_vel=vel))
+
+
+def check_detector(detector: str, sensor_noise=None) -> tuple[str, list[float] | None]:
+    """``--detector`` and ``--sensor-noise`` (None or (pos, vel) stds >= 0): InputError with one line."""
+    import math
+
+    from impact_lfd.registry import DETECTORS
+
+    DETECTORS.check([detector])
+    if sensor_noise is None:
+        return detector, None
+    if detector == "contact":
+        raise InputError("--sensor-noise applies to the kinematic detectors only (the contact detector reads "
+                         f"the simulator's indentations); pick --detector {' or '.join(DETECTORS.names('kinematic'))}")
+    try:
+        pos, vel = (float(x) for x in sensor_noise)
+    except (TypeError, ValueError):
+        raise InputError(f"sensor noise {sensor_noise!r}: give (pos, vel), two stds in m and m/s") from None
+    if not (math.isfinite(pos) and math.isfinite(vel) and pos >= 0 and vel >= 0):
+        raise InputError(f"sensor noise {sensor_noise!r}: the stds must be finite and >= 0")
+    return detector, [pos, vel]
 
 
 def calibration_job(blob: ModelBlob, shift: float) -> tuple[float, float | None]:
@@ -315,6 +350,10 @@ def check_controllers(controllers) -> list[str]:
     return CONTROLLERS.check(names)
 
 
+#: what a rerun must match, and the value a config written before the key existed had
+_CONFIG_KEYS = {"model_sha256": None, "seed": None, "space": None, "detector": "contact", "sensor_noise": None}
+
+
 def _check_config(out: Path, config: dict[str, Any]) -> None:
     import json
 
@@ -323,10 +362,10 @@ def _check_config(out: Path, config: dict[str, Any]) -> None:
     p = out / CONFIG
     if p.exists():
         old = json.loads(p.read_text())
-        diff = [k for k in ("model_sha256", "seed", "space") if old.get(k) != config[k]]
+        diff = [k for k, dflt in _CONFIG_KEYS.items() if old.get(k, dflt) != config[k]]
         if diff:
             raise InputError(f"{out} holds a sweep with another {', '.join(diff)}; choose another --out "
-                             "(a rerun must use the same model, --seed and --space)")
+                             "(a rerun must use the same model, --seed, --space, --detector and --sensor-noise)")
     else:
         write_json(p, config)
 
@@ -398,7 +437,8 @@ def plan(space: Space, runs: int, seed: int, calibration: dict[str, Any] | None 
 
 def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFAULT_CONTROLLERS,
           workers: int | None = None, dask: str | None = None, dask_timeout: float = 10.0,
-          backend: Backend | None = None, figures: bool = True, progress: bool = True) -> dict[str, Any]:
+          backend: Backend | None = None, figures: bool = True, progress: bool = True, detector: str = "contact",
+          sensor_noise=None) -> dict[str, Any]:
     """Run (or resume) a sweep into ``out``; returns the content of ``sweep.json``.
 
     Args:
@@ -408,6 +448,10 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFA
         workers: local processes (default: every core); not with ``dask``.
         dask: the address of a dask.distributed scheduler.
         backend: an executor of the caller's (kept open); overrides workers and dask.
+        detector: the registered impact detector of every run's mode switches (default ``contact``); the
+            timing calibration keeps ``contact`` (it measures the physical first contact), a row's
+            ``mismatch_ms`` is the run's own (detected) first contact.
+        sensor_noise: (pos, vel) stds [m, m/s] of the noise a kinematic detector sees (default none).
     """
     from impact_lfd.io import check_output_dir, write_json
     from impact_lfd.rows import RowWriter, read_rows
@@ -421,13 +465,15 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFA
     if workers is not None and dask:
         raise InputError("--workers sets local processes; with --dask the cluster's workers run the jobs")
     controllers = check_controllers(controllers)
+    detector, sensor_noise = check_detector(detector, sensor_noise)
     space = resolve_space(space)
     if dask:
         check_dask_address(dask)
     blob = ModelBlob.from_path(model)
     load_blob(blob)  # a readable model file, before anything starts
     out = check_output_dir(out)
-    _check_config(out, {"model_sha256": blob.sha256, "seed": seed, "space": space.to_dict()})
+    _check_config(out, {"model_sha256": blob.sha256, "seed": seed, "space": space.to_dict(), "detector": detector,
+                        "sensor_noise": sensor_noise})
     rows_path = out / ROWS
     rows = {}
     for r in read_rows(rows_path):
@@ -453,7 +499,8 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFA
             futs = {}
             for i, c in todo:
                 spec = {"index": i, "controller": c, "seed": seed, "space": space.name, "perturbation": perts[i],
-                        "requested_mismatch_ms": perts[i].get("mismatch_ms")}
+                        "requested_mismatch_ms": perts[i].get("mismatch_ms"), "detector": detector,
+                        "sensor_noise": sensor_noise}
                 futs[backend.executor.submit(run_job, ref, spec)] = spec
             with RowWriter(rows_path) as w:
                 for fut in tqdm(as_completed(futs), total=len(futs), desc="sweep", unit="run",
@@ -488,7 +535,8 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFA
     mine = [rows[k] for k in sorted(rows) if k[0] < runs and k[1] in controllers]
     summary = summarize(mine, runs, space, controllers, rpm, backend.workers, backend.kind)
     analysis = analyze(mine, runs, space, controllers, cal)
-    analysis.update(seed=seed, model_sha256=blob.sha256, wall_s=wall, new_rows=n_new, invocations=history)
+    analysis.update(seed=seed, model_sha256=blob.sha256, wall_s=wall, new_rows=n_new, invocations=history,
+                    detector=detector, sensor_noise=sensor_noise)
     write_json(out / SUMMARY, summary)
     write_json(out / ANALYSIS, analysis)
     if figures and mine:
