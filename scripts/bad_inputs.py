@@ -84,6 +84,9 @@ CASES: list[tuple[str, list[str]]] = [
     ("sweep: unknown space", ["sweep", "{tmp}/none.npz", "--runs", "2", "--space", "chaos", "--out", "{tmp}/s"]),
     ("sweep: unknown controller", ["sweep", "{tmp}/none.npz", "--runs", "2", "--controllers", "rs,pid",
                                    "--out", "{tmp}/s"]),
+    ("sweep: sensor noise with the contact detector", ["sweep", "{tmp}/none.npz", "--runs", "2", "--sensor-noise",
+                                                        "1e-4,1e-3", "--out", "{tmp}/s"]),
+    ("reproduce: unknown detector", ["reproduce", "--detector", "psychic", "--out", "{tmp}/r"]),
     ("sweep: bad Dask address", ["sweep", "{tmp}/none.npz", "--runs", "2", "--dask", "http://x", "--out", "{tmp}/s"]),
 ]
 

@@ -93,5 +93,5 @@ for _s in (_sc.DisturbedEEPush(), _sc.ImpactTimingLatePulse()):
 SCENARIOS.register("lift_offset", _sc.LiftOffset(), _sc.LiftOffset.__doc__.strip().splitlines()[0],
                    tags=("figure",))
 
-for _space in (_pt.DEFAULT, _pt.TIMING, _pt.DISTURBANCE):
+for _space in (_pt.DEFAULT, _pt.TIMING, _pt.DISTURBANCE, _pt.GENERALIZATION):
     SPACES.register(_space.name, _space, _space.doc)

@@ -331,8 +331,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "pip install -e '.[cluster]')")
     p.add_argument("--dask-timeout", type=_positive_float, default=10.0, metavar="S",
                    help="seconds to wait for the scheduler (default 10)")
-    p.add_argument("--controllers", default="rs,classical,classical_interim",
-                   help="comma-separated controllers (default rs,classical,classical_interim): "
+    p.add_argument("--controllers", default=None,
+                   help="comma-separated controllers (default rs,classical,classical_interim; rs for the "
+                        "generalization space, whose runs are rs:conditioned and CONTROLLER:unconditioned): "
                         + ", ".join(CONTROLLERS.names()))
     p.add_argument("--space", default="default", metavar="NAME|FILE.toml",
                    help="perturbation space (default 'default'): " + ", ".join(SPACES.names())

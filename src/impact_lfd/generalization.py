@@ -354,25 +354,18 @@ def generalization_map(model_path, n: int = 5, extent: float = 0.10, workers: in
 
 
 def plot_generalization_map(res: dict[str, Any], path) -> None:
-    """Heat maps of success (conditioned | unconditioned) over box offset x shelf offset."""
-    import matplotlib
+    """Heat maps of success (conditioned | unconditioned) over box offset x shelf offset
+    (:func:`impact_lfd.plots_sweep.success_maps`, as the ``generalization`` sweep space's figure)."""
+    from impact_lfd.plots_sweep import success_maps
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.colors import ListedColormap
+    def edges(c):
+        c = np.asarray(c, float) * 100
+        step = (c[1] - c[0]) if c.size > 1 else 1.0
+        return np.append(c - step / 2, c[-1] + step / 2)
 
-    dxs, dhs = np.array(res["box_x_offsets"]) * 100, np.array(res["shelf_height_offsets"]) * 100
-    fig, axes = plt.subplots(1, 2, figsize=(9, 4), sharey=True, constrained_layout=True)
-    cmap = ListedColormap(["#d62728", "#2ca02c"])
-    step = (dxs[1] - dxs[0]) if dxs.size > 1 else 1.0
-    ext = [dxs[0] - step / 2, dxs[-1] + step / 2, dhs[0] - step / 2, dhs[-1] + step / 2]
-    for ax, name in zip(axes, ("conditioned", "unconditioned"), strict=True):
+    panels = []
+    for name in ("conditioned", "unconditioned"):
         s = np.array(res[name]["success"], dtype=float)
-        ax.imshow(s, origin="lower", extent=ext, cmap=cmap, vmin=0, vmax=1, aspect="auto")
-        ax.set_title(f"RS, {name} ({int(s.sum())}/{s.size} succeed)")
-        ax.set_xlabel("box x offset [cm]")
-        ax.add_patch(plt.Rectangle((-5, -5), 10, 10, fill=False, ls="--", color="k", lw=1))
-    axes[0].set_ylabel("shelf height offset [cm]")
-    fig.suptitle("Generalization by conditioning: success (green) per task instance; dashed: +-5 cm")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+        panels.append((f"RS, {name} ({int(s.sum())}/{s.size} succeed)", s))
+    success_maps(edges(res["box_x_offsets"]), edges(res["shelf_height_offsets"]), panels, path,
+                 "Generalization by conditioning: success (green) per task instance; dashed: +-5 cm")

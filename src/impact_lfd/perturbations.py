@@ -10,7 +10,12 @@ their ranges and may fix others; the registered spaces
   friction (+-20 %) and shelf height (+-20 mm), all at once;
 * ``timing`` -- the impact-timing mismatch alone, -60..+60 ms;
 * ``disturbance`` -- a push on the box (-40..+40 N along x, 40 ms) starting
-  -150..+50 ms from the demonstrated mean first contact.
+  -150..+50 ms from the demonstrated mean first contact;
+* ``generalization`` -- new task instances (:mod:`impact_lfd.generalization`):
+  the box x offset and the shelf height offset, +-100 mm each; each
+  perturbation runs with the references conditioned on the instance
+  (label ``rs:conditioned``) and with the unconditioned mean
+  (``CONTROLLER:unconditioned``, every controller).
 
 A TOML file is a space too (:func:`load_space`)::
 
@@ -90,7 +95,20 @@ KNOBS: dict[str, Knob] = {k.name: k for k in (
     Knob("push_N", "N", "push on the box along x (+: towards end effector 2)"),
     Knob("push_timing_ms", "ms", "start of the push relative to the demonstrated mean first contact"),
     Knob("push_duration_ms", "ms", "duration of the push (default 40 ms)"),
+    Knob("task_box_dx_mm", "mm", "new task instance: the box starts this far along x; run with the references "
+                                 "conditioned on it and with the unconditioned mean (generalization)"),
+    Knob("task_shelf_dh_mm", "mm", "new task instance: the shelf top moves this far up (the plant changes); "
+                                   "conditioned and unconditioned, as task_box_dx_mm"),
 )}
+
+#: the knobs of a new task instance (:mod:`impact_lfd.generalization`): a space with them has no other knob,
+#: and each of its perturbations runs with the conditioned references and with the unconditioned mean
+TASK_KNOBS = ("task_box_dx_mm", "task_shelf_dh_mm")
+#: the references a task-instance perturbation runs with (a run's label is CONTROLLER:REFERENCE)
+REFERENCES = ("conditioned", "unconditioned")
+#: the controllers whose references are conditioned (the classical baselines' time-indexed fit is not a ProMP:
+#: they run the unconditioned mean only)
+CONDITIONABLE = ("rs",)
 
 #: what the main process adds to a perturbation before it is run: the calibrated scenario parameter
 SHIFT_KEY = "timing_shift_s"
@@ -141,6 +159,10 @@ class Space:
         for k, v in self.fixed:
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise InputError(f"{where}: fixed {k} must be a finite number, got {v!r}")
+        task = [k for k in names if k in TASK_KNOBS]
+        if task and len(task) != len(names):
+            raise InputError(f"{where}: the task-instance knobs ({', '.join(TASK_KNOBS)}) cannot be combined with "
+                             f"other knobs ({', '.join(k for k in names if k not in TASK_KNOBS)})")
         e = self.edges
         if len(e) < 2 or not all(math.isfinite(x) for x in e) or any(b <= a for a, b in zip(e, e[1:], strict=False)):
             raise InputError(f"{where}: edges must be at least 2 strictly increasing numbers, got {list(e)}")
@@ -148,6 +170,18 @@ class Space:
     @property
     def knobs(self) -> list[str]:
         return [v[0] for v in self.variables] + [f[0] for f in self.fixed]
+
+    @property
+    def task(self) -> bool:
+        """Does this space move the task instance (runs conditioned and unconditioned)?"""
+        return any(k in TASK_KNOBS for k in self.knobs)
+
+    def labels(self, controllers) -> list[str]:
+        """The run labels of each perturbation: the controllers, or for a task space CONTROLLER:REFERENCE
+        (conditioned for :data:`CONDITIONABLE` controllers, unconditioned for all)."""
+        if not self.task:
+            return list(controllers)
+        return [f"{c}:{r}" for c in controllers for r in REFERENCES if r == "unconditioned" or c in CONDITIONABLE]
 
     @property
     def calibrated(self) -> bool:
@@ -224,6 +258,11 @@ TIMING = Space("timing", "impact-timing mismatch -60..+60 ms (early: box moved t
 DISTURBANCE = Space("disturbance", "push on the box -40..+40 N for 40 ms, starting -150..+50 ms from the "
                                    "demonstrated mean first contact",
                     (("push_N", -40.0, 40.0), ("push_timing_ms", -150.0, 50.0)), (("push_duration_ms", 40.0),))
+
+GENERALIZATION = Space("generalization", "new task instances: box x offset +-10 cm, shelf height +-10 cm (beyond the "
+                                         "demonstrated spread), each run with the conditioned references and with "
+                                         "the unconditioned mean",
+                       (("task_box_dx_mm", -100.0, 100.0), ("task_shelf_dh_mm", -100.0, 100.0)))
 
 
 # --------------------------------------------------------------------------
@@ -420,6 +459,9 @@ def run_perturbed(model, values: dict[str, float], controller: str = "rs", param
     from impact_lfd.rollout import rollout
     from impact_lfd.scenarios import scenario_setup
 
+    controller, _, reference = controller.partition(":")
+    if reference or any(k in TASK_KNOBS for k in values):
+        return _run_task_instance(model, values, controller, reference, params, detector)
     params = params or (Params.from_dict(model.params) if model.params else Params())
     task = model.provenance.get("task")
     if task is None:
@@ -437,6 +479,27 @@ def run_perturbed(model, values: dict[str, float], controller: str = "rs", param
     m["scenario"], m["controller"], m["plant"] = "perturbed", controller, "mujoco"
     m["description"] = setup.description
     log.meta["metrics"] = m
+    return log, m
+
+
+def _run_task_instance(model, values, controller: str, reference: str, params, detector: str):
+    """A task-instance perturbation (:data:`TASK_KNOBS`) with ``reference`` conditioned or unconditioned
+    (:func:`impact_lfd.generalization.run_conditioned`; ConditioningError before any rollout out of range)."""
+    from impact_lfd.generalization import run_conditioned
+
+    check_knobs(list(values), "perturbation")
+    other = [k for k in values if k not in TASK_KNOBS]
+    if other:
+        raise InputError(f"a task-instance perturbation takes {', '.join(TASK_KNOBS)} only, got {', '.join(other)}")
+    if reference not in REFERENCES:
+        raise InputError(f"a task-instance run needs CONTROLLER:REFERENCE with REFERENCE one of "
+                         f"{', '.join(REFERENCES)}, got {controller}:{reference}")
+    if reference == "conditioned" and controller not in CONDITIONABLE:
+        raise InputError(f"controller {controller!r} has no conditioned reference (only {', '.join(CONDITIONABLE)})")
+    dx, dh = 1e-3 * values.get("task_box_dx_mm", 0.0), 1e-3 * values.get("task_shelf_dh_mm", 0.0)
+    log, m = run_conditioned(model, dx, dh, condition=reference == "conditioned", controller=controller,
+                             params=params, detector=detector)
+    m["reference"] = reference
     return log, m
 
 
@@ -492,4 +555,4 @@ def shift_for_mismatch(table: dict[str, Any], mismatch_ms: float) -> float:
 
 __all__ = ["KNOBS", "Knob", "Space", "Perturbed", "DelayedStart", "build_run", "run_perturbed", "load_space",
            "resolve_space", "calibration_table", "shift_for_mismatch", "measured_mismatch_ms", "DEFAULT", "TIMING",
-           "DISTURBANCE"]
+           "DISTURBANCE", "GENERALIZATION", "TASK_KNOBS", "REFERENCES"]

@@ -4,7 +4,10 @@
 * ``peak_velocity_error_vs_mismatch.png`` -- every run's peak velocity error near the impacts against
   its mismatch, with the bins' medians (the continuous version of fig. 2-1);
 * ``success_vs_knobs.png`` -- success against each sampled knob (spaces with knobs other than the
-  mismatch, e.g. ``default``).
+  mismatch, e.g. ``default``);
+* ``success_map.png`` -- task-instance spaces (``generalization``): a heat map of success over box x
+  offset x shelf height offset per run label (conditioned references, unconditioned mean), drawn by
+  :func:`success_maps` (which ``scripts/generalization_map.py``'s grid uses too).
 """
 
 from __future__ import annotations
@@ -14,7 +17,16 @@ from typing import Any
 
 import numpy as np
 
-from impact_lfd.plots import _finish, plt
+from impact_lfd import figstyle
+
+
+def _new(size, nrows: int = 1, ncols: int = 1):
+    fig, axes = figstyle.new(nrows, ncols, size=size, sharex=False)
+    return fig, axes
+
+
+def _finish(fig, path: Path) -> Path:
+    return figstyle.save(fig, path.parent, path.name)
 
 
 def _style(c: str) -> dict[str, Any]:
@@ -47,7 +59,8 @@ def plot_sweep(rows: list[dict[str, Any]], summary: dict[str, Any], analysis: di
     how = analysis["mismatch"]["binned_by"]
     paths = []
 
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, axs = _new((7, 4))
+    ax = axs[0, 0]
     for c in ctl:
         _rate_band(ax, bins["edges"], bins[c], c)
     ax.set(xlabel=f"impact-timing mismatch [ms] ({how})", ylabel="success [%]", ylim=(-5, 105),
@@ -58,7 +71,8 @@ def plot_sweep(rows: list[dict[str, Any]], summary: dict[str, Any], analysis: di
     paths.append(_finish(fig, out / "success_vs_mismatch.png"))
 
     mis = bin_mismatch(rows)
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, axs = _new((7, 4))
+    ax = axs[0, 0]
     e = np.asarray(bins["edges"], float)
     mid = 0.5 * (e[1:] + e[:-1])
     for c in ctl:
@@ -82,7 +96,7 @@ def plot_sweep(rows: list[dict[str, Any]], summary: dict[str, Any], analysis: di
         n = len(knobs)
         cols = min(3, n)
         nrows = -(-n // cols)
-        fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 3.0 * nrows), squeeze=False)
+        fig, axes = _new((4.2 * cols, 3.0 * nrows), nrows, cols)
         for a, (k, d) in zip(axes.flat, knobs.items(), strict=False):
             for c in ctl:
                 _rate_band(a, d["edges"], d[c], c)
@@ -94,4 +108,37 @@ def plot_sweep(rows: list[dict[str, Any]], summary: dict[str, Any], analysis: di
         fig.suptitle(f"success against each perturbation: space '{summary['space']}', {summary['runs']} "
                      "perturbations (Wilson 95 %)")
         paths.append(_finish(fig, out / "success_vs_knobs.png"))
+    tm = analysis.get("task_map")
+    if tm:
+        panels = []
+        for c in ctl:
+            g = np.array([[np.nan if v is None else v for v in row] for row in tm[c]["success_rate"]], float)
+            k, n = int(np.sum(tm[c]["successes"])), int(np.sum(tm[c]["runs"]))
+            panels.append((f"{_style(c)['label']} ({k}/{n} succeed)", g))
+        paths.append(success_maps(tm["box_x_offset_edges_mm"], tm["shelf_height_offset_edges_mm"], panels,
+                                  out / "success_map.png",
+                                  f"success per task instance: '{summary['space']}', {summary['runs']} perturbations"
+                                  " (grey: no run; dashed: +-5 cm)", unit="mm"))
     return paths
+
+
+def success_maps(x_edges, y_edges, panels, path, title: str, unit: str = "cm") -> Path:
+    """Heat maps of success side by side: ``panels`` = [(title, grid [y][x] of success rates in [0, 1], NaN
+    where no run)] over the box x offset (``x_edges``) and the shelf height offset (``y_edges``), in ``unit``;
+    a dashed square marks +-5 cm. Red is 0, green 1 (a map of single runs is two-coloured)."""
+    from matplotlib.colors import LinearSegmentedColormap
+    from matplotlib.patches import Rectangle
+
+    cmap = LinearSegmentedColormap.from_list("success", ["#d62728", "#2ca02c"]).with_extremes(bad="0.85")
+    fig, axes = figstyle.new(1, len(panels), size=(4.5 * len(panels), 4), sharex=False)
+    five = 50.0 if unit == "mm" else 5.0
+    xe, ye = np.asarray(x_edges, float), np.asarray(y_edges, float)
+    for ax, (name, grid) in zip(axes[0], panels, strict=True):
+        ax.pcolormesh(xe, ye, np.ma.masked_invalid(np.asarray(grid, float)), cmap=cmap, vmin=0, vmax=1)
+        ax.set_title(name)
+        ax.set_xlabel(f"box x offset [{unit}]")
+        ax.add_patch(Rectangle((-five, -five), 2 * five, 2 * five, fill=False, ls="--", color="k", lw=1))
+    axes[0, 0].set_ylabel(f"shelf height offset [{unit}]")
+    fig.suptitle(title)
+    path = Path(path)
+    return figstyle.save(fig, path.parent, path.name)

@@ -69,6 +69,10 @@ ROWS, SUMMARY, ANALYSIS, CONFIG, CALIBRATION = ("runs.jsonl", "sweep.json", "ana
                                                 "calibration.json")
 #: the controllers of a sweep unless told
 DEFAULT_CONTROLLERS = ("rs", "classical", "classical_interim")
+#: the controllers of a task-instance sweep (``generalization``) unless told
+TASK_CONTROLLERS = ("rs",)
+#: bins per axis of the task-instance success map (analysis.json "task_map", figures/success_map.png)
+TASK_MAP_BINS = 10
 #: the peak velocity error ratio is taken over |mismatch| >= this [ms]
 RATIO_MIN_MISMATCH_MS = 20.0
 #: schemes a dask.distributed address may have
@@ -435,7 +439,7 @@ def plan(space: Space, runs: int, seed: int, calibration: dict[str, Any] | None 
     return out
 
 
-def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFAULT_CONTROLLERS,
+def sweep(model, runs: int, seed: int, out, *, space="default", controllers=None,
           workers: int | None = None, dask: str | None = None, dask_timeout: float = 10.0,
           backend: Backend | None = None, figures: bool = True, progress: bool = True, detector: str = "contact",
           sensor_noise=None) -> dict[str, Any]:
@@ -445,6 +449,9 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFA
         model: the learned model file (.npz).
         runs: the number of perturbations (each run with every controller).
         space: a registered space, a TOML file or a :class:`~impact_lfd.perturbations.Space`.
+        controllers: the controllers (default :data:`DEFAULT_CONTROLLERS`; ``rs`` for a task-instance space
+            such as ``generalization``, whose runs are labelled CONTROLLER:conditioned and
+            CONTROLLER:unconditioned, :meth:`~impact_lfd.perturbations.Space.labels`).
         workers: local processes (default: every core); not with ``dask``.
         dask: the address of a dask.distributed scheduler.
         backend: an executor of the caller's (kept open); overrides workers and dask.
@@ -464,9 +471,11 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFA
         raise InputError(f"--workers must be an integer >= 1, got {workers!r}")
     if workers is not None and dask:
         raise InputError("--workers sets local processes; with --dask the cluster's workers run the jobs")
-    controllers = check_controllers(controllers)
-    detector, sensor_noise = check_detector(detector, sensor_noise)
     space = resolve_space(space)
+    if controllers is None:
+        controllers = TASK_CONTROLLERS if space.task else DEFAULT_CONTROLLERS
+    controllers = space.labels(check_controllers(controllers))
+    detector, sensor_noise = check_detector(detector, sensor_noise)
     if dask:
         check_dask_address(dask)
     blob = ModelBlob.from_path(model)
@@ -704,6 +713,8 @@ def analyze(rows: list[dict[str, Any]], runs: int, space: Space, controllers,
             per[c] = {key: b[key] for key in ("runs", "success_rate", "ci95")}
         knobs[k] = per
     out["by_knob"] = knobs
+    if space.task:
+        out["task_map"] = task_map(rows, space, controllers)
     if calibration is not None:
         cal = {k: calibration[k] for k in ("shift_s", "measured_ms", "monotone", "controller")}
         err = {}
@@ -717,6 +728,63 @@ def analyze(rows: list[dict[str, Any]], runs: int, space: Space, controllers,
                       "max_abs_ms": float(np.max(a)) if d else None}
         cal["error"] = err
         out["calibration"] = cal
+    return out
+
+
+def task_map(rows: list[dict[str, Any]], space: Space, labels) -> dict[str, Any]:
+    """Success over the task instances (box x offset x shelf height offset), binned on a
+    :data:`TASK_MAP_BINS` square grid, per run label; and the perturbations where RS conditioned succeeds
+    and the unconditioned mean fails (and the other way round).
+
+    Grids are indexed [shelf][box]; an empty cell is None.
+    """
+    from impact_lfd.perturbations import TASK_KNOBS
+
+    rng = {k: (lo, hi) for k, lo, hi in space.variables}
+    fixed = dict(space.fixed)
+    axes = {}
+    for k in TASK_KNOBS:
+        lo, hi = rng.get(k, (fixed.get(k, 0.0), fixed.get(k, 0.0)))
+        nb = TASK_MAP_BINS if hi > lo else 1
+        axes[k] = np.linspace(lo, hi, nb + 1) if hi > lo else np.array([lo - 0.5, lo + 0.5])
+    ex, eh = axes["task_box_dx_mm"], axes["task_shelf_dh_mm"]
+
+    def cell(r):
+        p = r["perturbation"]
+        i = min(max(int(np.searchsorted(ex, p.get("task_box_dx_mm", 0.0), side="right")) - 1, 0), len(ex) - 2)
+        j = min(max(int(np.searchsorted(eh, p.get("task_shelf_dh_mm", 0.0), side="right")) - 1, 0), len(eh) - 2)
+        return j, i
+
+    out: dict[str, Any] = {"box_x_offset_edges_mm": ex.tolist(), "shelf_height_offset_edges_mm": eh.tolist(),
+                           "box_x_offsets_mm": (0.5 * (ex[1:] + ex[:-1])).tolist(),
+                           "shelf_height_offsets_mm": (0.5 * (eh[1:] + eh[:-1])).tolist()}
+    by = {c: {int(r["index"]): r for r in rows if r["controller"] == c} for c in labels}
+    for c in labels:
+        n = np.zeros((len(eh) - 1, len(ex) - 1), int)
+        k = np.zeros_like(n)
+        for r in by[c].values():
+            j, i = cell(r)
+            n[j, i] += 1
+            k[j, i] += int(bool(r["success"]))
+        out[c] = {"runs": n.tolist(), "successes": k.tolist(),
+                  "success_rate": [[(k[j, i] / n[j, i]) if n[j, i] else None for i in range(n.shape[1])]
+                                   for j in range(n.shape[0])],
+                  "out_of_range": sum(str(r.get("error") or "").startswith("ConditioningError")
+                                      for r in by[c].values())}
+    cond, unc = by.get("rs:conditioned"), by.get("rs:unconditioned")
+    if cond is not None and unc is not None:
+        both = sorted(set(cond) & set(unc))
+
+        def pt(i):
+            p = cond[i]["perturbation"]
+            return [p.get("task_box_dx_mm", 0.0), p.get("task_shelf_dh_mm", 0.0)]
+
+        out["rs_conditioned_only"] = [pt(i) for i in both if cond[i]["success"] and not unc[i]["success"]]
+        out["rs_unconditioned_only"] = [pt(i) for i in both if unc[i]["success"] and not cond[i]["success"]]
+        inner = [i for i in both if all(abs(v) <= 50.0 + 1e-9 for v in pt(i))]
+        out["within_50mm"] = {"perturbations": len(inner),
+                              "rs:conditioned": sum(bool(cond[i]["success"]) for i in inner),
+                              "rs:unconditioned": sum(bool(unc[i]["success"]) for i in inner)}
     return out
 
 
