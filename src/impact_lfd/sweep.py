@@ -30,7 +30,8 @@ Row fields: ``index`` (the perturbation), ``controller``, ``seed``, ``space``,
 ``requested_mismatch_ms``, ``mismatch_ms`` (measured: the run's first
 end-effector contact minus the demonstrated mean first contact), ``success``,
 ``failure``, ``error``, ``metrics`` (:func:`impact_lfd.execution.metrics`),
-``wall_s`` and ``worker``.
+``wall_s``, ``worker``, and the run settings ``detector`` (``--detector``, default
+``contact``) and ``sensor_noise`` (``--sensor-noise``: [pos, vel] stds, or null).
 
 The mismatch that bins a perturbation (the same for all its controllers) is
 the requested one where the space sets it, else the mismatch measured in its
@@ -68,6 +69,10 @@ ROWS, SUMMARY, ANALYSIS, CONFIG, CALIBRATION = ("runs.jsonl", "sweep.json", "ana
                                                 "calibration.json")
 #: the controllers of a sweep unless told
 DEFAULT_CONTROLLERS = ("rs", "classical", "classical_interim")
+#: the controllers of a task-instance sweep (``generalization``) unless told
+TASK_CONTROLLERS = ("rs",)
+#: bins per axis of the task-instance success map (analysis.json "task_map", figures/success_map.png)
+TASK_MAP_BINS = 10
 #: the peak velocity error ratio is taken over |mismatch| >= this [ms]
 RATIO_MIN_MISMATCH_MS = 20.0
 #: schemes a dask.distributed address may have
@@ -173,7 +178,9 @@ def run_job(blob: ModelBlob, spec: dict[str, Any]) -> dict[str, Any]:
     row.update(mismatch_ms=None, success=False, failure=None, error=None, metrics=None)
     try:
         model = load_blob(blob)
-        _, m = run_perturbed(model, spec["perturbation"], spec["controller"])
+        params = run_params(model, spec.get("sensor_noise"))
+        _, m = run_perturbed(model, spec["perturbation"], spec["controller"], params,
+                             detector=spec.get("detector", "contact"))
         row.update(mismatch_ms=measured_mismatch_ms(m, model.provenance["task"]), success=bool(m["success"]),
                    failure=m["failure"], metrics=m)
     except Exception as e:  # a run that raises is a row with its error; the sweep goes on
@@ -182,6 +189,38 @@ def run_job(blob: ModelBlob, spec: dict[str, Any]) -> dict[str, Any]:
     row["wall_s"] = time.perf_counter() - t0
     row["worker"] = _worker_name()
     return row
+
+
+def run_params(model, sensor_noise=None):
+    """The model's parameters (None: as the model holds them), with ``sensor_noise`` = (pos, vel) stds applied."""
+    if sensor_noise is None:
+        return None
+    from impact_lfd.params import Params
+
+    p = Params.from_dict(model.params) if model.params else Params()
+    pos, vel = (float(x) for x in sensor_noise)
+    return p.replace(detector=p.detector.replace(sensor_noise_pos=pos, sensor_noise_vel=vel))
+
+
+def check_detector(detector: str, sensor_noise=None) -> tuple[str, list[float] | None]:
+    """``--detector`` and ``--sensor-noise`` (None or (pos, vel) stds >= 0): InputError with one line."""
+    import math
+
+    from impact_lfd.registry import DETECTORS
+
+    DETECTORS.check([detector])
+    if sensor_noise is None:
+        return detector, None
+    if detector == "contact":
+        raise InputError("--sensor-noise applies to the kinematic detectors only (the contact detector reads "
+                         f"the simulator's indentations); pick --detector {' or '.join(DETECTORS.names('kinematic'))}")
+    try:
+        pos, vel = (float(x) for x in sensor_noise)
+    except (TypeError, ValueError):
+        raise InputError(f"sensor noise {sensor_noise!r}: give (pos, vel), two stds in m and m/s") from None
+    if not (math.isfinite(pos) and math.isfinite(vel) and pos >= 0 and vel >= 0):
+        raise InputError(f"sensor noise {sensor_noise!r}: the stds must be finite and >= 0")
+    return detector, [pos, vel]
 
 
 def calibration_job(blob: ModelBlob, shift: float) -> tuple[float, float | None]:
@@ -315,6 +354,10 @@ def check_controllers(controllers) -> list[str]:
     return CONTROLLERS.check(names)
 
 
+#: what a rerun must match, and the value a config written before the key existed had
+_CONFIG_KEYS = {"model_sha256": None, "seed": None, "space": None, "detector": "contact", "sensor_noise": None}
+
+
 def _check_config(out: Path, config: dict[str, Any]) -> None:
     import json
 
@@ -323,10 +366,10 @@ def _check_config(out: Path, config: dict[str, Any]) -> None:
     p = out / CONFIG
     if p.exists():
         old = json.loads(p.read_text())
-        diff = [k for k in ("model_sha256", "seed", "space") if old.get(k) != config[k]]
+        diff = [k for k, dflt in _CONFIG_KEYS.items() if old.get(k, dflt) != config[k]]
         if diff:
             raise InputError(f"{out} holds a sweep with another {', '.join(diff)}; choose another --out "
-                             "(a rerun must use the same model, --seed and --space)")
+                             "(a rerun must use the same model, --seed, --space, --detector and --sensor-noise)")
     else:
         write_json(p, config)
 
@@ -396,18 +439,26 @@ def plan(space: Space, runs: int, seed: int, calibration: dict[str, Any] | None 
     return out
 
 
-def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFAULT_CONTROLLERS,
+def sweep(model, runs: int, seed: int, out, *, space="default", controllers=None,
           workers: int | None = None, dask: str | None = None, dask_timeout: float = 10.0,
-          backend: Backend | None = None, figures: bool = True, progress: bool = True) -> dict[str, Any]:
+          backend: Backend | None = None, figures: bool = True, progress: bool = True, detector: str = "contact",
+          sensor_noise=None) -> dict[str, Any]:
     """Run (or resume) a sweep into ``out``; returns the content of ``sweep.json``.
 
     Args:
         model: the learned model file (.npz).
         runs: the number of perturbations (each run with every controller).
         space: a registered space, a TOML file or a :class:`~impact_lfd.perturbations.Space`.
+        controllers: the controllers (default :data:`DEFAULT_CONTROLLERS`; ``rs`` for a task-instance space
+            such as ``generalization``, whose runs are labelled CONTROLLER:conditioned and
+            CONTROLLER:unconditioned, :meth:`~impact_lfd.perturbations.Space.labels`).
         workers: local processes (default: every core); not with ``dask``.
         dask: the address of a dask.distributed scheduler.
         backend: an executor of the caller's (kept open); overrides workers and dask.
+        detector: the registered impact detector of every run's mode switches (default ``contact``); the
+            timing calibration keeps ``contact`` (it measures the physical first contact), a row's
+            ``mismatch_ms`` is the run's own (detected) first contact.
+        sensor_noise: (pos, vel) stds [m, m/s] of the noise a kinematic detector sees (default none).
     """
     from impact_lfd.io import check_output_dir, write_json
     from impact_lfd.rows import RowWriter, read_rows
@@ -420,14 +471,18 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFA
         raise InputError(f"--workers must be an integer >= 1, got {workers!r}")
     if workers is not None and dask:
         raise InputError("--workers sets local processes; with --dask the cluster's workers run the jobs")
-    controllers = check_controllers(controllers)
     space = resolve_space(space)
+    if controllers is None:
+        controllers = TASK_CONTROLLERS if space.task else DEFAULT_CONTROLLERS
+    controllers = space.labels(check_controllers(controllers))
+    detector, sensor_noise = check_detector(detector, sensor_noise)
     if dask:
         check_dask_address(dask)
     blob = ModelBlob.from_path(model)
     load_blob(blob)  # a readable model file, before anything starts
     out = check_output_dir(out)
-    _check_config(out, {"model_sha256": blob.sha256, "seed": seed, "space": space.to_dict()})
+    _check_config(out, {"model_sha256": blob.sha256, "seed": seed, "space": space.to_dict(), "detector": detector,
+                        "sensor_noise": sensor_noise})
     rows_path = out / ROWS
     rows = {}
     for r in read_rows(rows_path):
@@ -453,7 +508,8 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFA
             futs = {}
             for i, c in todo:
                 spec = {"index": i, "controller": c, "seed": seed, "space": space.name, "perturbation": perts[i],
-                        "requested_mismatch_ms": perts[i].get("mismatch_ms")}
+                        "requested_mismatch_ms": perts[i].get("mismatch_ms"), "detector": detector,
+                        "sensor_noise": sensor_noise}
                 futs[backend.executor.submit(run_job, ref, spec)] = spec
             with RowWriter(rows_path) as w:
                 for fut in tqdm(as_completed(futs), total=len(futs), desc="sweep", unit="run",
@@ -488,7 +544,8 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=DEFA
     mine = [rows[k] for k in sorted(rows) if k[0] < runs and k[1] in controllers]
     summary = summarize(mine, runs, space, controllers, rpm, backend.workers, backend.kind)
     analysis = analyze(mine, runs, space, controllers, cal)
-    analysis.update(seed=seed, model_sha256=blob.sha256, wall_s=wall, new_rows=n_new, invocations=history)
+    analysis.update(seed=seed, model_sha256=blob.sha256, wall_s=wall, new_rows=n_new, invocations=history,
+                    detector=detector, sensor_noise=sensor_noise)
     write_json(out / SUMMARY, summary)
     write_json(out / ANALYSIS, analysis)
     if figures and mine:
@@ -656,6 +713,8 @@ def analyze(rows: list[dict[str, Any]], runs: int, space: Space, controllers,
             per[c] = {key: b[key] for key in ("runs", "success_rate", "ci95")}
         knobs[k] = per
     out["by_knob"] = knobs
+    if space.task:
+        out["task_map"] = task_map(rows, space, controllers)
     if calibration is not None:
         cal = {k: calibration[k] for k in ("shift_s", "measured_ms", "monotone", "controller")}
         err = {}
@@ -669,6 +728,63 @@ def analyze(rows: list[dict[str, Any]], runs: int, space: Space, controllers,
                       "max_abs_ms": float(np.max(a)) if d else None}
         cal["error"] = err
         out["calibration"] = cal
+    return out
+
+
+def task_map(rows: list[dict[str, Any]], space: Space, labels) -> dict[str, Any]:
+    """Success over the task instances (box x offset x shelf height offset), binned on a
+    :data:`TASK_MAP_BINS` square grid, per run label; and the perturbations where RS conditioned succeeds
+    and the unconditioned mean fails (and the other way round).
+
+    Grids are indexed [shelf][box]; an empty cell is None.
+    """
+    from impact_lfd.perturbations import TASK_KNOBS
+
+    rng = {k: (lo, hi) for k, lo, hi in space.variables}
+    fixed = dict(space.fixed)
+    axes = {}
+    for k in TASK_KNOBS:
+        lo, hi = rng.get(k, (fixed.get(k, 0.0), fixed.get(k, 0.0)))
+        nb = TASK_MAP_BINS if hi > lo else 1
+        axes[k] = np.linspace(lo, hi, nb + 1) if hi > lo else np.array([lo - 0.5, lo + 0.5])
+    ex, eh = axes["task_box_dx_mm"], axes["task_shelf_dh_mm"]
+
+    def cell(r):
+        p = r["perturbation"]
+        i = min(max(int(np.searchsorted(ex, p.get("task_box_dx_mm", 0.0), side="right")) - 1, 0), len(ex) - 2)
+        j = min(max(int(np.searchsorted(eh, p.get("task_shelf_dh_mm", 0.0), side="right")) - 1, 0), len(eh) - 2)
+        return j, i
+
+    out: dict[str, Any] = {"box_x_offset_edges_mm": ex.tolist(), "shelf_height_offset_edges_mm": eh.tolist(),
+                           "box_x_offsets_mm": (0.5 * (ex[1:] + ex[:-1])).tolist(),
+                           "shelf_height_offsets_mm": (0.5 * (eh[1:] + eh[:-1])).tolist()}
+    by = {c: {int(r["index"]): r for r in rows if r["controller"] == c} for c in labels}
+    for c in labels:
+        n = np.zeros((len(eh) - 1, len(ex) - 1), int)
+        k = np.zeros_like(n)
+        for r in by[c].values():
+            j, i = cell(r)
+            n[j, i] += 1
+            k[j, i] += int(bool(r["success"]))
+        out[c] = {"runs": n.tolist(), "successes": k.tolist(),
+                  "success_rate": [[(k[j, i] / n[j, i]) if n[j, i] else None for i in range(n.shape[1])]
+                                   for j in range(n.shape[0])],
+                  "out_of_range": sum(str(r.get("error") or "").startswith("ConditioningError")
+                                      for r in by[c].values())}
+    cond, unc = by.get("rs:conditioned"), by.get("rs:unconditioned")
+    if cond is not None and unc is not None:
+        both = sorted(set(cond) & set(unc))
+
+        def pt(i):
+            p = cond[i]["perturbation"]
+            return [p.get("task_box_dx_mm", 0.0), p.get("task_shelf_dh_mm", 0.0)]
+
+        out["rs_conditioned_only"] = [pt(i) for i in both if cond[i]["success"] and not unc[i]["success"]]
+        out["rs_unconditioned_only"] = [pt(i) for i in both if unc[i]["success"] and not cond[i]["success"]]
+        inner = [i for i in both if all(abs(v) <= 50.0 + 1e-9 for v in pt(i))]
+        out["within_50mm"] = {"perturbations": len(inner),
+                              "rs:conditioned": sum(bool(cond[i]["success"]) for i in inner),
+                              "rs:unconditioned": sum(bool(unc[i]["success"]) for i in inner)}
     return out
 
 
