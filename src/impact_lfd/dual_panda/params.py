@@ -1,0 +1,152 @@
+"""Every number of the ``dual_panda`` task, in frozen, validated dataclasses (as :mod:`impact_lfd.params`).
+
+The planar task's :class:`~impact_lfd.params.Params` is not touched: this task
+has its own top-level :class:`DualPandaParams`. Frames: world z up; both arm
+bases stand on the floor side by side at ``y = +-base_y``, facing +x; the box
+sits on a table between the plates; the plates squeeze it along y.
+
+Arm ``l`` is the one at ``y = +base_y`` (its plate presses towards -y), arm
+``r`` the one at ``y = -base_y``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from impact_lfd.errors import ParameterError
+from impact_lfd.params import _Validated
+
+__all__ = ["SceneParams", "ContactParams", "PandaSimParams", "PandaControllerParams", "ScriptParams",
+           "DualPandaParams", "ARMS"]
+
+#: the two arms' name prefixes in the MuJoCo model, in the order of every per-arm array
+ARMS = ("l", "r")
+
+
+@dataclass(frozen=True)
+class SceneParams(_Validated):
+    """Geometry, masses and actuator limits of the dual-arm scene."""
+
+    base_x: float = 0.0                 # x of both arm bases [m]
+    base_y: float = 0.45                # |y| of the arm bases [m]
+    #: motor limits of joints 1..7 [N m] (Panda datasheet: 87 on joints 1-4, 12 on 5-7)
+    torque_limit: tuple[float, ...] = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+    #: viscous joint damping [N m s / rad] (the vendored position-servo model's 40 / 2 are replaced)
+    joint_damping: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+    armature: float = 0.1               # rotor inertia per joint [kg m^2] (the vendored model's value)
+    plate_half: float = 0.06            # half side of the square plate [m] (12 x 12 cm)
+    plate_thickness: float = 0.01       # [m]
+    plate_mass: float = 0.4             # [kg]
+    flange_offset: float = 0.107        # flange along link7's z, where the hand was [m]
+    box_size: float = 0.3               # side of the cubic box [m]
+    box_mass: float = 1.0               # [kg]
+    box_x: float = 0.45                 # x of the box centre on the table [m]
+    table_top: float = 0.25             # [m]
+    table_half: tuple[float, float] = (0.16, 0.16)   # half extents of the table top in x, y [m]
+    shelf_top: float = 0.35             # [m]
+    shelf_x: float = 0.65               # x of the shelf's near edge [m]
+    shelf_half: tuple[float, float] = (0.2, 0.4)     # half extents of the shelf top in x, y [m]
+    g: float = 9.81                     # [m/s^2]
+
+    _positive = ("base_y", "plate_half", "plate_thickness", "plate_mass", "box_size", "box_mass", "table_top",
+                 "shelf_top", "g", "table_half", "shelf_half", "torque_limit")
+    _nonneg = ("joint_damping", "armature", "flange_offset")
+
+    def validate(self) -> None:
+        if len(self.torque_limit) != 7 or len(self.joint_damping) != 7:
+            raise ParameterError("SceneParams: torque_limit and joint_damping need 7 values (joints 1..7)")
+        if self.box_size / 2 >= self.base_y:
+            raise ParameterError(f"SceneParams: the box (side {self.box_size} m) reaches the arm bases at "
+                                 f"y = +-{self.base_y} m")
+
+
+@dataclass(frozen=True)
+class ContactParams(_Validated):
+    """Contact model of the prototype: explicit pairs only (plate-box, box-table/shelf/floor)."""
+
+    cone: str = "elliptic"              # with "pyramidal" and impratio 1 the held box creeps ~2.5 mm/s
+    impratio: float = 100.0
+    solref: tuple[float, float] = (0.01, 1.0)
+    solimp: tuple[float, float, float] = (0.9, 0.95, 0.001)
+    mu: float = 1.0                     # friction of every pair (the simulated truth)
+    condim: int = 3
+
+    _positive = ("impratio", "mu", "solref", "solimp")
+
+    def validate(self) -> None:
+        if self.cone not in ("elliptic", "pyramidal"):
+            raise ParameterError(f"ContactParams.cone = {self.cone!r}; use 'elliptic' or 'pyramidal'")
+        if self.condim not in (1, 3, 4, 6):
+            raise ParameterError(f"ContactParams.condim = {self.condim!r}; use 1, 3, 4 or 6")
+
+
+@dataclass(frozen=True)
+class PandaSimParams(_Validated):
+    """Time stepping: a 1 kHz controller, MuJoCo substeps of 0.5 ms."""
+
+    dt: float = 1e-3                    # control period [s]
+    mj_substeps: int = 2                # MuJoCo steps per control period
+    integrator: str = "implicitfast"
+
+    _positive = ("dt", "mj_substeps")
+
+
+@dataclass(frozen=True)
+class PandaControllerParams(_Validated):
+    """Gains, weights and limits of the free-motion, impact and lifting phases."""
+
+    kp: float = 400.0                   # plate- and box-pose tasks [1/s^2]
+    kd: float = 40.0                    # [1/s]
+    w_pose: float = 1.0                 # weight of the 6-D pose tasks
+    w_posture: float = 1e-3             # light posture term (the arms' 1-D null spaces)
+    kp_posture: float = 25.0
+    kd_posture: float = 10.0
+    w_force: float = 1e-3               # normal-force task of lifting
+    w_reg: float = 1e-7                 # Tikhonov term on every variable (keeps P positive definite)
+    squeeze: float = 30.0               # impact-phase feedforward along the plate normal [N] (15 N rebounds)
+    lambda_ref: float = 30.0            # lifting normal-force reference per plate [N]
+    lambda_min: float = 12.0            # lifting normal-force minimum per plate [N]
+    delta_st: float = 0.05              # ramp of the normal-force minimum after the grasp [s]
+    mu_assumed: float = 0.6             # friction coefficient of the wrench cone
+    cop_margin: float = 0.8             # centre of pressure within this fraction of the half-width
+    torsion: float = 0.01               # |m_z| <= torsion * f_N [m]
+    loop_kd: float = 20.0               # velocity correction of the kinematic loops [1/s]
+    grasp_settle: float = 0.02          # both plates in contact and f_N >= lambda_min for this long [s]
+    contact_force_min: float = 1.0      # a plate is "in contact" above this normal force [N]
+    torque_rate: float = 1000.0         # |d tau / dt| limit [N m / s] (1 N m per ms, the Panda's)
+    torque_rate_on: bool = True
+    qp_solver: str = "daqp"
+
+    _positive = ("kp", "kd", "w_pose", "w_force", "w_reg", "lambda_min", "delta_st", "mu_assumed", "cop_margin",
+                 "torque_rate", "grasp_settle")
+    _nonneg = ("w_posture", "kp_posture", "kd_posture", "squeeze", "lambda_ref", "torsion", "loop_kd",
+               "contact_force_min")
+
+
+@dataclass(frozen=True)
+class ScriptParams(_Validated):
+    """The scripted grasp-and-lift: quintic plate approach, impact, quintic box lift."""
+
+    gap: float = 0.05                   # plate-to-face distance at the start [m]
+    inset: float = 0.02                 # the approach reference ends this far inside the face [m]
+    v_impact: float = 0.45              # approach reference speed at its end [m/s]
+    t_approach: float = 0.3             # duration of the approach quintic [s]
+    plate_z: float = 0.0                # plate centre height above the box centre [m]
+    lift: float = 0.16                  # box lift height [m]
+    t_lift: float = 0.8                 # duration of the lift quintic [s]
+    t_hold: float = 0.3                 # hold after the lift [s]
+    t_settle: float = 0.05              # settle before the approach [s]
+
+    _positive = ("gap", "v_impact", "t_approach", "t_lift")
+    _nonneg = ("inset", "lift", "t_hold", "t_settle")
+
+
+@dataclass(frozen=True)
+class DualPandaParams(_Validated):
+    """All parameters of the ``dual_panda`` task."""
+
+    scene: SceneParams = field(default_factory=SceneParams)
+    contact: ContactParams = field(default_factory=ContactParams)
+    sim: PandaSimParams = field(default_factory=PandaSimParams)
+    controller: PandaControllerParams = field(default_factory=PandaControllerParams)
+    script: ScriptParams = field(default_factory=ScriptParams)
