@@ -63,7 +63,11 @@ LAM_T = (1, 3)
 class ModeQP:
     """One mode's QP: a decision-vector layout, tasks and constraints.
 
-    Tasks must act on disjoint entries of x (each writes its own entries of q).
+    Tasks must act on disjoint entries of x (each writes its own entries of q),
+    except *additive* tasks (``additive = True``: a Jacobian task such as
+    :class:`~impact_lfd.control.terms.SiteTask`), which add into q after the
+    others. A task with ``varying_hessian = True`` adds its Hessian into P at
+    every build (``write_hessian(ctx, P)``); its ``H`` is the constant part (zeros).
     """
 
     def __init__(self, name: str, layout: Layout, tasks: Sequence, constraints: Sequence, w_reg: float = 0.0):
@@ -77,6 +81,8 @@ class ModeQP:
         self.w_reg = float(w_reg)
         used = np.zeros(layout.n, dtype=int)
         for t in tasks:
+            if getattr(t, "additive", False):     # adds into q (and P) and may share variables
+                continue
             used += np.diag(t.H) != 0.0
         if np.any(used > 1):
             raise InputError(f"mode QP {name!r}: tasks act on overlapping variables")
@@ -140,7 +146,17 @@ class QPWorkspace:
             c.write_constant(out)
         #: the terms to write every step (constant ones are done)
         self.varying = [(c, out) for c, out in self._eq + self._in if not c.constant]
-        self.tasks = list(mp.tasks.values())
+        tasks = list(mp.tasks.values())
+        additive = [t for t in tasks if getattr(t, "additive", False)]
+        self.tasks = [t for t in tasks if not getattr(t, "additive", False)] + additive
+        #: True when some task adds into q: q is zeroed before the tasks write
+        self.additive = bool(additive)
+        self.varying_tasks = [t for t in tasks if getattr(t, "varying_hessian", False)]
+        #: True when P is rebuilt at every step (solvers must not cache it)
+        self.varying_hessian = bool(self.varying_tasks)
+        if self.varying_hessian:
+            self._P0 = np.array(self.P)
+            self.P = np.array(self.P, order="F")
         self.solver_state = None
 
     @property
@@ -168,6 +184,13 @@ def build_qp(mode_qp: ModeQP, ctx, workspace: QPWorkspace) -> QPWorkspace:
     """Write the QP of ``mode_qp`` at ``ctx`` into ``workspace`` (in place); returns it."""
     ws = workspace
     q = ws.q
+    if ws.varying_hessian:
+        P = ws.P
+        P[...] = ws._P0
+        for t in ws.varying_tasks:
+            t.write_hessian(ctx, P)
+    if ws.additive:
+        q[...] = 0.0
     for t in ws.tasks:
         t.write(ctx, q)
     for c, out in ws.varying:

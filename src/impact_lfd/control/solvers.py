@@ -93,6 +93,8 @@ class PiqpSolver:
                 b = ws.b if ws.b is not None else np.zeros(0)
                 s.setup(ws.P, ws.q, A, b, ws.G, None, ws.h)
                 ws.solver_state = s
+            elif ws.varying_hessian:
+                s.update(P=ws.P, c=ws.q, A=ws.A, b=ws.b, h_u=ws.h)
             elif ws.G is None:
                 s.update(c=ws.q, A=ws.A, b=ws.b)
             else:
@@ -137,6 +139,8 @@ class DaqpSolver:
         import daqp
 
         C, up, lo, sense, m_in, P = self._state(ws)
+        if ws.varying_hessian:
+            P[...] = ws.P
         if m_in:
             C[:m_in] = ws.G
             up[:m_in] = ws.h

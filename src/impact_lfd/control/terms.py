@@ -41,7 +41,7 @@ from impact_lfd.errors import InputError
 __all__ = [
     "Layout", "Objective", "Equality", "Inequality", "AccelerationTask", "ForceTask",
     "FreeMotionDynamics", "LiftDynamics", "KinematicLoops", "FrictionCone", "NormalForceBound",
-    "VariableBounds", "desired_acceleration",
+    "VariableBounds", "desired_acceleration", "SiteTask", "PostureTask", "WrenchCone", "TorqueRate",
 ]
 
 
@@ -289,7 +289,8 @@ class LiftDynamics(_Term):
 
     def __init__(self, layout: Layout, robot, damping: float, actuated: slice):
         super().__init__(layout)
-        self.rows = robot.nq
+        # the velocity dimension (a robot model with a free joint has nv < nq)
+        self.rows = getattr(robot, "nv", robot.nq)
         self.damping = float(damping)
         self.actuated = actuated
         self._qdd, self._u, self._lam = layout["qdd"], layout["u"], layout["lam"]
@@ -316,15 +317,17 @@ class KinematicLoops(_Term):
     """Kinematic loops (4-19) between each end effector and its box-fixed contact point.
 
     Rows ``[J_c, 0, 0] x = ctx.loop_rhs - Kd J_c qd`` (module docstring); ``kd``
-    is ``departures.loop_baumgarte_kd``.
+    is ``departures.loop_baumgarte_kd``. ``rows``: 4 in the planar task (2-D
+    loops), 12 for two 6-D loops (:mod:`impact_lfd.dual_panda`).
     """
 
     name = "loops"
     rows = 4
 
-    def __init__(self, layout: Layout, kd: float):
+    def __init__(self, layout: Layout, kd: float, rows: int = 4):
         super().__init__(layout)
         self.kd = float(kd)
+        self.rows = int(rows)
         self._qdd = layout["qdd"]
 
     def write(self, ctx, out: Equality) -> None:
@@ -407,3 +410,194 @@ class VariableBounds(_Term):
         for k, (i, sign, rhs) in enumerate(self._rows):
             out.G[k, i] = sign
             out.h[k] = rhs
+
+
+# --------------------------------------------------------------------------
+# task-space terms of an arm robot model (the dual-Panda task, :mod:`impact_lfd.dual_panda`)
+
+
+def _rot_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vector of R (the log map), shape (3,)."""
+    c = max(-1.0, min(1.0, 0.5 * (float(R[0, 0] + R[1, 1] + R[2, 2]) - 1.0)))
+    a = float(np.arccos(c))
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = np.sin(a)
+    if s < 1e-9:
+        if a < 1e-6:
+            return 0.5 * v
+        # a ~ pi: the axis from the symmetric part
+        B = 0.5 * (R + np.eye(3))
+        k = int(np.argmax(np.diag(B)))
+        axis = B[:, k] / np.sqrt(max(B[k, k], 1e-300))
+        return a * axis
+    return (0.5 * a / s) * v
+
+
+class SiteTask:
+    """6-D pose task of a frame: ``w ||xdd_des - (J qdd + Jdot qd)||^2`` with (3-18) on position and rotation.
+
+    ``xdd_des = a_ref + kp [p_ref - p; log(R_ref R^T)] + kd (v_ref - [v; omega])``
+    in the world frame. The frame's kinematics come from ``source(ctx) -> (p, R,
+    J (6, nv), Jdot qd (6,), twist (6,))``; ``dofs`` selects the columns of J that
+    the ``variable`` block of x holds. Its Hessian depends on the state:
+    ``varying_hessian`` and ``additive`` (see :class:`~impact_lfd.control.modeqp.ModeQP`).
+    """
+
+    additive = True
+    varying_hessian = True
+
+    def __init__(self, name: str, layout: Layout, variable: str, dofs: slice, source, weight: float, kp: float,
+                 kd: float):
+        self.name = name
+        self.index = layout[variable]
+        self.dofs = dofs
+        self.source = source
+        self.weight, self.kp, self.kd = float(weight), float(kp), float(kd)
+        self.n = layout.n
+        self.H = _frozen(np.zeros((self.n, self.n)))
+        self.ref_pos = np.zeros(3)
+        self.ref_R = np.eye(3)
+        self.ref_vel = np.zeros(6)
+        self.ref_acc = np.zeros(6)
+        self._step = None
+
+    def set_target(self, pos, R, vel=None, acc=None) -> None:
+        """Reference position (3,), rotation (3, 3), twist (6,) and acceleration (6,) [world frame]."""
+        self.ref_pos = np.asarray(pos, dtype=float)
+        self.ref_R = np.asarray(R, dtype=float)
+        self.ref_vel = np.zeros(6) if vel is None else np.asarray(vel, dtype=float)
+        self.ref_acc = np.zeros(6) if acc is None else np.asarray(acc, dtype=float)
+
+    def error(self, ctx) -> tuple[np.ndarray, np.ndarray]:
+        """The fed-back pose error [dp; log(R_ref R^T)] (6,) and twist error (6,)."""
+        p, R, _, _, v = self.source(ctx)
+        return np.concatenate([self.ref_pos - p, _rot_log(self.ref_R @ R.T)]), self.ref_vel - v
+
+    def desired(self, ctx) -> np.ndarray:
+        e, ed = self.error(ctx)
+        return self.ref_acc + self.kp * e + self.kd * ed
+
+    def _jacobian(self, ctx):
+        _, _, J, Jdqd, _ = self.source(ctx)
+        return J[:, self.dofs], Jdqd
+
+    def write_hessian(self, ctx, P: np.ndarray) -> None:
+        J, _ = self._jacobian(ctx)
+        i = self.index
+        P[i, i] += (2.0 * self.weight) * (J.T @ J)
+
+    def write(self, ctx, c: np.ndarray) -> None:
+        """Add ``2 w J^T (Jdot qd - xdd_des)`` into c[index]."""
+        J, Jdqd = self._jacobian(ctx)
+        c[self.index] += (2.0 * self.weight) * (J.T @ (Jdqd - self.desired(ctx)))
+
+    def objective(self, ctx) -> Objective:
+        H = np.zeros((self.n, self.n))
+        self.write_hessian(ctx, H)
+        c = np.zeros(self.n)
+        self.write(ctx, c)
+        return Objective(H, c)
+
+
+class PostureTask:
+    """Light joint posture term ``w ||qdd - (kp (q0 - q) - kd qd)||^2`` on the joints in ``qpos`` / ``dofs``.
+
+    Additive (it shares variables with the site tasks); its Hessian is constant.
+    """
+
+    additive = True
+    varying_hessian = False
+
+    def __init__(self, name: str, layout: Layout, variable: str, qpos: Sequence[int], dofs: Sequence[int],
+                 weight: float, kp: float, kd: float):
+        self.name = name
+        self.index = layout[variable]
+        self.qpos, self.dofs = np.asarray(qpos), np.asarray(dofs)
+        self.weight, self.kp, self.kd = float(weight), float(kp), float(kd)
+        self.n = layout.n
+        J = _selection(layout, self.index)
+        self.H = _frozen(2.0 * self.weight * (J.T @ J))
+        self.ref_pos = np.zeros(len(self.qpos))
+
+    def set_target(self, q0) -> None:
+        self.ref_pos = np.asarray(q0, dtype=float)
+
+    def write(self, ctx, c: np.ndarray) -> None:
+        a = self.kp * (self.ref_pos - ctx.q[self.qpos]) - self.kd * ctx.qd[self.dofs]
+        c[self.index] += -2.0 * self.weight * a
+
+    def objective(self, ctx) -> Objective:
+        c = np.zeros(self.n)
+        self.write(ctx, c)
+        return Objective(self.H, c)
+
+
+class WrenchCone(_Term):
+    """Contact-wrench cone of flat square contacts, 11 rows per contact (wrench ``[f; m]`` in the contact frame).
+
+    Per contact: ``f_z >= lambda_min f_step`` (the ramp of ``ctx.f_step``);
+    the friction pyramid ``|f_x|, |f_y| <= mu f_z``; the centre of pressure
+    ``|m_x|, |m_y| <= cop half f_z``; torsion ``|m_z| <= torsion f_z``.
+    """
+
+    name = "wrench_cone"
+    kind = "inequality"
+    per_contact = 11
+
+    def __init__(self, layout: Layout, variable: str, n_contacts: int, mu: float, half: float, cop: float,
+                 torsion: float, lambda_min: float):
+        super().__init__(layout)
+        self.start = layout[variable].start
+        self.n_contacts = int(n_contacts)
+        self.rows = self.per_contact * self.n_contacts
+        self.mu, self.half, self.cop, self.torsion = float(mu), float(half), float(cop), float(torsion)
+        self.lambda_min = float(lambda_min)
+
+    def write_constant(self, out: Inequality) -> None:
+        G = out.G
+        G[...] = 0.0
+        out.h[...] = 0.0
+        for k in range(self.n_contacts):
+            r, x = self.per_contact * k, self.start + 6 * k
+            fz = x + 2
+            G[r, fz] = -1.0
+            row = r + 1
+            for comp, lim in ((0, self.mu), (1, self.mu), (3, self.cop * self.half), (4, self.cop * self.half),
+                              (5, self.torsion)):
+                for sign in (1.0, -1.0):
+                    G[row, x + comp] = sign
+                    G[row, fz] = -lim
+                    row += 1
+
+    def write(self, ctx, out: Inequality) -> None:
+        v = -self.lambda_min * ctx.f_step
+        for k in range(self.n_contacts):
+            out.h[self.per_contact * k] = v
+
+
+class TorqueRate(_Term):
+    """``|u - u_prev| <= rate dt``: the torque-rate limit [N m / s] over one control period.
+
+    ``u_prev`` is ``ctx.u_prev`` (the torque applied in the previous period),
+    ``dt`` is ``ctx.dt``.
+    """
+
+    name = "torque_rate"
+    kind = "inequality"
+
+    def __init__(self, layout: Layout, variable: str, rate: float):
+        super().__init__(layout)
+        self.index = layout[variable]
+        self.k = len(range(*self.index.indices(self.n)))
+        self.rows = 2 * self.k
+        self.rate = float(rate)
+
+    def write_constant(self, out: Inequality) -> None:
+        out.G[...] = 0.0
+        out.G[:self.k, self.index] = np.eye(self.k)
+        out.G[self.k:, self.index] = -np.eye(self.k)
+
+    def write(self, ctx, out: Inequality) -> None:
+        du = self.rate * ctx.dt
+        np.add(ctx.u_prev, du, out=out.h[:self.k])
+        np.subtract(du, ctx.u_prev, out=out.h[self.k:])
