@@ -1,0 +1,17 @@
+"""The ``dual_panda`` task (issue 16, in progress): two torque-controlled Franka Pandas grab a box at speed.
+
+The thesis's recommended experiment (section 5-2-3), in simulation, on the
+package's control core:
+
+* :mod:`~impact_lfd.dual_panda.params` -- every number (its own ``DualPandaParams``; the planar
+  ``Params`` is untouched);
+* :mod:`~impact_lfd.dual_panda.model` -- the scene, built with MjSpec from the vendored Panda;
+* :mod:`~impact_lfd.dual_panda.plant` -- :class:`DualPandaPlant` (the Plant interface);
+* :mod:`~impact_lfd.dual_panda.robot` -- :class:`PandaRobot`, which fills the ControlContext from
+  ``mj_fullM``, the bias forces, ``mj_jacSite`` and ``mj_jacDot``;
+* :mod:`~impact_lfd.dual_panda.control` -- free-motion and lifting QPs, the impact feedforward,
+  the mode tracker, the controller;
+* :mod:`~impact_lfd.dual_panda.scripted` -- a scripted grasp-and-lift with quintic references.
+
+Not yet: demonstrations, learning, RS execution, placing on the shelf, the commands' ``--task``.
+"""

@@ -1,0 +1,207 @@
+"""The dual-Panda task (issue 16): scene, robot model, QPs, torque-rate limit, scripted grasp-and-lift."""
+
+import warnings
+
+import mujoco
+import numpy as np
+import pytest
+
+from impact_lfd.control.modeqp import QPWorkspace, build_qp
+from impact_lfd.control.solvers import check_solution, make_solver
+from impact_lfd.dual_panda.control import LIFT, free_motion_qp, lifting_qp
+from impact_lfd.dual_panda.model import build_model, motor_names
+from impact_lfd.dual_panda.params import ARMS, DualPandaParams, SceneParams
+from impact_lfd.dual_panda.robot import PandaRobot
+from impact_lfd.dual_panda.scripted import initial_state, run_scripted
+from impact_lfd.errors import InputError
+
+P = DualPandaParams()
+
+
+@pytest.fixture(scope="module")
+def model():
+    return build_model(P)
+
+
+@pytest.fixture(scope="module")
+def scripted():
+    return run_scripted(P)
+
+
+def test_scene_builds_without_warnings_with_the_pandas_torque_limits(model):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = build_model(P)
+    assert (m.nq, m.nv, m.nu) == (21, 20, 14)
+    assert m.neq == 0 and m.ntendon == 0 and m.npair == 5
+    assert all(m.geom_contype[i] == 0 and m.geom_conaffinity[i] == 0 for i in range(m.ngeom))
+    for a in ARMS:
+        for i, name in enumerate(motor_names(a)):
+            act = m.actuator(name)
+            lim = P.scene.torque_limit[i]
+            assert np.allclose(act.forcerange, [-lim, lim]) and np.allclose(act.ctrlrange, [-lim, lim])
+            assert act.biastype[0] == mujoco.mjtBias.mjBIAS_NONE and act.gainprm[0] == 1.0
+    assert [P.scene.torque_limit[i] for i in (0, 3, 4, 6)] == [87.0, 87.0, 12.0, 12.0]
+    d = mujoco.MjData(m)
+    s0 = initial_state(P, m)
+    d.qpos[:] = s0.q
+    mujoco.mj_forward(m, d)
+    for _ in range(200):                   # gravity compensation only: nothing warns or moves much
+        mujoco.mj_forward(m, d)
+        d.ctrl[:] = d.qfrc_bias[6:] - d.qfrc_passive[6:]
+        mujoco.mj_step(m, d)
+    assert not d.warning.number.any()
+    sc = P.scene
+    # plate: mass, size, and where the initial state puts its face centre (gap from the box faces)
+    for a, s in zip(ARMS, (1.0, -1.0), strict=True):
+        assert m.body(f"{a}_plate").mass[0] == pytest.approx(sc.plate_mass)
+        assert np.allclose(m.geom(f"{a}_plate").size, [sc.plate_half, sc.plate_half, sc.plate_thickness / 2])
+        assert np.allclose(m.body(f"{a}_link0").pos, [sc.base_x, s * sc.base_y, 0.0])
+        d.qpos[:] = s0.q
+        mujoco.mj_kinematics(m, d)
+        p = d.site(f"{a}_plate").xpos
+        assert np.allclose(p, [sc.box_x, s * (sc.box_size / 2 + P.script.gap), sc.table_top + sc.box_size / 2],
+                           atol=1e-6)
+        assert np.allclose(d.site(f"{a}_plate").xmat.reshape(3, 3)[:, 2], [0.0, -s, 0.0], atol=1e-6)
+    assert m.body("box").mass[0] == pytest.approx(sc.box_mass)
+    assert np.allclose(m.geom("box").size, [sc.box_size / 2] * 3)
+    assert np.allclose(d.body("box").xpos, [sc.box_x, 0.0, sc.table_top + sc.box_size / 2])
+    assert m.geom("table").pos[2] + m.geom("table").size[2] == pytest.approx(sc.table_top)
+    assert m.geom("shelf").pos[2] + m.geom("shelf").size[2] == pytest.approx(sc.shelf_top)
+    assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and m.opt.impratio == P.contact.impratio
+
+
+def _random_state(m, rng):
+    s0 = initial_state(P, m)
+    q = s0.q.copy()
+    q[7:] += 0.1 * rng.standard_normal(14)
+    q[:3] = [0.45, 0.0, 1.2]                 # the box away from everything: no contact
+    q[3:7] = [np.cos(0.1), 0.0, np.sin(0.1), 0.0]
+    qd = rng.standard_normal(m.nv)
+    return q, qd
+
+
+def test_context_agrees_with_finite_differences(model):
+    m = model
+    rng = np.random.default_rng(0)
+    q, qd = _random_state(m, rng)
+    robot = PandaRobot(P, m)
+    ctx = robot.new_context()
+    robot.update(ctx, 0.0, q, qd)
+    d = mujoco.MjData(m)
+    # M and the bias from inverse dynamics (no contacts: qfrc_inverse = M qacc + h)
+    d.qpos[:], d.qvel[:] = q, qd
+    d.qacc[:] = 0.0
+    mujoco.mj_inverse(m, d)
+    h = d.qfrc_inverse.copy()
+    assert np.allclose(ctx.bias, h, atol=1e-9)
+    for i in range(m.nv):
+        d.qacc[:] = 0.0
+        d.qacc[i] = 1.0
+        mujoco.mj_inverse(m, d)
+        assert np.allclose(ctx.M[:, i], d.qfrc_inverse - h, atol=1e-8)
+    assert np.allclose(ctx.M, ctx.M.T)
+
+    eps = 1e-6
+
+    def frames(qq):
+        d.qpos[:] = qq
+        mujoco.mj_kinematics(m, d)
+        return [(d.site(f"{a}_plate").xpos.copy(), d.site(f"{a}_plate").xmat.reshape(3, 3).copy()) for a in ARMS]
+
+    def step(qq, v, h_):
+        out = qq.copy()
+        mujoco.mj_integratePos(m, out, v, h_)
+        return out
+
+    # site Jacobians: J qd = d/dt (position, rotation) along qd
+    (p0, R0), (p1, R1) = frames(q)
+    (pa, Ra), (pb, Rb) = frames(step(q, qd, eps))
+    (pa_, Ra_), (pb_, Rb_) = frames(step(q, qd, -eps))
+    for k, (pp, pm, Rp, Rm, R) in enumerate(((pa, pa_, Ra, Ra_, R0), (pb, pb_, Rb, Rb_, R1))):
+        v_fd = (pp - pm) / (2 * eps)
+        W = (Rp - Rm) / (2 * eps) @ R.T
+        w_fd = np.array([W[2, 1], W[0, 2], W[1, 0]])
+        assert np.allclose(ctx.vel[k], np.concatenate([v_fd, w_fd]), atol=1e-6)
+    # Jdot qd: the change of J qd along qd
+    ctx2 = robot.new_context()
+    ctx3 = robot.new_context()
+    robot.update(ctx2, 0.0, step(q, qd, eps), qd)
+    robot.update(ctx3, 0.0, step(q, qd, -eps), qd)
+    for k in range(2):
+        fd = (ctx2.J[k] @ qd - ctx3.J[k] @ qd) / (2 * eps)
+        assert np.allclose(ctx.Jdqd[k], fd, atol=1e-5)
+    fd = (ctx2.box_J @ qd - ctx3.box_J @ qd) / (2 * eps)
+    assert np.allclose(ctx.box_Jdqd, fd, atol=1e-5)
+    # contact Jacobian: J_c qd = R^T (velocity of the box-fixed point at p minus the plate's), rotated
+    robot.update(ctx, 0.0, q, qd)
+    ctx.grasp_terms()
+    bid = m.body("box").id
+
+    def box_point(qq, r):
+        d.qpos[:] = qq
+        mujoco.mj_kinematics(m, d)
+        return d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ r, d.xmat[bid].reshape(3, 3).copy()
+
+    for k in range(2):
+        r = ctx.r[k]
+        (bp, bR), (bm, bRm) = box_point(step(q, qd, eps), r), box_point(step(q, qd, -eps), r)
+        v_box = (bp - bm) / (2 * eps)
+        Wb = (bR - bRm) / (2 * eps) @ ctx.box_R.T
+        w_box = np.array([Wb[2, 1], Wb[0, 2], Wb[1, 0]])
+        RT = ctx.R[k].T
+        expect = np.concatenate([RT @ (v_box - ctx.vel[k, :3]), RT @ (w_box - ctx.vel[k, 3:])])
+        assert np.allclose(ctx.Jc[6 * k:6 * k + 6] @ qd, expect, atol=1e-6)
+
+
+def test_qps_have_the_issues_sizes(model):
+    robot = PandaRobot(P, model)
+    free, lift = free_motion_qp(P, robot), lifting_qp(P, robot)
+    assert free.n == 28 and lift.n == 46
+    assert sum(c.rows for c in lift.equalities) == 32
+    assert lift.ineq_rows["wrench_cone"] == slice(0, 22)
+
+
+def test_scripted_grasp_and_lift_succeeds(scripted):
+    r, mt = scripted, scripted.metrics
+    assert (r.mode == LIFT).any()
+    assert mt["lift_mm"] == pytest.approx(1e3 * P.script.lift, abs=5.0)
+    assert mt["tilt_deg"] < 0.5
+    assert mt["min_normal_force_after_ramp_N"] >= P.controller.lambda_min * 0.99
+    assert mt["slip_mm"] <= 1.0
+    assert (r.wrench[r.mode == LIFT][:, :, 2] > 0).all()       # never lets go while held
+    assert mt["impact_peak_normal_force_N"] > 100.0             # it is an impact at speed
+
+
+def test_torque_rate_limit_holds_on_recorded_states(scripted, model):
+    r = scripted
+    rate = P.controller.torque_rate * P.sim.dt
+    assert np.abs(np.diff(r.u, axis=0)).max() <= rate * (1 + 1e-6)
+    # the lifting QP at recorded lifting states, from a previous torque far from its answer
+    robot = PandaRobot(P, model)
+    ctx = robot.new_context()
+    qp = lifting_qp(P, robot)
+    ws = QPWorkspace(qp)
+    solver = make_solver("daqp")
+    qp.task("posture").set_target(r.q[0, 7:])
+    for i in np.flatnonzero(r.mode == LIFT)[::200]:
+        robot.update(ctx, r.t[i], r.q[i], r.qd[i])
+        ctx.set_grasp(r.t_grasp)
+        u_prev = r.u[i - 1] + np.tile([3.0, -3.0, 3.0, -3.0, 1.0, -1.0, 1.0], 2)
+        ctx.u_prev[...] = u_prev
+        qp.task("box_pose").set_target(r.q[i, :3], np.eye(3))
+        qp.task("normal_force").set_target(P.controller.lambda_ref)
+        x = solver.solve(build_qp(qp, ctx, ws), ctx, LIFT)
+        check_solution(ws, x, True, 0)
+        assert np.abs(x[qp.layout["u"]] - u_prev).max() <= rate * (1 + 1e-6)
+
+
+def test_without_the_limit_the_switches_jump_more():
+    r = run_scripted(DualPandaParams(controller=P.controller.replace(torque_rate_on=False)), duration=0.45)
+    assert np.abs(np.diff(r.u, axis=0)).max() > 2 * P.controller.torque_rate * P.sim.dt
+
+
+def test_a_box_out_of_reach_is_a_clear_error_before_any_rollout():
+    far = DualPandaParams(scene=SceneParams(box_x=1.6, table_half=(0.16, 0.16), shelf_x=1.8))
+    with pytest.raises(InputError, match="out of the arm's reach"):
+        initial_state(far)
