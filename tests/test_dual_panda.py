@@ -205,3 +205,22 @@ def test_a_box_out_of_reach_is_a_clear_error_before_any_rollout():
     far = DualPandaParams(scene=SceneParams(box_x=1.6, table_half=(0.16, 0.16), shelf_x=1.8))
     with pytest.raises(InputError, match="out of the arm's reach"):
         initial_state(far)
+
+
+@pytest.mark.slow
+def test_rs_execution_of_a_small_learned_model_succeeds():
+    from impact_lfd.dual_panda.learning import FREE_NAMES, LIFT_NAMES, demonstrate, learn, run_rs
+
+    runs = demonstrate(P, seed=0, n=3)
+    assert len({round(r.t_impact, 3) for r in runs}) > 1          # the noise moves the impact
+    learned = learn(runs, P)
+    assert learned.free.names == FREE_NAMES and learned.lift.names == LIFT_NAMES
+    assert learned.free.t_fw > learned.t_impact.max() and learned.lift.t_bw < learned.t_impact.min()
+    r = run_rs(P, learned)
+    mt = r.metrics
+    assert (r.mode == LIFT).any()
+    assert abs(mt["lift_mm"] - 1e3 * P.script.lift) < 15.0
+    assert mt["tilt_deg"] < 0.5
+    assert mt["min_normal_force_after_ramp_N"] >= P.controller.lambda_min * 0.99
+    assert mt["slip_mm"] < 1.5
+    assert mt["peak_torque_rate_Nm_per_ms"] <= 1.0 + 1e-6

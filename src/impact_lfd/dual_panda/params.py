@@ -17,7 +17,7 @@ from impact_lfd.errors import ParameterError
 from impact_lfd.params import _Validated
 
 __all__ = ["SceneParams", "ContactParams", "PandaSimParams", "PandaControllerParams", "ScriptParams",
-           "DualPandaParams", "ARMS"]
+           "PandaLearnParams", "DualPandaParams", "ARMS"]
 
 #: the two arms' name prefixes in the MuJoCo model, in the order of every per-arm array
 ARMS = ("l", "r")
@@ -137,8 +137,25 @@ class ScriptParams(_Validated):
     t_hold: float = 0.3                 # hold after the lift [s]
     t_settle: float = 0.05              # settle before the approach [s]
 
+    # demonstration noise (Appendix C style): approach speed, timing, lift via point (1 sigma)
+    v_impact_std: float = 0.05          # [m/s]
+    t_approach_std: float = 0.02        # [s]
+    lift_std: float = 0.01              # [m]
+
     _positive = ("gap", "v_impact", "t_approach", "t_lift")
-    _nonneg = ("inset", "lift", "t_hold", "t_settle")
+    _nonneg = ("inset", "lift", "t_hold", "t_settle", "v_impact_std", "t_approach_std", "lift_std")
+
+
+@dataclass(frozen=True)
+class PandaLearnParams(_Validated):
+    """Demonstrations and the per-mode ProMPs in task space."""
+
+    n_demos: int = 5
+    Z_free: int = 20                    # basis functions of the free-motion ProMP
+    Z_lift: int = 30                    # basis functions of the lifting ProMP
+    margin: float = 0.1                 # extension beyond the demonstrations' impact / grasp times [s]
+
+    _positive = ("n_demos", "Z_free", "Z_lift", "margin")
 
 
 @dataclass(frozen=True)
@@ -150,3 +167,4 @@ class DualPandaParams(_Validated):
     sim: PandaSimParams = field(default_factory=PandaSimParams)
     controller: PandaControllerParams = field(default_factory=PandaControllerParams)
     script: ScriptParams = field(default_factory=ScriptParams)
+    learn: PandaLearnParams = field(default_factory=PandaLearnParams)

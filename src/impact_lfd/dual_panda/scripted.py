@@ -118,8 +118,12 @@ class ScriptedRun:
 
 
 def run_scripted(params: DualPandaParams | None = None, duration: float | None = None,
-                 solver: str | None = None) -> ScriptedRun:
-    """Run the scripted grasp-and-lift; returns the log and :func:`metrics`."""
+                 solver: str | None = None, reference=None) -> ScriptedRun:
+    """Run the scripted grasp-and-lift; returns the log and :func:`metrics`.
+
+    ``reference``: a factory ``posture (14,) -> reference provider`` (default the
+    :class:`ScriptedReference`; :mod:`impact_lfd.dual_panda.learning` passes a learned one).
+    """
     p = params or DualPandaParams()
     sp = p.script
     model = build_model(p)
@@ -128,11 +132,13 @@ def run_scripted(params: DualPandaParams | None = None, duration: float | None =
     plant.reset(s0)
     robot = PandaRobot(p, model)
     arms_q = np.concatenate(robot.arm_qadr)
-    ref = ScriptedReference(p, s0.q[arms_q])
+    ref = (reference or (lambda posture: ScriptedReference(p, posture)))(s0.q[arms_q])
     ctrl = PandaController(p, robot, ref, solver)
     robot.update(ctrl.ctx, 0.0, s0.q, s0.qd)
     ctrl.reset(np.array(ctrl.ctx.bias[robot.arms]))
-    T = duration if duration is not None else sp.t_settle + sp.t_approach + 0.1 + sp.t_lift + sp.t_hold
+    T = duration if duration is not None else getattr(ref, "duration", None)
+    if T is None:
+        T = sp.t_settle + sp.t_approach + 0.1 + sp.t_lift + sp.t_hold
     n = int(round(T / p.sim.dt))
     log = {k: [] for k in ("t", "q", "qd", "u", "mode", "wrench", "step")}
     q, qd = np.zeros(plant.nq), np.zeros(plant.nv)
