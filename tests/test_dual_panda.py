@@ -224,3 +224,28 @@ def test_rs_execution_of_a_small_learned_model_succeeds():
     assert mt["min_normal_force_after_ramp_N"] >= P.controller.lambda_min * 0.99
     assert mt["slip_mm"] < 1.5
     assert mt["peak_torque_rate_Nm_per_ms"] <= 1.0 + 1e-6
+
+
+def test_cli_task_errors_are_one_line(capsys):
+    from impact_lfd.cli import main
+
+    assert main(["bench", "--task", "nope", "--out", "x.json"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["impact-lfd: error: unknown task 'nope'; valid tasks: planar, dual_panda"]
+    assert main(["demos", "--task", "dual_panda"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "does not run the dual_panda task yet" in err[0]
+
+
+def test_bench_task_dual_panda_reports_the_lifting_step(tmp_path, capsys):
+    import json
+
+    from impact_lfd.cli import main
+
+    out = tmp_path / "b.json"
+    assert main(["bench", "--task", "dual_panda", "--quick", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["task"] == "dual_panda" and res["solver"] == "daqp"
+    assert 0 < res["lift_step_ms_median"] < 5.0
+    assert set(res["lift_solve_us_median"]) == {"daqp", "piqp"}
+    assert "lifting step" in capsys.readouterr().out

@@ -334,7 +334,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="overwrite an existing --out")
     _add_solver(p)
     _add_envview_commands(sub)
+    for sp in sub.choices.values():
+        sp.add_argument("--task", default="planar", metavar="|".join(TASKS),
+                        help="task (default planar): " + "; ".join(f"{k}: {v}" for k, v in TASKS.items()))
     return ap
+
+
+#: the tasks of ``--task`` (planar the default); the commands that run each
+TASKS = {"planar": "the thesis's planar box-and-shelf task",
+         "dual_panda": "two Franka Pandas grab a box (issue 16, in progress: 'bench' only so far)"}
+TASK_COMMANDS = {"dual_panda": ("bench",)}
+
+
+def _check_task(args) -> None:
+    task = getattr(args, "task", "planar")
+    if task not in TASKS:
+        raise InputError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
+    allowed = TASK_COMMANDS.get(task)
+    if allowed is not None and args.command not in allowed:
+        raise InputError(f"'{args.command}' does not run the {task} task yet (in progress); it runs with: "
+                         f"{', '.join(allowed)}")
 
 
 # --------------------------------------------------------------------------
@@ -583,6 +602,8 @@ def cmd_bench(args) -> int:
     from impact_lfd.io import check_output_file, write_json
 
     out = check_output_file(args.out, suffix=".json", force=args.force)
+    if args.task == "dual_panda":
+        return _bench_dual_panda(args, out)
     res = bench(solver=args.solver or "piqp", quick=args.quick,
                 progress=lambda s: print(f"  bench: {s}", file=sys.stderr))
     write_json(out, res)
@@ -594,6 +615,21 @@ def cmd_bench(args) -> int:
     print(f"RS rollout {res['rollout_s']['mujoco']:.3f} s on MuJoCo ({res['realtime_factor_mujoco']:.1f}x real "
           f"time), {res['rollout_s']['ode']:.2f} s on the ODE plant; learn {res['learn_s']:.2f} s; "
           f"2 workers {res['workers']['speedup_2_over_1']:.2f}x one; wrote {out}")
+    return 0
+
+
+def _bench_dual_panda(args, out) -> int:
+    from impact_lfd.dual_panda.bench import bench_dual_panda
+    from impact_lfd.io import write_json
+
+    res = bench_dual_panda(solver=args.solver, quick=args.quick,
+                           progress=lambda s: print(f"  bench: {s}", file=sys.stderr))
+    write_json(out, res)
+    parts = ", ".join(f"{k} {v:.1f}" for k, v in res["parts_us_median"].items())
+    solves = ", ".join(f"{k} {v:.1f}" for k, v in res["lift_solve_us_median"].items())
+    print(f"dual_panda lifting step {1e3 * res['lift_step_ms_median']:.1f} us median ({res['solver']}); "
+          f"parts [us]: {parts}; lifting solve [us]: {solves}; rollout {res['rollout_s']:.2f} s for "
+          f"{res['rollout_simulated_s']:.2f} s simulated; wrote {out}")
     return 0
 
 
@@ -660,6 +696,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = parser.parse_args([a for a in argv if a != "--debug"])
         with _blas.limited(), _warnings_as_lines(debug):
+            _check_task(args)
             return COMMANDS[args.command](args)
     except (InputError, ParameterError, DataFileError, RenderUnavailable) as e:
         _report(debug)
