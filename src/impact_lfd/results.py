@@ -34,7 +34,8 @@ FILES = {
     "ablation": "ablation.json",             # impact-lfd ablate --seeds 0..19
     "bench": "bench.json",                   # impact-lfd bench --out docs/results/bench.json (full, quiet machine)
     "detect": "detect.json",                 # slim detect.json of impact-lfd detect-eval --seeds 0..19
-    "loop_point": "loop_point.json",         # python scripts/loop_point_contact.py --seeds 10
+    "loop_point": "loop_point.json",
+    "dual_panda": "dual_panda.json",         # PYTHONPATH=src python scripts/dual_panda_results.py         # python scripts/loop_point_contact.py --seeds 10
     "bad_inputs": "bad_inputs.json",         # python scripts/bad_inputs.py (checked by tests/test_bad_inputs.py)
     "sweep_default": "sweep_default.json",   # impact-lfd sweep --space default (slim sweep.json + analysis.json)
     "sweep_timing": "sweep_timing.json",     # impact-lfd sweep --space timing
@@ -541,6 +542,25 @@ def generalization(d: dict[str, Any]) -> str:
                   f"{r['shelf_height_offset'][0] * 100:+.1f} … {r['shelf_height_offset'][1] * 100:+.1f} cm.\n")
 
 
+def dual_panda(d: dict[str, Any]) -> str:
+    """The dual-Panda slice (issue 16): scripted runs with and without the torque-rate limit, RS, the bench."""
+    g = d["dual_panda"]
+    rows = []
+    for name, r in g["runs"].items():
+        rows.append([name, f"{r['lift_mm']:.1f}", f"{r['tilt_deg']:.3f}", f"{r['impact_peak_normal_force_N']:.0f}",
+                     f"{r['min_normal_force_after_ramp_N']:.1f}", f"{r['slip_mm']:.2f}",
+                     f"{r['peak_torque_rate_Nm_per_ms']:.2f}", f"{r['lift_step_ms_median']:.3f}"])
+    out = _table(["run", "lift [mm]", "tilt [°]", "impact peak f_N [N]", "min f_N after ramp [N]", "slip [mm]",
+                  "peak torque rate [N m/ms]", "lifting step [ms]"], rows)
+    b = g["bench"]
+    parts = ", ".join(f"{k} {v:.0f}" for k, v in b["parts_us_median"].items())
+    solves = ", ".join(f"{k} {v:.0f}" for k, v in b["lift_solve_us_median"].items())
+    return out + (f"\n{g['demos_lifted']}/{g['n_demos']} demonstrations (seed 0) lifted the box. "
+                  f"`bench --task dual_panda`: lifting control step {b['lift_step_ms_median']:.3f} ms median "
+                  f"({b['solver']}); replayed lifting states, medians [µs]: {parts}; lifting QP solve [µs]: "
+                  f"{solves} (MuJoCo {g['mujoco']}).\n")
+
+
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "validation": validation, "per-event": per_event, "ratios": ratios, "success": success,
     "ratios-10-19": lambda d: ratios(d, "seeds_b", seed0=False),
@@ -553,6 +573,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "speed": speed,
     "bad-inputs": bad_inputs,
     "loop-point": loop_point,
+    "dual-panda": dual_panda,
     "what-you-get": what_you_get,
     "detect": detect,
     "robustness": robustness,
