@@ -37,6 +37,8 @@ def test_the_wheel_carries_the_assets_and_builds_the_model(tmp_path):
     names = zipfile.ZipFile(wheel).namelist()
     assert "impact_lfd/assets/box_shelf.xml" in names and "impact_lfd/py.typed" in names
     assert "impact_lfd/impact_lfd.mplstyle" in names
+    assert "impact_lfd/assets/franka_emika_panda/panda.xml" in names                 # the dual-arm task's model
+    assert "impact_lfd/assets/franka_emika_panda/LICENSE" in names
     target = tmp_path / "site"
     r = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target),
                         str(wheel)], capture_output=True, text=True, timeout=600)
