@@ -163,6 +163,7 @@ def test_ten_frame_video_at_1280x720_with_strip_chart_and_badge(gl, tmp_path):
     lg.u[:] = np.linspace(0, 50, lg.t.size)[:, None]
     lg.success = False
     lg.failure = "missing event(s): placed"
+    lg.meta["disturbance"] = [[0.09, 0.21, 30.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]]  # frames 3-6: a push on the box
     ev = np.abs(np.sin(lg.t * 20))
     n = len(render.frame_times(lg, fps=30, slow_window=0.0))
     path = render.render_rollout(lg, None, tmp_path / "v720.mp4", fps=30, slow_window=0.0,
@@ -178,10 +179,13 @@ def test_ten_frame_video_at_1280x720_with_strip_chart_and_badge(gl, tmp_path):
     assert not np.array_equal(chart[0], chart[-1])                 # the cursor moves
     top = video[:, :60, -400:].astype(int)                         # the FAIL badge, red, top right
     assert ((top[..., 0] > 150) & (top[..., 1] < 80) & (top[..., 2] < 80)).sum() > 200
+    scene = video[:, :-h]
+    push = np.array([_orange(f).sum() for f in scene])  # the push arrow while it acts (the box then leaves the view)
+    assert push[3:5].min() > 300 and push[[0, 1, 8, 9]].max() < 50, push
 
 
 def test_render_frames_shape_and_contacts_visible(gl):
-    frames = render.render_frames(make_log(T=0.0), None, width=640, height=360, overlay=False)
+    frames = render.render_frames(make_log(T=0.0), None, width=640, height=360, overlay=False, view="side")
     assert frames.shape == (1, 360, 640, 3) and frames.dtype == np.uint8
     f = frames[0].astype(int)
     r, g, b = f[..., 0], f[..., 1], f[..., 2]
@@ -192,7 +196,7 @@ def test_render_frames_shape_and_contacts_visible(gl):
     far.q[:, [1, 4, 6]] += 0.3
     far.q[:, 3] -= 0.3
     far.q[:, 5] += 0.3
-    f = render.render_frames(far, None, width=640, height=360, overlay=False)[0].astype(int)
+    f = render.render_frames(far, None, width=640, height=360, overlay=False, view="side")[0].astype(int)
     assert ((f[..., 0] > 140) & (f[..., 1] < 100) & (f[..., 2] > 140)).sum() == 0
 
 
@@ -209,3 +213,60 @@ def test_side_by_side_holds_last_frame(gl, tmp_path):
     assert render.read_video(path).shape == (7, 90, 320, 3)
     with pytest.raises(ParameterError):
         render.render_side_by_side([long], ["a", "b"], None, tmp_path / "x.mp4")
+
+
+def _orange(f: np.ndarray) -> np.ndarray:
+    """Pixels of the external-force arrows and labels (render.PUSH_COLOR)."""
+    f = f.astype(int)
+    return (f[..., 0] > 230) & (f[..., 1] > 90) & (f[..., 1] < 150) & (f[..., 2] < 50)
+
+
+def _box(f: np.ndarray) -> np.ndarray:
+    """Pixels of the (translucent, yellow-orange) box."""
+    f = f.astype(int)
+    return (f[..., 0] > 200) & (f[..., 1] > 150) & (f[..., 1] < 215) & (f[..., 2] < 140)
+
+
+def test_follow_view_differs_from_side_view_and_zooms_on_the_box(gl):
+    lg = make_log(T=0.0)
+    kw = {"width": 640, "height": 360, "overlay": False}
+    side = render.render_frames(lg, None, view="side", **kw)[0]
+    follow = render.render_frames(lg, None, view="follow", inset=False, **kw)[0]
+    with_inset = render.render_frames(lg, None, view="follow", **kw)[0]
+    assert not np.array_equal(side, follow)
+    assert _box(follow).sum() > 20 * max(1, _box(side).sum())      # the box fills the zoomed view
+    assert _box(follow).sum() > 0.06 * follow.shape[0] * follow.shape[1]
+    h, w = with_inset.shape[:2]                                      # the whole scene, bottom right
+    assert not np.array_equal(with_inset[h // 2:, w // 2:], follow[h // 2:, w // 2:])
+    np.testing.assert_array_equal(with_inset[: h // 3, : w // 3], follow[: h // 3, : w // 3])
+    with pytest.raises(ParameterError):
+        render.render_frames(lg, None, view="top", **kw)
+
+
+def test_external_force_arrow_and_scale_drawn(gl):
+    lg = make_log(T=0.0)
+    quiet = render.render_frames(lg, None, width=640, height=360, chart=False)[0]
+    lg.meta["disturbance"] = [[-1.0, 1.0, 30.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]]   # 30 N along +x on the box
+    pushed = render.render_frames(lg, None, width=640, height=360, chart=False)[0]
+    assert _orange(quiet).sum() < 20
+    assert _orange(pushed).sum() > 200
+    # the arrow runs to the right of the box's centre, FORCE_PX_PER_N px per newton (per 720 px)
+    cols = np.nonzero(_orange(pushed).any(axis=0))[0]
+    assert cols.max() - cols.min() >= 30 * render.FORCE_PX_PER_N * 360 / 720 * 0.9
+    late = render.render_frames(lg, None, width=640, height=360, chart=False, view="side")[0]
+    assert _orange(late).sum() > 50                                  # drawn in the whole-scene view too
+
+
+def test_gap_annotated_when_an_end_effector_stops_short(gl):
+    lg = make_log(T=0.0, pen=-0.0047)        # both end effectors 4.7 mm short of the box
+    lg.delta[:, :2] = -0.0047
+    kw = {"width": 640, "height": 360, "chart": False, "inset": False}
+
+    def red(f):   # the gap's dimension lines and label (GAP_COLOR), below the FAIL badge
+        f = f[60:].astype(int)
+        return ((f[..., 0] > 180) & (f[..., 1] < 40) & (f[..., 2] < 40)).sum()
+
+    short = red(render.render_frames(lg, None, **kw)[0])
+    assert short > 100
+    lg.events["grasp_complete"] = 0.0        # a run that grasped: no gap drawn
+    assert red(render.render_frames(lg, None, **kw)[0]) < 0.1 * short

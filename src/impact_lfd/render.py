@@ -1,14 +1,20 @@
-"""Offscreen videos of rollouts: the "side" camera, contacts, slow motion at impacts.
+"""Offscreen videos of rollouts: a camera that follows the box, contacts, slow motion at impacts.
 
 Each frame sets MuJoCo's ``qpos`` (and ``qvel``/``ctrl`` where the log has
 them) from a :class:`~impact_lfd.log.RolloutLog`, runs ``mj_forward`` so that
-the contacts and their forces exist, and renders from the ``side`` camera with
-MuJoCo's contact-point and contact-force visualisation on. The forces shown
-are MuJoCo's contact model evaluated at the logged state (also for logs of the
+the contacts and their forces exist, and renders with MuJoCo's contact-point
+and contact-force visualisation on: by default from a camera that follows the
+box and both end effectors (``view="follow"``, with the whole scene from the
+``side`` camera as an inset), or from the ``side`` camera alone
+(``view="side"``). The overlay draws the external disturbance of
+``log.meta["disturbance"]`` as orange arrows and the gap of an end effector
+that stopped short of the box, in mm; all force arrows have one scale on
+screen (:data:`FORCE_PX_PER_N`), shown in a legend. The forces shown are
+MuJoCo's contact model evaluated at the logged state (also for logs of the
 ODE plant).
 
-The ``side`` camera is made orthographic and re-posed, and the contact
-markers are scaled to this scene, on the compiled model (:func:`configure_model`).
+The ``side`` camera is made orthographic and re-posed on the compiled model
+(:func:`configure_model`); the follow view moves it and sets its height per frame.
 Playback is real time except within ``+-slow_window`` of each event of
 ``log.events``, where it is ``slow_factor`` times slower (:func:`frame_times`).
 
@@ -70,7 +76,29 @@ CONTACT_RADIUS = 0.015   # radius of the contact-point disc [m]
 CONTACT_HEIGHT = 0.005   # thickness of the contact-point disc [m]
 FORCE_WIDTH = 0.008      # radius of the contact-force arrows [m]
 FORCE_LENGTH = 0.004     # arrow length per newton [m/N] (20 N -> 8 cm, a 100 N impact -> 0.4 m)
+#: the same sizes in pixels (per 720 px of frame height) that every view draws them with
+CONTACT_PX = (7.0, 2.5, 3.0)
 BOX_ALPHA = 0.55         # the box is drawn translucent so the arrows inside it show
+
+#: the follow view: an orthographic camera with the side camera's orientation that keeps the box
+#: and both end effectors (those within FOLLOW_REACH of it) in frame (their bounding box plus
+#: FOLLOW_MARGIN on each side), at least FOLLOW_MIN_HEIGHT and at most FOLLOW_MAX_HEIGHT high [m]; its centre
+#: and zoom are smoothed over FOLLOW_SMOOTH playback seconds, and the panels of a
+#: side-by-side video share the zoom, so that equal sizes look equal.
+FOLLOW_MIN_HEIGHT = 0.26
+FOLLOW_MAX_HEIGHT = 0.9
+FOLLOW_MARGIN = 0.04
+FOLLOW_SMOOTH = 0.3
+FOLLOW_REACH = 0.3       # an end effector farther than this from the box's centre [m] is not followed
+FOLLOW_LOWER = 0.12      # the followed bodies sit this share of the view's height below its centre (text on top)
+INSET_FRACTION = 0.3     # width of the whole-scene inset / the panel's width (16:9)
+#: the force arrows (MuJoCo's contact forces and the external push) have a fixed scale on
+#: screen, whatever the zoom: FORCE_PX_PER_N pixels per newton, per 720 px of frame height
+FORCE_PX_PER_N = 2.0
+PUSH_COLOR = (255, 120, 0)
+GAP_COLOR = (210, 0, 0)
+GAP_SHOWN = 0.02         # a gap up to this [m] between an end effector and its box side is annotated
+VIEWS = ("follow", "side")
 
 MODE_NAMES = {MODES[0]: "free motion", MODES[1]: "impact 1", MODES[2]: "lift",
               MODES[3]: "impact 2", MODES[4]: "done"}
@@ -347,6 +375,216 @@ class _LogPlayer:
 
 
 # --------------------------------------------------------------------------
+# the follow view, the whole-scene inset and the 2-D annotations (orthographic: exact pixels)
+
+
+def _camera_axes() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The side camera's x (right), y (up) and z (backwards) axes in the world."""
+    x = np.asarray(CAMERA["xyaxes"][:3], dtype=float)
+    y = np.asarray(CAMERA["xyaxes"][3:], dtype=float)
+    x /= np.linalg.norm(x)
+    y -= x * (x @ y)
+    y /= np.linalg.norm(y)
+    return x, y, np.cross(x, y)
+
+
+class _Proj:
+    """World (x, y=0, z) -> pixel of an orthographic view of the side camera's orientation."""
+
+    def __init__(self, center: np.ndarray, fovy: float, width: int, height: int):
+        self.c, self.fovy, self.w, self.h = np.asarray(center, float), float(fovy), width, height
+        self.ax, self.ay, _ = _camera_axes()
+
+    @property
+    def px_per_m(self) -> float:
+        return self.h / self.fovy
+
+    def __call__(self, x: float, z: float) -> tuple[float, float]:
+        d = np.array([x, 0.0, z]) - self.c
+        return (self.w / 2 + (d @ self.ax) * self.px_per_m, self.h / 2 - (d @ self.ay) * self.px_per_m)
+
+
+def _q_at(log: RolloutLog, t_k: np.ndarray) -> np.ndarray:
+    """q of ``log`` at the times t_k (linear interpolation, held at the ends; NaN samples skipped)."""
+    t = np.asarray(log.t, float)
+    q = np.asarray(log.q, float)
+    out = np.empty((t_k.size, q.shape[1]))
+    for j in range(q.shape[1]):
+        ok = np.isfinite(q[:, j])
+        out[:, j] = np.interp(t_k, t[ok], q[ok, j]) if ok.any() else 0.0
+    return out
+
+
+def _smooth(y: np.ndarray, n: int, envelope: bool = False) -> np.ndarray:
+    """A moving average over n frames (after a moving maximum over n frames if ``envelope``)."""
+    if n <= 1 or y.size < 2:
+        return y
+    pad = np.pad(y, (n // 2, n - 1 - n // 2), mode="edge")
+    if envelope:
+        y = np.lib.stride_tricks.sliding_window_view(pad, n).max(axis=1)
+        pad = np.pad(y, (n // 2, n - 1 - n // 2), mode="edge")
+    return np.convolve(pad, np.ones(n) / n, mode="valid")
+
+
+def _follow_track(logs: Sequence[RolloutLog], params: Params, t_k: np.ndarray, aspect: float,
+                  fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per panel and frame the follow view's centre (x, z) [m], shape (P, F, 2), and per frame its
+    height [m], shape (F,) (shared by the panels)."""
+    mp = params.model
+    r = mp.ee_radius
+    centers, heights = [], []
+    for lg in logs:
+        q = _q_at(lg, np.clip(t_k, float(lg.t[0]), float(lg.t[-1])))
+        xb, yb, th = q[:, 0], q[:, 1], q[:, 2]
+        c, s = np.cos(th), np.sin(th)
+        xs, zs = [], []
+        for sx in (-0.5, 0.5):
+            for sy in (-0.5, 0.5):
+                xs.append(xb + c * sx * mp.w_b - s * sy * mp.h_b)
+                zs.append(yb + s * sx * mp.w_b + c * sy * mp.h_b)
+        # the spheres (their tips (x_j, y_j) face the box, their centres lie r outside it), while
+        # within FOLLOW_REACH of the box's centre: an end effector that leaves goes out of view
+        for xj, zj, sx in ((q[:, 3], q[:, 4], -1.0), (q[:, 5], q[:, 6], 1.0)):
+            near = np.maximum(np.abs(xj - xb), np.abs(zj - yb)) <= FOLLOW_REACH
+            xs += [np.where(near, xj + sx * 2 * r, xb), np.where(near, xj, xb)]
+            zs += [np.where(near, zj - r, yb), np.where(near, zj + r, yb)]
+        x0, x1 = np.min(xs, axis=0) - FOLLOW_MARGIN, np.max(xs, axis=0) + FOLLOW_MARGIN
+        z0, z1 = np.min(zs, axis=0) - FOLLOW_MARGIN, np.max(zs, axis=0) + FOLLOW_MARGIN
+        h = np.maximum(z1 - z0, (x1 - x0) / aspect) / (1 - 2 * FOLLOW_LOWER)
+        centers.append(np.column_stack([(x0 + x1) / 2, (z0 + z1) / 2]))
+        heights.append(h)
+    n = max(1, int(round(FOLLOW_SMOOTH * fps)))
+    h = _smooth(np.clip(np.max(heights, axis=0), FOLLOW_MIN_HEIGHT, FOLLOW_MAX_HEIGHT), n, envelope=True)
+    cen = np.stack([np.column_stack([_smooth(cp[:, 0], n), _smooth(cp[:, 1], n) + FOLLOW_LOWER * h])
+                    for cp in centers])
+    return cen, h
+
+
+def _pushes(log: RolloutLog) -> list[tuple[float, float, np.ndarray]]:
+    """The constant pieces (t_start, t_end, (7,) force) of the external disturbance (``meta["disturbance"]``)."""
+    out = []
+    for piece in (log.meta or {}).get("disturbance", []) or []:
+        try:
+            t0, t1, *f = (float(v) for v in piece)
+        except (TypeError, ValueError):
+            continue
+        if len(f) == 7:
+            out.append((t0, t1, np.asarray(f)))
+    return out
+
+
+def _push_at(pushes, t: float) -> np.ndarray | None:
+    for t0, t1, f in pushes:
+        if t0 <= t < t1:
+            return f
+    return None
+
+
+def _arrow(draw, p0, p1, color, width: int) -> None:
+    """An arrow from pixel p0 to p1 with a filled head."""
+    (x0, y0), (x1, y1) = p0, p1
+    d = math.hypot(x1 - x0, y1 - y0)
+    if d < 1:
+        return
+    ux, uy = (x1 - x0) / d, (y1 - y0) / d
+    head = min(d, 4.0 * width)
+    bx, by = x1 - ux * head, y1 - uy * head
+    draw.line((x0, y0, bx, by), fill=color, width=width)
+    hw = 1.6 * width
+    draw.polygon([(x1, y1), (bx - uy * hw, by + ux * hw), (bx + uy * hw, by - ux * hw)], fill=color)
+
+
+def _text(draw, xy, text: str, font, color=(0, 0, 0), anchor: str = "la") -> None:
+    bbox = draw.textbbox(xy, text, font=font, anchor=anchor)
+    draw.rectangle((bbox[0] - 3, bbox[1] - 2, bbox[2] + 3, bbox[3] + 2), fill=(255, 255, 255))
+    draw.text(xy, text, fill=color, font=font, anchor=anchor)
+
+
+def _gaps(log: RolloutLog, params: Params, t: float, q: np.ndarray) -> list[tuple[int, float]]:
+    """(end effector 0/1, gap [m]) of the end effectors that stand short of their box side at t
+    (level with it, 0 < -delta <= GAP_SHOWN), in a run that never completed the grasp."""
+    if math.isfinite(log.events.get("grasp_complete", math.nan)):
+        return []
+    from impact_lfd.kinematics import ee_alongside
+
+    i = int(np.clip(np.searchsorted(log.t, t, side="right") - 1, 0, len(log.t) - 1))
+    along = ee_alongside(q, params.model)
+    out = []
+    for j in range(2):
+        gap = -float(log.delta[i, j])
+        if along[j] and 0.0 < gap <= GAP_SHOWN:
+            out.append((j, gap))
+    return out
+
+
+def _annotate(img: np.ndarray, proj: _Proj, log: RolloutLog, params: Params, t: float, q: np.ndarray,
+              pushes, height: int, legend: bool) -> tuple[np.ndarray, list[str]]:
+    """Draw the external push, the gaps of an end effector that stopped short and the force scale.
+
+    Returns the image and the overlay lines to add (the gaps, in mm)."""
+    try:
+        from PIL import Image, ImageDraw
+    except ImportError:
+        return img, []
+    im = Image.fromarray(img)
+    d = ImageDraw.Draw(im)
+    size = max(10, height // 36)
+    font = _font(size)
+    px_n = FORCE_PX_PER_N * height / 720
+    lines: list[str] = []
+    f = _push_at(pushes, t)
+    if f is not None:
+        # the push on the box, from its centre; pushes on the end effectors, from their tips
+        for (x, z), (fx, fz), what in (((q[0], q[1]), f[0:2], "on the box"),
+                                       ((q[3], q[4]), f[3:5], "on EE 1"),
+                                       ((q[5], q[6]), f[5:7], "on EE 2")):
+            mag = math.hypot(fx, fz)
+            if mag > 0:
+                p0 = proj(x, z)
+                p1 = (p0[0] + fx * px_n, p0[1] - fz * px_n)
+                _arrow(d, p0, p1, PUSH_COLOR, max(3, height // 150))
+                box = what == "on the box"
+                _text(d, (p1[0], p1[1] + (-size if box else 2 * size)), f"external force {mag:.0f} N {what}",
+                      font, PUSH_COLOR, anchor="mb" if box else "mt")
+    for j, gap in _gaps(log, params, t, q):
+        x, z = (q[3], q[4]) if j == 0 else (q[5], q[6])
+        xs = x + gap if j == 0 else x - gap     # the box side at this end effector's height
+        a, b = proj(x, z), proj(xs, z)
+        tick = max(6, height // 60)
+        for p in (a, b):
+            d.line((p[0], p[1] - tick, p[0], p[1] + tick), fill=GAP_COLOR, width=2)
+        d.line((a[0], a[1], b[0], b[1]), fill=GAP_COLOR, width=2)
+        _text(d, ((a[0] + b[0]) / 2, a[1] - 2 * tick), f"gap {gap * 1e3:.1f} mm", font, GAP_COLOR, anchor="mb")
+        lines.append(f"EE {j + 1} short of the box by {gap * 1e3:.1f} mm")
+    if legend:
+        n_ref = 20.0
+        small = _font(max(9, height // 45))
+        x0, y0 = size // 2 + 3, img.shape[0] - size
+        L = n_ref * px_n
+        d.rectangle((x0 - 3, y0 - 8, x0 + L + 3, y0 + 8), fill=(255, 255, 255))
+        _arrow(d, (x0, y0), (x0 + L, y0), (0, 0, 0), max(2, height // 240))
+        _text(d, (x0 + L + 8, y0), f"= {n_ref:.0f} N (contact forces: magenta, external: orange)", small,
+              anchor="lm")
+    return np.asarray(im), lines
+
+
+def _inset(img: np.ndarray, small: np.ndarray, rect: tuple[float, float, float, float] | None) -> np.ndarray:
+    """Paste the whole-scene view ``small`` at the bottom right of ``img``, the zoomed region framed."""
+    try:
+        from PIL import Image, ImageDraw
+    except ImportError:
+        return img
+    s = Image.fromarray(small)
+    d = ImageDraw.Draw(s)
+    if rect is not None:
+        d.rectangle(rect, outline=(220, 0, 0), width=2)
+    d.rectangle((0, 0, s.width - 1, s.height - 1), outline=(40, 40, 40), width=2)
+    im = Image.fromarray(img)
+    im.paste(s, (im.width - s.width - 6, im.height - s.height - 6))
+    return np.asarray(im)
+
+
+# --------------------------------------------------------------------------
 # text overlay (PIL, which mediapy depends on; skipped if unavailable)
 
 _FONT_CACHE: dict[int, object] = {}
@@ -369,7 +607,7 @@ def _overlay(img: np.ndarray, lines: Sequence[str], height: int) -> np.ndarray:
         from PIL import Image, ImageDraw
     except ImportError:
         return img
-    size = max(10, height // 24)
+    size = max(10, height // 32)
     font = _font(size)
     im = Image.fromarray(img)
     draw = ImageDraw.Draw(im)
@@ -426,11 +664,15 @@ def _chart_image(log: RolloutLog, series: dict | None, width: int, height: int, 
         if y.shape == t.shape:
             ax2.plot(t, y, color=("tab:blue", "tab:green")[k % 2], lw=1.2, label=name)
             ax2.set_ylabel(name, fontsize=7, color="tab:blue")
-    for e, te in log.events.items():
-        if te is not None and math.isfinite(te):
-            ax.axvline(te, color=EVENT_COLORS.get(e, "0.4"), lw=1.0, ls="--")
-            ax.text(te, 1.0, EVENT_LABELS.get(e, e), transform=ax.get_xaxis_transform(), fontsize=6,
-                    color=EVENT_COLORS.get(e, "0.4"), ha="center", va="bottom")
+    last, level = -math.inf, 0
+    for e, te in sorted(((e, te) for e, te in log.events.items() if te is not None and math.isfinite(te)),
+                        key=lambda kv: kv[1]):
+        ax.axvline(te, color=EVENT_COLORS.get(e, "0.4"), lw=1.0, ls="--")
+        level = level + 1 if te - last < 0.15 * (t1 - t0) else 0   # close events: labels stacked
+        last = te
+        ax.text(te, 0.96 - 0.17 * (level % 4), " " + EVENT_LABELS.get(e, e), transform=ax.get_xaxis_transform(),
+                fontsize=6, color=EVENT_COLORS.get(e, "0.4"), ha="left", va="top",
+                bbox={"facecolor": "white", "edgecolor": "none", "pad": 0.5, "alpha": 0.8})
     ax.set_xlim(t0, t1)
     ax.tick_params(labelsize=6)
     ax2.tick_params(labelsize=6)
@@ -460,10 +702,11 @@ def _badge(img: np.ndarray, log: RolloutLog, height: int) -> np.ndarray:
     font = _font(max(10, height // 22))
     im = Image.fromarray(img)
     d = ImageDraw.Draw(im)
-    w = d.textbbox((0, 0), text, font=font)
-    x = img.shape[1] - (w[2] - w[0]) - 12
-    d.rectangle((x - 6, 6, img.shape[1] - 6, 12 + w[3] - w[1] + 6), fill=(30, 150, 30) if ok else (200, 30, 30))
-    d.text((x, 10), text, fill=(255, 255, 255), font=font)
+    w = d.textbbox((0, 0), text, font=font, anchor="rt")
+    x, y = img.shape[1] - 14, 12
+    d.rectangle((x + w[0] - 8, y + w[1] - 6, x + w[2] + 8, y + w[3] + 6),
+                fill=(30, 150, 30) if ok else (200, 30, 30))
+    d.text((x, y), text, fill=(255, 255, 255), font=font, anchor="rt")
     return np.asarray(im)
 
 
@@ -480,19 +723,27 @@ def _check_size(width: int, height: int) -> None:
 def _iter_panels(logs: Sequence[RolloutLog], params: Params | None, labels: Sequence[str] | None, *,
                  width: int, height: int, fps: float, slow_factor: float, slow_window: float,
                  overlay: bool, shadows: bool, chart: bool | None = None,
-                 series: Sequence[dict | None] | None = None) -> Iterator[np.ndarray]:
+                 series: Sequence[dict | None] | None = None, view: str = "follow",
+                 inset: bool = True) -> Iterator[np.ndarray]:
     """Frames (H, n*W, 3) of the logs side by side on a common time axis.
 
-    ``chart`` (default: ``overlay``) puts a strip chart under each scene (the bottom
-    :data:`CHART_FRACTION` of the panel): ||u||, the panel's ``series`` ({label: values at log.t},
-    e.g. the velocity-error norm) and the events, with a cursor at the frame's time; ``overlay``
-    also draws the SUCCESS / FAIL badge."""
+    ``view``: ``"follow"`` (a camera that frames the box and both end effectors, see
+    :data:`FOLLOW_MIN_HEIGHT`, with the whole scene as an inset at the bottom right if
+    ``inset``) or ``"side"`` (the whole scene). ``chart`` (default: ``overlay``) puts a strip
+    chart under each scene (the bottom :data:`CHART_FRACTION` of the panel): ||u||, the panel's
+    ``series`` ({label: values at log.t}, e.g. the velocity-error norm) and the events, with a
+    cursor at the frame's time; ``overlay`` also draws the SUCCESS / FAIL badge, the external
+    push (orange arrows), the gap of an end effector that stopped short of the box (in mm) and
+    the force scale (:data:`FORCE_PX_PER_N`)."""
     _check_size(width, height)
+    if view not in VIEWS:
+        raise ParameterError(f"view = {view!r}: use one of {list(VIEWS)}")
     if not logs:
         raise ParameterError("no logs to render")
     for lg in logs:
         if np.asarray(lg.t).size == 0:
             raise ParameterError("a log is empty: nothing to render")
+    params = params or Params()
     t0 = min(float(lg.t[0]) for lg in logs)
     t1 = max(float(lg.t[-1]) for lg in logs)
     events = [e for lg in logs for e in lg.events.values()]
@@ -504,52 +755,103 @@ def _iter_panels(logs: Sequence[RolloutLog], params: Params | None, labels: Sequ
                for k, lg in enumerate(logs)] if chart else None)
     model = build_model(params)
     configure_model(model, width, scene_h)
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "side")
+    side_fovy = float(model.cam_fovy[cam])
     data = mujoco.MjData(model)
     players = [_LogPlayer(lg, model) for lg in logs]
+    pushes = [_pushes(lg) for lg in logs]
+    follow = view == "follow"
     opt = _scene_option()
+    meanmass, meansize = float(model.stat.meanmass), float(model.stat.meansize)
+    if follow:
+        centers, fovys = _follow_track(logs, params, t_k, width / scene_h, fps)
+    _, _, zaxis = _camera_axes()
+    k_end = [max(0, int(np.searchsorted(t_k, float(lg.t[-1]), side="right")) - 1) for lg in logs]
+    iw = min(width - 12, max(96, int(round(width * INSET_FRACTION / 2)) * 2))
+    ih = max(16, int(round(iw * 9 / 16 / 2)) * 2)
+    use_inset = follow and inset and ih < scene_h - 12
+    plain = mujoco.MjvOption()  # the inset: no contact markers
     renderer = _new_renderer(model, width, scene_h)
-    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(shadows)  # shadows: ~4x slower on llvmpipe
+    small = _new_renderer(model, iw, ih) if use_inset else None
+    for r in (renderer, small):
+        if r is not None:
+            r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(shadows)  # shadows: ~4x slower on llvmpipe
     try:
-        for t, slow in zip(t_k, slow_k, strict=True):
+        for k, (t, slow) in enumerate(zip(t_k, slow_k, strict=True)):
             panels = []
             for p, player in enumerate(players):
                 mode = player.apply(float(t), data)
                 mujoco.mj_forward(model, data)
+                side_center = data.cam_xpos[cam].copy()
+                thumb = None
+                if use_inset:
+                    model.cam_fovy[cam] = CAMERA["fovy"]
+                    small.update_scene(data, camera="side", scene_option=plain)
+                    thumb = small.render()
+                if follow:
+                    kk = min(k, k_end[p])  # a log that has ended holds its last frame, the view too
+                    c = np.array([centers[p, kk, 0], 0.0, centers[p, kk, 1]])
+                    fovy = float(fovys[kk])
+                    data.cam_xpos[cam] = c + zaxis * float(np.linalg.norm(CAMERA["pos"]))
+                else:
+                    fovy = side_fovy
+                    c = side_center + zaxis * (-side_center[1] / zaxis[1])
+                model.cam_fovy[cam] = fovy
+                m_px = fovy / scene_h * height / 720      # metres per pixel of this view, per 720 px
+                model.vis.map.force = FORCE_PX_PER_N * m_px * meanmass  # FORCE_PX_PER_N px per newton
+                model.vis.scale.contactwidth = CONTACT_PX[0] * m_px / meansize
+                model.vis.scale.contactheight = CONTACT_PX[1] * m_px / meansize
+                model.vis.scale.forcewidth = CONTACT_PX[2] * m_px / meansize
                 renderer.update_scene(data, camera="side", scene_option=opt)
                 img = renderer.render()
+                t_shown = min(float(t), float(player.t[-1]))
                 if overlay:
-                    t_shown = min(float(t), float(player.t[-1]))
+                    proj = _Proj(c, fovy, width, scene_h)
+                    img, extra = _annotate(img, proj, player.log, params, t_shown, player.last_q,
+                                           pushes[p], height, legend=True)
                     lines = [] if labels is None else [str(labels[p])]
                     lines.append(_status(t_shown, mode, bool(slow), slow_factor))
                     if not player.log.success and player.log.failure:
                         f = f"failed: {player.log.failure}"
                         lines.append(f if len(f) <= width // 14 else f[:width // 14 - 3] + "...")
-                    img = _badge(_overlay(img, lines, height), player.log, height)
+                    img = _badge(_overlay(img, lines + extra, height), player.log, height)
+                if thumb is not None:
+                    rect = None
+                    if follow:
+                        sp = _Proj(side_center + zaxis * (-side_center[1] / zaxis[1]), CAMERA["fovy"], iw, ih)
+                        hw, hh = fovy * width / scene_h / 2, fovy / 2
+                        (ax_, ay_), (bx_, by_) = sp(c[0] - hw, c[2] + hh), sp(c[0] + hw, c[2] - hh)
+                        rect = (ax_, ay_, bx_, by_)
+                    img = _inset(img, thumb, rect)
                 if charts is not None:
-                    img = _with_chart(img, charts[p], min(float(t), float(player.t[-1])))
+                    img = _with_chart(img, charts[p], t_shown)
                 panels.append(img)
             yield panels[0] if len(panels) == 1 else np.concatenate(panels, axis=1)
     finally:
         renderer.close()
+        if small is not None:
+            small.close()
 
 
 def render_frames(log: RolloutLog, params: Params | None = None, *, width: int = 1280, height: int = 720,
                   fps: float = DEFAULT_FPS, slow_factor: float = DEFAULT_SLOW_FACTOR,
                   slow_window: float = DEFAULT_SLOW_WINDOW, overlay: bool = True,
                   label: str | None = None, shadows: bool = False, chart: bool | None = None,
-                  series: dict | None = None) -> np.ndarray:
+                  series: dict | None = None, view: str = "follow", inset: bool = True) -> np.ndarray:
     """Render ``log`` to frames, shape (F, height, width, 3) uint8, F = len(frame_times(...)).
 
     ``overlay`` draws the time, the mode and the slow-motion factor (and
     ``label``) at the top left; ``shadows`` turns MuJoCo's shadows on (about
-    4x slower with software OpenGL).
+    4x slower with software OpenGL); ``view`` and ``inset``: see :func:`_iter_panels`
+    (``view="side"`` is the whole scene).
 
     Raises:
         RenderUnavailable: no OpenGL context (see :func:`check_gl`).
     """
     it = _iter_panels([log], params, None if label is None else [label], width=width, height=height,
                       fps=fps, slow_factor=slow_factor, slow_window=slow_window, overlay=overlay,
-                      shadows=shadows, chart=chart, series=None if series is None else [series])
+                      shadows=shadows, chart=chart, series=None if series is None else [series],
+                      view=view, inset=inset)
     return np.stack(list(it)).astype(np.uint8, copy=False)
 
 
@@ -605,7 +907,8 @@ def write_video(path, frames, fps: float = DEFAULT_FPS) -> Path:
 
 
 _RENDER_KW = {"width": 1280, "height": 720, "chart": None, "series": None, "slow_factor": DEFAULT_SLOW_FACTOR,
-              "slow_window": DEFAULT_SLOW_WINDOW, "overlay": True, "shadows": False}
+              "slow_window": DEFAULT_SLOW_WINDOW, "overlay": True, "shadows": False, "view": "follow",
+              "inset": True}
 
 
 def _defaults(kw: dict) -> dict:
@@ -619,8 +922,8 @@ def render_rollout(log: RolloutLog, params: Params | None, path, *, fps: float =
                    **kw) -> Path:
     """Render ``log`` and write it to the MP4 ``path`` (frames are streamed); returns the path.
 
-    ``kw``: width, height, slow_factor, slow_window, overlay, label, shadows
-    (see :func:`render_frames`).
+    ``kw``: width, height, slow_factor, slow_window, overlay, label, shadows, chart, series,
+    view, inset (see :func:`render_frames`).
     """
     label = kw.pop("label", None)
     kw = _defaults(kw)

@@ -65,6 +65,10 @@ class _Buffers:
                           first_ee=detector.first_ee, first_corner=detector.first_corner)
 
 
+#: the most constant pieces of a disturbance that ``log.meta["disturbance"]`` keeps
+MAX_DISTURBANCE_PIECES = 200
+
+
 def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.ndarray | None = None,
             *, t0: float = 0.0, t_end: float | None = None, disturbance: Disturbance | None = None,
             meta: dict | None = None, detector=None, timer=None) -> RolloutLog:
@@ -85,7 +89,9 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
             > t0.
         disturbance: optional external generalized force, see :data:`Disturbance`
             (its end-effector part is logged in ``u`` as applied; the box part in
-            ``meta["box_disturbance_impulse_Ns"]``).
+            ``meta["box_disturbance_impulse_Ns"]``; its constant pieces, as
+            ``[t_start, t_end, f_1, ..., f_7]``, in ``meta["disturbance"]``, at most
+            :data:`MAX_DISTURBANCE_PIECES`, for the videos).
         meta: extra information stored in ``log.meta``.
         detector: the impact detector (:class:`~impact_lfd.detectors.ImpactDetector`;
             default the ``contact`` detector); it is reset first.
@@ -115,6 +121,7 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
     B = _Buffers(n_max)
     failure = None
     box_impulse = np.zeros(3)
+    pushes: list[list[float]] = []  # [t_start, t_end, f_1..f_7] of each constant piece of the disturbance
     settle, lim = params.sim.settle_time, params.sim.workspace_limit
     pc = time.perf_counter
     u = None
@@ -145,6 +152,11 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
                 if f.shape != (NQ,):
                     raise ValueError(f"a disturbance must return a (7,) generalized force, got shape {f.shape}")
                 u = u + f[EE]
+                if np.any(f):
+                    if pushes and abs(pushes[-1][1] - t) < 0.5 * dt and np.array_equal(pushes[-1][2:], f):
+                        pushes[-1][1] = t + dt
+                    elif len(pushes) < MAX_DISTURBANCE_PIECES:
+                        pushes.append([t, t + dt, *f.tolist()])
                 if np.any(f[BOX]):
                     f_box = f[BOX]
                     box_impulse += f_box * dt
@@ -171,6 +183,8 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
         log.meta["timing_median_s"] = timer.medians()
     if np.any(box_impulse):
         log.meta["box_disturbance_impulse_Ns"] = box_impulse.tolist()
+    if pushes:
+        log.meta["disturbance"] = pushes
     log.success, log.failure = evaluate_success(log, params, failure)
     return log
 
