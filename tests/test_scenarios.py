@@ -75,6 +75,8 @@ def test_disturbed_timing(model, nominal):
     assert shift[1] <= -0.02 and shift[0] > 0.0     # pushed towards EE 2: EE 2 early, EE 1 late
     d = SCENARIOS.get("disturbed")
     np.testing.assert_allclose(log.meta["box_disturbance_impulse_Ns"], [d.push * d.duration, 0.0, 0.0], rtol=0.03)
+    (t0, t1, *f), = log.meta["disturbance"]        # one constant piece, for the videos to draw
+    assert t1 - t0 == pytest.approx(d.duration, abs=1.5 * log.dt) and f == [d.push] + [0.0] * 6
     # the box is not tracked in free motion: the push does not show in RS's error
     assert _first_contact_peak(m) <= 1.25 * _first_contact_peak(nominal)
 
