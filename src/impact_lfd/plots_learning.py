@@ -27,6 +27,8 @@ from impact_lfd.figstyle import save as _save
 from impact_lfd.log import IMPACT1, RolloutLog
 
 C_MODE = {0: "tab:blue", 1: "tab:red"}
+#: what each mode of the learned reference is, for titles
+MODE_WORDS = {0: "approach, up to the grasp", 1: "lift and place, from the grasp to the shelf"}
 C_DATA, C_EXT, C_MEAN, C_BAND = "tab:blue", "tab:red", "black", "0.6"
 
 
@@ -42,6 +44,26 @@ def label(name: str) -> str:
     return rf"${base}_{{{sub}}}$"
 
 
+_WORDS = {"x_b": "box x", "y_b": "box height", "theta_b": "box angle", "x_1": "end effector 1 x",
+          "y_1": "end effector 1 height", "x_2": "end effector 2 x", "y_2": "end effector 2 height"}
+_WHERE = {"1": "end effector 1", "2": "end effector 2", "3": "box corner 3 (bottom left)",
+          "4": "box corner 4 (bottom right)"}
+
+
+def axis_label(name: str, derivative: bool = False) -> str:
+    """An axis label that explains itself: ``u_1y`` -> ``input on end effector 1 along y, $u_{1,y}$ [N]``."""
+    if name.startswith("lambda_N"):
+        words = f"normal force at {_WHERE.get(name[-1], 'contact ' + name[-1])}"
+    elif name.startswith("u_"):
+        words = f"input on end effector {name[2]} along {name[3]}"
+    else:
+        words = _WORDS.get(name, name)
+    unit = _unit(name)
+    if derivative:
+        return f"rate of {words}, d{label(name)}/dt [{unit}/s]"
+    return f"{words}, {label(name)} [{unit}]"
+
+
 def _unit(name: str) -> str:
     for i in L.MODES:
         for s in L.MODE_SIGNALS[i]:
@@ -55,8 +77,10 @@ def _events(ax, logs: Sequence[RolloutLog], names: Sequence[str], legend: bool =
 
 
 def _domain_lines(ax, t_bw: float, t_fw: float, i: int, legend: bool = True) -> None:
-    ax.axvline(t_bw, color="0.3", ls="--", lw=0.9, label=rf"$t_{i}^{{bw}} = {t_bw:g}$ s" if legend else None)
-    ax.axvline(t_fw, color="0.3", ls="-.", lw=0.9, label=rf"$t_{i}^{{fw}} = {t_fw:g}$ s" if legend else None)
+    ax.axvline(t_bw, color="0.3", ls="--", lw=0.9,
+               label=f"extension back to t = {t_bw:g} s" if legend else None)
+    ax.axvline(t_fw, color="0.3", ls="-.", lw=0.9,
+               label=f"extension forward to t = {t_fw:g} s" if legend else None)
 
 
 def _column(log: RolloutLog, name: str) -> np.ndarray:
@@ -110,7 +134,7 @@ def _around_impact(model, logs, out_dir, *, name: str, hold: str, fname: str, ti
     _events(ax, [lg], ("first_ee_contact", "grasp_complete"))
     ax.set_xlim(lo, hi)
     ax.set_xlabel("t [s]")
-    ax.set_ylabel(f"{label(name)} [{_unit(name)}]")
+    ax.set_ylabel(axis_label(name))
     ax.set_title(f"{title}, demonstration {demo}\n(1 in {every} samples; shaded: impact phase)", fontsize=10)
     ax.legend(fontsize=8, loc="best")
     ax.grid(alpha=0.3)
@@ -144,13 +168,14 @@ def fig_3_7(model, logs, out_dir) -> list[Path]:
             every = max(1, int(round(0.02 / e.dt)))
             _scatter_ext(ax, e.t, e.xi[:, q], e.original, cmap[d], every, None, None, ms=3)
             handles.append(Line2D([], [], color=cmap[d], lw=3,
-                                  label=f"demo {d}: $E_{{bw}}$ = {e.E_bw}, $E_{{fw}}$ = {e.E_fw}"))
+                                  label=f"demo {d}: {e.E_bw} samples added back ({e.E_bw * e.dt:.3g} s), "
+                                        f"{e.E_fw} forward ({e.E_fw * e.dt:.3g} s)"))
         t_bw, t_fw = model.domain(i)
         _domain_lines(ax, t_bw, t_fw, i)
         _events(ax, logs, evs)
         ax.set_xlabel("t [s]")
-        ax.set_ylabel(f"{label(name)} [{_unit(name)}]")
-        ax.set_title(f"Mode {i}: every demonstration extended to the same instants "
+        ax.set_ylabel(axis_label(name))
+        ax.set_title(f"Mode {i} ({MODE_WORDS[i]}): every demonstration extended to the same instants "
                      f"[{t_bw:g}, {t_fw:g}] s (3-5, 3-6); 1 in {every} samples", fontsize=10)
         h2, _ = ax.get_legend_handles_labels()
         ax.legend(handles=handles + h2, fontsize=7, ncol=2, loc="upper left")
@@ -185,7 +210,7 @@ def fig_3_6(model, logs, out_dir, *, demo: int = 0, signal: str = "x_1", window:
             ax.plot(b["grid"][g], y[g], color=color, lw=1.6,
                     label=f"{what}; max error over the last {width * 1e3:.0f} ms: {err:.2g} {unit}")
         ax.axvline(logs[demo].events["first_ee_contact"], color="tab:green", ls=":", lw=1.2,
-                   label=rf"first EE contact $t_0^{{1|{demo}}}$")
+                   label=f"first end-effector contact of demo {demo}")
         ax.axvspan(sL - width, sL, color="0.92", zorder=0)
         ax.set_ylabel(f"{lab} [{unit}]")
         ax.grid(alpha=0.3)
@@ -212,7 +237,7 @@ def _one_demo(model, logs, out_dir, *, i: int, name: str, every: int, fname: str
     _domain_lines(ax, t_bw, t_fw, i)
     _events(ax, [lg], ("first_ee_contact",) if i == 0 else ("grasp_complete", "first_shelf_contact"))
     ax.set_xlabel("t [s]")
-    ax.set_ylabel(f"{label(name)} [{_unit(name)}]")
+    ax.set_ylabel(axis_label(name))
     ax.set_title(f"{label(name)} in mode {i}, demonstration {demo}: data and extension "
                  f"(one in every {every} samples)")
     ax.legend(fontsize=8, loc="best")
@@ -261,15 +286,15 @@ def _dist_panel(ax, model, logs, ext, i: int, name: str, every: int, *, derivati
     ax.axvspan(hi, p.t_fw, color="0.93", zorder=0)
     _events(ax, logs, ("first_ee_contact",) if i == 0 else ("grasp_complete", "first_shelf_contact"),
             legend=legend)
-    unit = _unit(name)
-    ax.set_ylabel(f"d{label(name)}/dt [{unit}/s]" if derivative else f"{label(name)} [{unit}]")
+    ax.set_ylabel(axis_label(name, derivative))
     ax.set_xlim(p.t_bw, p.t_fw)
     ax.grid(alpha=0.3)
 
 
 def _hyper(model, i: int) -> str:
     pp = model.promp_params
-    return rf"$Z = {pp.Z[i]}$, $h = {pp.h:g}$, $\lambda_{{reg}} = {pp.lambda_reg:g}$"
+    return (f"{pp.Z[i]} Gaussian basis functions of width {np.sqrt(pp.h) * 1e3:.0f} ms, "
+            f"ridge regularisation {pp.lambda_reg:g}")
 
 
 def fig_4_9(model, logs, out_dir) -> list[Path]:
@@ -313,7 +338,7 @@ def _grid_fig(model, logs, ext, i: int, names: Sequence[str], every: int, fname:
         if k + ncols >= n:                  # lowest visible panel of its column
             ax.set_xlabel("t [s]")
             ax.tick_params(labelbottom=True)
-    fig.suptitle(f"{what}, mode {i}: {len(logs)} demonstrations, extended data and ProMP "
+    fig.suptitle(f"{what}, mode {i} ({MODE_WORDS[i]}): {len(logs)} demonstrations, extended data and ProMP "
                  f"({_hyper(model, i)})\n1 in {every} samples plotted; light grey: outside the "
                  "demonstrated mode interval", fontsize=10)
     handles, labels = axes[0, 0].get_legend_handles_labels()
