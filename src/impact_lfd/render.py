@@ -652,7 +652,7 @@ def _chart_image(log: RolloutLog, series: dict | None, width: int, height: int, 
     dpi = 100
     fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
     canvas = FigureCanvasAgg(fig)
-    ax = fig.add_axes((0.06, 0.2, 0.88, 0.72))
+    ax = fig.add_axes((0.075, 0.2, 0.85, 0.72))  # room for both y labels in a 640 px panel
     t = np.asarray(log.t, float)
     u = np.linalg.norm(np.nan_to_num(np.asarray(log.u, float)), axis=1) if np.asarray(log.u).ndim == 2 else None
     if u is not None:
