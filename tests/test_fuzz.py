@@ -16,7 +16,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import impact_lfd as il
@@ -46,6 +46,7 @@ _HEADER = st.fixed_dictionaries({"kind": _KINDS, "schema_version": st.integers(0
 
 
 @FUZZ
+@example(header={"kind": "demonstrations", "schema_version": 1, "rollouts": [], "params": {"": 0}}, arrays={})
 @given(header=_HEADER, arrays=st.dictionaries(st.sampled_from(["d0_t", "d0_q", "mean_w", "x"]),
                                               st.integers(0, 4), max_size=3))
 def test_valid_looking_archives_load_or_raise_data_file_error(tmp_path, header, arrays):

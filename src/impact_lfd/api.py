@@ -23,7 +23,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from impact_lfd.errors import DataFileError, InputError
+from impact_lfd.errors import DataFileError, InputError, ParameterError
 from impact_lfd.log import RolloutLog
 from impact_lfd.params import Params
 
@@ -139,9 +139,13 @@ def load(path: str | os.PathLike):
         return load_model(path)
     if kind == DEMOS_KIND:
         logs, header = load_rollouts(path)
-        params = Params.from_dict(header["params"]) if header.get("params") else Params()
-        seed = header.get("seed")
-        return DemoSet(logs, params, None if seed is None else int(seed), header.get("plant", "mujoco"))
+        try:
+            params = Params.from_dict(header["params"]) if header.get("params") else Params()
+            seed = header.get("seed")
+            seed = None if seed is None else int(seed)
+        except (ParameterError, TypeError, ValueError, AttributeError) as e:
+            raise DataFileError(path, f"header 'params' or 'seed' is invalid ({e})") from None
+        return DemoSet(logs, params, seed, str(header.get("plant", "mujoco")))
     if kind == EXECUTION_KIND:
         logs, _ = load_rollouts(path, kind=EXECUTION_KIND)
         return logs[0] if len(logs) == 1 else logs
