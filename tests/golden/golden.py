@@ -34,6 +34,13 @@ BITWISE = ("t", "q", "qd", "u", "lambda_N", "lambda_T", "mode")
 #: the logged indentations come from a scalar readout since the control-core refactor (numpy's 2 x 2
 #: products use a fused multiply-add): they may differ in the last bit; they feed the event signs only
 DELTA_TOL = 1e-15
+#: the MuJoCo the record was made with: bit parity holds on it (the test extra installs it)
+RECORDED_MUJOCO = "4.0.1"
+#: on another MuJoCo the contacts round differently and the stiff impacts amplify it: measured on
+#: 4.1.0 over the 25 logs, q 1.9e-8 m, qd 5.4e-6 m/s, u 9.1e-5 N, lambda_N 3.8e-4 N, lambda_T 1.5e-4 N,
+#: delta 3.8e-9 m, with every event, success and length equal; the bounds are 5x those
+CROSS_VERSION_TOL = {"t": 0.0, "q": 1e-7, "qd": 3e-5, "u": 5e-4, "lambda_N": 2e-3, "lambda_T": 1e-3,
+                     "delta": 2e-8, "mode": 0.0}
 ARRAYS = ("t", "q", "qd", "u", "lambda_N", "lambda_T", "delta", "mode")
 
 
