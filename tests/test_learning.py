@@ -511,3 +511,17 @@ def test_plots_render(tmp_path, monkeypatch):
 
 def test_all_events_listed():
     assert set(L.REQUIRED_EVENTS) <= set(EVENTS)
+
+
+def test_velocity_ripple_grows_with_the_basis_spacing(seed0_demos):
+    """MODEL.json's ripple: the mean velocity's oscillation at the RBF spacing (issue: extension instants)."""
+    from impact_lfd.learning import learn as _learn
+    from impact_lfd.learning.diagnostics import velocity_ripple
+
+    p = Params()
+    thesis = velocity_ripple(_learn(seed0_demos, p))
+    wider = velocity_ripple(_learn(seed0_demos, p.replace(promp=p.promp.replace(t_fw=(0.6, 2.2)))))
+    assert wider["0"]["spacing_ms"] > thesis["0"]["spacing_ms"]
+    for s in ("x_1", "x_2"):
+        assert wider["0"]["signals"][s]["max_abs"] > 2 * thesis["0"]["signals"][s]["max_abs"] > 0
+        assert 0 < thesis["0"]["signals"][s]["percent_of_range"] < 5

@@ -514,6 +514,18 @@ def what_you_get(d: dict[str, Any]) -> str:
             "- MP4 videos at 1280×720 with a strip chart of the tracking error and the input" + took + "\n")
 
 
+def ripple(d: dict[str, Any]) -> str:
+    """Seed 0: the ripple of each mode's mean velocity at the RBF spacing (``MODEL.json``'s ``ripple``)."""
+    r = (d["reproduce"].get("learning") or {}).get("ripple") or {}
+    rows = []
+    for i, m in r.items():
+        for name, v in m["signals"].items():
+            scale, unit = (1e3, "mm/s") if v["unit"] == "m/s" else (1e3, "mrad/s")
+            rows.append([i, _f(m["spacing_ms"], ".1f"), name, f"{_f(v['max_abs'] * scale, '.2f')} {unit}",
+                         _f(v["percent_of_range"], ".2f") + " %"])
+    return _table(["mode", "RBF spacing [ms]", "signal", "ripple, max", "of the velocity's range"], rows)
+
+
 def loop_point(d: dict[str, Any]) -> str:
     """RS's second impact phase with each loop point of (4-19), over seeds and scenarios."""
     r = d["loop_point"]
@@ -607,6 +619,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "speed": speed,
     "bad-inputs": bad_inputs,
     "loop-point": loop_point,
+    "ripple": ripple,
     "validation-as-written": validation_as_written,
     "dual-panda": dual_panda,
     "what-you-get": what_you_get,

@@ -179,4 +179,39 @@ def diagnostics(model: LearnedModel, logs: Sequence[RolloutLog], *, source=None)
                      "velocity_error_rel": float(verr[q])}
             for q, s in enumerate(MODE_SIGNALS[i])}}
     out["boundary_issue_ratio"] = float(boundary_issue(model, logs, mode=0, source=source)["ratio"])
+    out["ripple"] = velocity_ripple(model)
+    return out
+
+
+def velocity_ripple(model: LearnedModel, dt: float = 1e-3) -> dict[str, Any]:
+    """The ripple of each mode's mean velocity (2-15) at the basis spacing, where RS tracks it.
+
+    On a grid of step ``dt`` over :meth:`LearnedModel.expected_domain`, the ripple of a
+    position signal is its mean velocity minus that velocity's moving average over one RBF
+    centre spacing (which removes the oscillation of a sum of Gaussians at their spacing
+    and keeps the slower motion). Per mode and position signal: ``max_abs`` [unit/s],
+    ``percent_of_range`` (of the velocity's max - min there) and the ``spacing_ms`` of the
+    centres. A spacing wider than the thesis's (Z over its extension instants) shows here.
+    """
+    out: dict[str, Any] = {}
+    for i in MODES:
+        p = model.promps[i]
+        lo, hi = model.expected_domain(i)
+        t = np.arange(lo, hi + 0.5 * dt, dt)
+        spacing = float(np.diff(p.centres).mean()) if p.Z > 1 else float("nan")
+        k = max(1, int(round(spacing / dt)))
+        vel = p.velocity(t)
+        sig = {}
+        for q, s in enumerate(MODE_SIGNALS[i]):
+            if s.hold != "foh" or t.size <= k:
+                continue
+            v = vel[:, q]
+            smooth = np.convolve(v, np.ones(k) / k, mode="same")
+            inner = slice(k, t.size - k)                 # away from the edges of the moving average
+            r = np.abs(v - smooth)[inner]
+            rng = float(v.max() - v.min())
+            mx = float(r.max()) if r.size else float("nan")
+            sig[s.name] = {"max_abs": mx, "unit": f"{s.unit}/s",
+                           "percent_of_range": float(100 * mx / rng) if rng > 0 else None}
+        out[str(i)] = {"spacing_ms": 1e3 * spacing, "signals": sig}
     return out
