@@ -35,7 +35,8 @@ FILES = {
     "ablation": "ablation.json",             # impact-lfd ablate --seeds 0..19
     "bench": "bench.json",                   # impact-lfd bench --out docs/results/bench.json (full, quiet machine)
     "detect": "detect.json",                 # slim detect.json of impact-lfd detect-eval --seeds 0..19
-    "loop_point": "loop_point.json",         # python scripts/loop_point_contact.py --seeds 10
+    "loop_point": "loop_point.json",
+    "departure_agreement": "departure_agreement.json",  # python scripts/departure_agreement.py         # python scripts/loop_point_contact.py --seeds 10
     "dual_panda": "dual_panda.json",         # PYTHONPATH=src python scripts/dual_panda_results.py
     "bad_inputs": "bad_inputs.json",         # python scripts/bad_inputs.py (checked by tests/test_bad_inputs.py)
     "sweep_default": "sweep_default.json",   # impact-lfd sweep --space default (slim sweep.json + analysis.json)
@@ -514,6 +515,22 @@ def what_you_get(d: dict[str, Any]) -> str:
             "- MP4 videos at 1280×720 with a strip chart of the tracking error and the input" + took + "\n")
 
 
+def departure_agreement(d: dict[str, Any]) -> str:
+    """Each departure value: the closed-loop ``task`` case on the ODE model and on MuJoCo, and how they agree."""
+    rows = []
+    for r in d["departure_agreement"]["rows"]:
+        unit = f" [{r['unit']}]" if r["unit"] else ""
+        ok = " / ".join("ok" if r["success"][pl] else "FAIL" for pl in ("ode", "mujoco"))
+        ev = r["max_event_time_difference_s"]
+        rows.append([f"{r['departure']}{unit}", f"{r['value']}" + (" ★" if r["chosen"] else ""), ok,
+                     _f(None if ev is None else 1e3 * ev, ".0f"),
+                     _f(1e3 * r["final_position_difference_m"], ".2f"), _f(r["final_angle_difference_deg"], ".3f"),
+                     "yes" if r["same_orders"] else "no"])
+    return _table(["departure", "value", "ODE / MuJoCo", "largest event-time difference [ms]",
+                   "final box position difference [mm]", "final angle difference [°]", "same contact orders"],
+                  rows)
+
+
 def ripple(d: dict[str, Any]) -> str:
     """Seed 0: the ripple of each mode's mean velocity at the RBF spacing (``MODEL.json``'s ``ripple``)."""
     r = (d["reproduce"].get("learning") or {}).get("ripple") or {}
@@ -620,6 +637,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "bad-inputs": bad_inputs,
     "loop-point": loop_point,
     "ripple": ripple,
+    "departure-agreement": departure_agreement,
     "validation-as-written": validation_as_written,
     "dual-panda": dual_panda,
     "what-you-get": what_you_get,
