@@ -35,9 +35,8 @@ FILES = {
     "ablation": "ablation.json",             # impact-lfd ablate --seeds 0..19
     "bench": "bench.json",                   # impact-lfd bench --out docs/results/bench.json (full, quiet machine)
     "detect": "detect.json",                 # slim detect.json of impact-lfd detect-eval --seeds 0..19
-    "loop_point": "loop_point.json",
-    # python scripts/departure_agreement.py         # python scripts/loop_point_contact.py --seeds 10
-    "departure_agreement": "departure_agreement.json",
+    "loop_point": "loop_point.json",         # python scripts/loop_point_contact.py --seeds 10
+    "departure_agreement": "departure_agreement.json",  # python scripts/departure_agreement.py
     "dual_panda": "dual_panda.json",         # PYTHONPATH=src python scripts/dual_panda_results.py
     "bad_inputs": "bad_inputs.json",         # python scripts/bad_inputs.py (checked by tests/test_bad_inputs.py)
     "sweep_default": "sweep_default.json",   # impact-lfd sweep --space default (slim sweep.json + analysis.json)
