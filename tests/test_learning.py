@@ -302,8 +302,9 @@ def test_save_load_round_trip(tmp_path, demos, model):
 
 def test_diagnostics_shape_and_boundary_issue(demos, model):
     diag = L.diagnostics(model, demos)
-    assert set(diag) == {"modes", "boundary_issue_ratio"}
-    assert set(diag["modes"]) == {"0", "1"}
+    assert set(diag) == {"modes", "boundary_issue_ratio", "ripple"}
+    assert set(diag["modes"]) == {"0", "1"} == set(diag["ripple"])
+    assert set(diag["ripple"]["0"]["signals"]) == {"x_1", "y_1", "x_2", "y_2"}
     assert list(diag["modes"]["1"]["signals"]) == [s.name for s in L.MODE_SIGNALS[1]]
     for m in diag["modes"].values():
         assert set(m) == {"signals"}

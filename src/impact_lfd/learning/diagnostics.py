@@ -144,7 +144,7 @@ def diagnostics(model: LearnedModel, logs: Sequence[RolloutLog], *, source=None)
         {"modes": {"0": {"signals": {"x_1": {"rms_residual": r, "range": R, "unit": "m",
                                              "velocity_error_rel": e}, ...}},
                    "1": {...}},
-         "boundary_issue_ratio": b}
+         "boundary_issue_ratio": b, "ripple": {"0": {"spacing_ms": ..., "signals": {...}}, "1": ...}}
 
     * ``rms_residual``: RMS of ``psi(s) w^d - xi^d`` over the ORIGINAL (not
       extended) samples of all demonstrations, each against its own fit w^d.
@@ -155,6 +155,7 @@ def diagnostics(model: LearnedModel, logs: Sequence[RolloutLog], *, source=None)
       JSON, if the mean is constant there).
     * ``boundary_issue_ratio``: ``err_without / err_with`` of
       :func:`boundary_issue` at the end of mode 0 (the approach to the impact).
+    * ``ripple``: :func:`velocity_ripple`.
     """
     dts = _match(model, logs, source)
     out: dict[str, Any] = {"modes": {}}
