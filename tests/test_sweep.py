@@ -206,6 +206,53 @@ def test_killed_sweep_resumes_with_every_run_once(model_file, tmp_path):
     assert json.loads((out / "sweep.json").read_text())["controllers"]["rs"]["runs"] == 5
 
 
+def _children(pid: int) -> list[int]:
+    """The live child processes of ``pid`` (from /proc)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid and fields[0] != "Z":
+                out.append(int(d.name))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="finds the worker processes through /proc")
+def test_a_killed_worker_keeps_every_finished_row_and_a_rerun_finishes(model_file, tmp_path):
+    """Fault injection: one worker process is SIGKILLed mid-sweep; the sweep stops with exit 1 and one line,
+    every finished row is intact, and a rerun does each remaining run once."""
+    out = tmp_path / "out"
+    argv = _argv(model_file, out, 6)
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    rows_path = out / "runs.jsonl"
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    killed = False
+    while time.monotonic() - t0 < 120 and proc.poll() is None:
+        if rows_path.exists() and len(rows_path.read_text().splitlines()) >= 2:
+            workers = [c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()
+                       .replace("\0", " ")] if _children(proc.pid) else []
+            if workers:
+                os.kill(workers[0], signal.SIGKILL)
+                killed = True
+                break
+        time.sleep(0.02)
+    assert killed, "no worker process to kill"
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("impact-lfd:"), err
+    before = read_rows(rows_path, repair=False)
+    assert 2 <= len(before) < 6
+    assert len({r["index"] for r in before}) == len(before)                 # no duplicate
+    r = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    keys = sorted((row["index"], row["controller"]) for row in read_rows(rows_path))
+    assert keys == [(i, "rs") for i in range(6)]                           # every run exactly once
+
+
 def test_ctrl_c_keeps_the_rows_and_says_so(model_file, tmp_path):
     out = tmp_path / "out"
     argv = _argv(model_file, out, 4)

@@ -19,7 +19,7 @@ the effective parameters and what produced them to ``config.toml`` beside its ou
 
 Exit codes: 0 success; 1 a run that failed its task (a failed demonstration,
 an execution that did not place the box, a validation out of tolerance, a
-failed pipeline stage); 2 a usage or input error (one line
+failed pipeline stage, a sweep whose worker process died); 2 a usage or input error (one line
 ``impact-lfd: error: ...``); 3 a numerical failure (an infeasible QP, a
 diverging simulation, a missing event, a failed fit), after saving what was
 produced. ``--debug`` shows the traceback.
@@ -722,7 +722,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImpactLfdError as e:
         _report(debug)
         print(f"impact-lfd: {type(e).__name__}: {e}", file=sys.stderr)
-        return EXIT_NUMERICAL
+        return getattr(e, "exit_code", EXIT_NUMERICAL)
     except KeyboardInterrupt:
         _report(debug)
         print("impact-lfd: interrupted; every file written so far is complete", file=sys.stderr)

@@ -82,7 +82,12 @@ KNOB_BINS = 6
 
 
 class SweepStopped(ImpactLfdError):
-    """The executor broke (a worker process died): the finished rows are kept; rerun to resume."""
+    """The executor broke (a worker process died): the finished rows are kept; rerun to resume.
+
+    Not a numerical failure: the command exits 1, as for a run that failed its task.
+    """
+
+    exit_code = 1
 
 
 # --------------------------------------------------------------------------
