@@ -80,3 +80,13 @@ def test_learn_takes_hyper_parameters_from_set(tmp_path, seed0_demos):
     cfg = tomllib.loads((tmp_path / "m.config.toml").read_text())
     assert cfg["promp"]["Z"] == [40, 180]
     assert main(["learn", str(demos), "--out", str(out)]) == 2          # exists: --force needed
+
+
+def test_file_headers_record_their_provenance(tmp_path):
+    import numpy as np
+
+    from impact_lfd.io import read_header, save_npz
+
+    save_npz(tmp_path / "x.npz", {"a": np.zeros(2)}, kind="k", schema_version=1)
+    prov = read_header(tmp_path / "x.npz")["provenance"]
+    assert {"impact_lfd", "mujoco", "numpy", "qpsolvers", "piqp", "git_commit", "command"} <= set(prov)

@@ -31,8 +31,12 @@ def save_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray], *, kind: st
              schema_version: int, header: dict[str, Any] | None = None) -> Path:
     """Write ``arrays`` and a JSON header to ``path`` atomically (tmp file + rename)."""
     path = Path(path)
+    from impact_lfd.config import provenance
+
     h = {"kind": kind, "schema_version": schema_version, "package_version": package_version()}
     h.update(header or {})
+    # what produced it: the versions, the git commit, the command line (as config.toml's [provenance])
+    h.setdefault("provenance", provenance())
     payload = {k: np.asarray(v) for k, v in arrays.items()}
     for k, v in payload.items():
         if v.dtype == object:
