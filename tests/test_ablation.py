@@ -49,6 +49,7 @@ def test_tiny_grid_writes_every_key_and_resumes(tmp_path, monkeypatch):
     med, mx = d["first_impact_phase_s"]["75.0"]
     assert 0.0 < med <= mx < 0.2
     assert json.loads((tmp_path / "ablation.json").read_text())["seeds"] == [0]
+    assert (tmp_path / "ablation.png").stat().st_size > 10_000          # the figure beside it
     # a rerun skips the finished job: the rows file does not grow
     n = len((tmp_path / "ablation.jsonl").read_text().splitlines())
     ablate(tmp_path, [0], ["baumgarte_kd"], workers=1, scenarios=["nominal"], progress=False)

@@ -217,7 +217,52 @@ def ablate(out_dir, seeds: list[int], names: Sequence[str] | None = None, params
                 rows.append(row)
     res = summarize(rows, seeds, names, scenarios, params)
     write_json(out / "ablation.json", res)
+    plot_ablation(res, out / "ablation.png")
     return res
+
+
+def value_label(name: str, value) -> str:
+    """A grid value in words: the extension instants' ``"t_fw0,t_fw1;Z0,Z1"`` as ``t_fw = (...) s, Z = (...)``."""
+    if name == "extension_instants" and isinstance(value, str) and ";" in value:
+        t, z = value.split(";", 1)
+        return f"t_fw = ({t.replace(',', ', ')}) s, Z = ({z.replace(',', ', ')})"
+    return str(value)
+
+
+def plot_ablation(res: dict[str, Any], path) -> Path:
+    """One panel per departure: RS success and demonstration success against the value, the first impact
+    phase (median) on a second axis; the default marked."""
+    from impact_lfd import figstyle
+
+    names = list(res["departures"])
+    fig, axes = figstyle.new(len(names), 1, size=(9.0, 2.3 * len(names)), sharex=False)
+    for ax, name in zip(axes[:, 0], names, strict=True):
+        e = res["departures"][name]
+        labels = [value_label(name, v) + (" (default)" if v == e["chosen"] else "") for v in e["values"]]
+        x = np.arange(len(labels))
+        rs = [100 * (e["rs_success"].get(str(v)) or 0.0) for v in e["values"]]
+        demo = [100 * (e["demo_success"].get(str(v)) or 0.0) for v in e["values"]]
+        ax.bar(x - 0.2, demo, width=0.4, label="demonstrations ok [%]", color="0.6")
+        ax.bar(x + 0.2, rs, width=0.4, label="RS runs ok [%]", color="C0")
+        ax.set_ylim(0, 105)
+        ax.set_xticks(x, labels, fontsize=7)
+        unit = f" [{e['unit']}]" if e["unit"] else ""
+        ax.set_title(f"{name.replace('_', ' ')}{unit}: {e.get('doc', '')}", fontsize=8)
+        ax.set_ylabel("success [%]")
+        ph = [e["first_impact_phase_s"].get(str(v)) for v in e["values"]]
+        ax2 = ax.twinx()
+        ax2.plot(x, [np.nan if p is None else 1e3 * p[0] for p in ph], "o-", color="C3",
+                 label="first impact phase, median [ms]")
+        ax2.set_ylabel("first impact\nphase [ms]", color="C3")
+        if ax is axes[0, 0]:
+            h1, l1 = ax.get_legend_handles_labels()
+            h2, l2 = ax2.get_legend_handles_labels()
+            ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="upper left")
+    fig.suptitle(f"Each departure over its grid, seeds {res['seeds'][0]}–{res['seeds'][-1]}, the others at "
+                 "their defaults")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return figstyle.save(fig, path.parent, path.name)
 
 
 def replace_grid(name: str, values: tuple) -> Departure:

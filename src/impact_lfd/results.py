@@ -35,6 +35,7 @@ FILES = {
     "ablation": "ablation.json",             # impact-lfd ablate --seeds 0..19
     "bench": "bench.json",                   # impact-lfd bench --out docs/results/bench.json (full, quiet machine)
     "detect": "detect.json",                 # slim detect.json of impact-lfd detect-eval --seeds 0..19
+    "promp_acceleration": "reproduce_seed0_promp.json",  # slim summary of reproduce --ref-acceleration promp
     "loop_point": "loop_point.json",         # python scripts/loop_point_contact.py --seeds 10
     "departure_agreement": "departure_agreement.json",  # python scripts/departure_agreement.py
     "dual_panda": "dual_panda.json",         # PYTHONPATH=src python scripts/dual_panda_results.py
@@ -253,7 +254,10 @@ def ablation(d: dict[str, Any]) -> str:
             ph, pk = e["first_impact_phase_s"].get(k), e["peak_input_N"].get(k)
             star = " ★" if v == e["chosen"] else ""
             demo, rs = e["demo_success"].get(k), e["rs_success"].get(k)
-            rows.append([f"{name} [{e['unit']}]", f"{v}{star}",
+            from impact_lfd.ablation import value_label
+
+            unit = f" [{e['unit']}]" if e["unit"] else ""
+            rows.append([f"{name}{unit}", f"{value_label(name, v)}{star}",
                          "–" if demo is None else f"{100 * demo:.0f} %", "–" if rs is None else f"{100 * rs:.1f} %",
                          "–" if ph is None else f"{1e3 * ph[0]:.0f} [{1e3 * ph[1]:.0f}]",
                          "–" if pk is None else f"{pk[0]:.0f} [{pk[1]:.0f}]"])
@@ -531,6 +535,31 @@ def departure_agreement(d: dict[str, Any]) -> str:
                   rows)
 
 
+def ref_acceleration(d: dict[str, Any]) -> str:
+    """Seed 0: RS's peak velocity error near the impacts and its ratio to each baseline, zero vs ProMP
+    reference acceleration (``--ref-acceleration``)."""
+    runs = {"zero": d["reproduce"]["executions"], "promp": d["promp_acceleration"]["executions"]}
+
+    def peak(m):
+        return ((m or {}).get("peak_error_near_impacts") or {}).get("velocity")
+
+    def cell(ex, sc):
+        rs = ex[sc].get("rs") or {}
+        out = [("ok" if rs.get("success") else "FAIL") + f", {_f(peak(rs), '.3f')}"]
+        for b in ("classical", "classical_interim"):
+            m = ex[sc].get(b) or {}
+            r = None if peak(rs) is None or not peak(m) else peak(rs) / peak(m)
+            out.append(f"{_f(r, '.3f')}{'' if m.get('success') else ' (failed)'}")
+        return out
+
+    rows = []
+    for sc in runs["zero"]:
+        if sc in runs["promp"]:
+            rows.append([f"`{sc}`", *cell(runs["zero"], sc), *cell(runs["promp"], sc)])
+    return _table(["scenario", "zero: RS, peak [m/s]", "zero: RS / classical", "zero: RS / interim",
+                   "promp: RS, peak [m/s]", "promp: RS / classical", "promp: RS / interim"], rows)
+
+
 def ripple(d: dict[str, Any]) -> str:
     """Seed 0: the ripple of each mode's mean velocity at the RBF spacing (``MODEL.json``'s ``ripple``)."""
     r = (d["reproduce"].get("learning") or {}).get("ripple") or {}
@@ -637,6 +666,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "bad-inputs": bad_inputs,
     "loop-point": loop_point,
     "ripple": ripple,
+    "ref-acceleration": ref_acceleration,
     "departure-agreement": departure_agreement,
     "validation-as-written": validation_as_written,
     "dual-panda": dual_panda,
