@@ -30,7 +30,8 @@ def main() -> int:
     ap.add_argument("--sweeps", type=Path, nargs=2, metavar=("SEEDS_0-9", "SEEDS_10-19"),
                     help="the two seed-sweep JSON files")
     ap.add_argument("--ablation", type=Path, help="DIR/ablation.json of 'impact-lfd ablate --seeds 0..19'")
-    ap.add_argument("--promp-run", type=Path, help="a finished 'impact-lfd reproduce --ref-acceleration promp' directory")
+    ap.add_argument("--promp-run", type=Path,
+                    help="a finished 'impact-lfd reproduce --ref-acceleration promp' directory")
     ap.add_argument("--as-written", type=Path, help="validate.json of 'impact-lfd validate --variant as_written'")
     ap.add_argument("--detect", type=Path, help="DIR/detect.json of 'impact-lfd detect-eval --seeds 0..19'")
     ap.add_argument("--robustness", type=Path, nargs=2, metavar=("DEFAULT_DIR", "TIMING_DIR"),
