@@ -30,6 +30,8 @@ def main() -> int:
     ap.add_argument("--sweeps", type=Path, nargs=2, metavar=("SEEDS_0-9", "SEEDS_10-19"),
                     help="the two seed-sweep JSON files")
     ap.add_argument("--ablation", type=Path, help="DIR/ablation.json of 'impact-lfd ablate --seeds 0..19'")
+    ap.add_argument("--main-job", type=Path, help="the output directory of a fresh 'impact-lfd reproduce' "
+                                                   "(with videos)")
     ap.add_argument("--promp-run", type=Path,
                     help="a finished 'impact-lfd reproduce --ref-acceleration promp' directory")
     ap.add_argument("--as-written", type=Path, help="validate.json of 'impact-lfd validate --variant as_written'")
@@ -38,6 +40,15 @@ def main() -> int:
                     help="the output directories of 'impact-lfd sweep --space default' and '--space timing'")
     ap.add_argument("--scaling", type=Path, help="the output of scripts/bench_sweep.py")
     args = ap.parse_args()
+    if args.main_job:
+        import os
+
+        sm = json.loads((args.main_job / "summary.json").read_text())
+        w = sm["wall_time_s"]
+        write_json(RESULTS / results.FILES["main_job"],
+                   {"total_s": w["total"], "videos_s": w.get("videos"), "cores": os.cpu_count(),
+                    "videos": len((sm.get("videos") or {}).get("files") or {}), "complete": sm["complete"],
+                    "package_version": sm.get("package_version")})
     if args.promp_run:
         write_json(RESULTS / results.FILES["promp_acceleration"],
                    results.slim_summary(json.loads((args.promp_run / "summary.json").read_text())))

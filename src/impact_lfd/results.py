@@ -35,6 +35,7 @@ FILES = {
     "ablation": "ablation.json",             # impact-lfd ablate --seeds 0..19
     "bench": "bench.json",                   # impact-lfd bench --out docs/results/bench.json (full, quiet machine)
     "detect": "detect.json",                 # slim detect.json of impact-lfd detect-eval --seeds 0..19
+    "main_job": "main_job.json",             # the wall times of a fresh `impact-lfd reproduce` (with videos)
     "promp_acceleration": "reproduce_seed0_promp.json",  # slim summary of reproduce --ref-acceleration promp
     "loop_point": "loop_point.json",         # python scripts/loop_point_contact.py --seeds 10
     "departure_agreement": "departure_agreement.json",  # python scripts/departure_agreement.py
@@ -506,11 +507,13 @@ def scenarios(d: dict[str, Any]) -> str:
 
 def what_you_get(d: dict[str, Any]) -> str:
     """The README's opening list: what the main job writes, and how long it takes (``bench.json``)."""
-    b = d["bench"]
+    b, job = d["bench"], d["main_job"]
     rep = b.get("reproduce_no_video_s")
-    took = ("" if not rep else f" (on the benchmark machine, {b['machine']['cores']} cores: "
-            f"`reproduce --no-video` takes {rep:.0f} s, the median of {len(b.get('reproduce_no_video_runs_s') or [])} "
-            "runs; the videos add the rendering time, software OpenGL)")
+    took = (f"\n\nThe main job took {job['total_s']:.0f} s in a fresh clone and virtual environment "
+            f"({job['videos']} videos, {job['cores']} cores, software OpenGL; the videos "
+            f"{job['videos_s']:.0f} s of it)" + ("" if not rep else
+            f"; without the videos, `reproduce --no-video` takes {rep:.0f} s (the median of "
+            f"{len(b.get('reproduce_no_video_runs_s') or [])} runs of `impact-lfd bench`)") + ".")
     return ("- `summary.json`, `report.md` and a self-contained `report.html`: RS against both baselines in "
             "six scenarios, the departures from the thesis, every figure of chapters 3, 4 and Appendix C "
             "with its caption\n"
