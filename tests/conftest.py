@@ -29,3 +29,15 @@ def seed0_model(seed0_demos):
     m = learn(seed0_demos, Params(), provenance={"task": task_statistics(seed0_demos, Params())})
     m.classical = fit_classical(seed0_demos, Params())
     return m
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path_factory, monkeypatch):
+    """The sweep's content-hash cache (models, timing calibrations) in the session's temporary folder."""
+    monkeypatch.setenv("IMPACT_LFD_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+@pytest.fixture(scope="session")
+def model_file(seed0_model, tmp_path_factory):
+    """The seed-0 model saved once, for the tests that pass a model file to a command."""
+    return seed0_model.save(tmp_path_factory.mktemp("model") / "model.npz")

@@ -11,16 +11,6 @@ from impact_lfd.errors import InputError
 from impact_lfd.log import load_rollouts
 
 
-@pytest.fixture(autouse=True)
-def _cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("IMPACT_LFD_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
-
-
-@pytest.fixture(scope="module")
-def model_file(seed0_model, tmp_path_factory):
-    return seed0_model.save(tmp_path_factory.mktemp("model") / "model.npz")
-
-
 @pytest.mark.slow
 def test_reproduce_with_the_observer_detects_every_event(tmp_path, monkeypatch):
     """Demonstrations, their segmentation and learning, and the executions all run on the observer's events;

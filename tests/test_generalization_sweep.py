@@ -13,16 +13,6 @@ from impact_lfd.registry import SPACES
 from impact_lfd.sweep import Backend, sweep
 
 
-@pytest.fixture(autouse=True)
-def _cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("IMPACT_LFD_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
-
-
-@pytest.fixture(scope="module")
-def model_file(seed0_model, tmp_path_factory):
-    return seed0_model.save(tmp_path_factory.mktemp("model") / "model.npz")
-
-
 def _threads() -> Backend:
     ex = ThreadPoolExecutor(max_workers=1)
     return Backend(ex, "threads", 1, close=lambda: ex.shutdown(wait=True))

@@ -35,16 +35,6 @@ ROOT = Path(__file__).resolve().parents[1]
 VOLATILE = ("wall_s", "worker")
 
 
-@pytest.fixture(autouse=True)
-def _cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("IMPACT_LFD_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
-
-
-@pytest.fixture(scope="module")
-def model_file(seed0_model, tmp_path_factory):
-    return seed0_model.save(tmp_path_factory.mktemp("model") / "model.npz")
-
-
 def _rows(d: Path) -> dict:
     rows = read_rows(d / "runs.jsonl")
     return {(r["index"], r["controller"]): {k: v for k, v in r.items() if k not in VOLATILE} for r in rows}
