@@ -66,6 +66,8 @@ class MujocoPlant(Plant):
         plain = m.nsensor == 0 and not (m.opt.enableflags & (mujoco.mjtEnableBit.mjENBL_ENERGY
                                                                | mujoco.mjtEnableBit.mjENBL_FWDINV))
         self._integrate = integ if plain else None
+        # the cone is a compile-time option of build_model (an enum comparison costs ~2 us per step)
+        self._elliptic = m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
         self._fresh = False
         key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
         # views of the data's arrays (they stay valid: MjData never reallocates them)
@@ -176,7 +178,7 @@ class MujocoPlant(Plant):
             geom = con.geom[:ncon].tolist()
             adr = con.efc_address[:ncon].tolist()
             dims = con.dim[:ncon].tolist()
-            elliptic = m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+            elliptic = self._elliptic
             f6 = np.zeros(6)
             frames = con.frame[:ncon]
             pos = con.pos[:ncon].tolist()
@@ -212,6 +214,7 @@ class MujocoPlant(Plant):
                     idx = 2 if pb[0] < 0 else 3
                     lam_N[idx] += float(Fa[1])
                     lam_T[idx] += float(-Fa[0])
-        return Contacts(delta=np.array(delta), delta_dot=np.array(delta_dot), lambda_N=np.array(lam_N),
-                        lambda_T=np.array(lam_T), on_shelf=np.array([False, False, on3, on4]),
-                        ee_alongside=np.array([al1, al2]))
+        # one allocation for the four float rows (each field a row view of it)
+        rows = np.array((delta, delta_dot, lam_N, lam_T))
+        return Contacts(delta=rows[0], delta_dot=rows[1], lambda_N=rows[2], lambda_T=rows[3],
+                        on_shelf=np.array([False, False, on3, on4]), ee_alongside=np.array([al1, al2]))

@@ -184,6 +184,9 @@ class ForceTask:
 
     def set_target(self, lam_ref: Any) -> None:
         """The normal-force reference [N]: a scalar or one value per contact."""
+        if type(lam_ref) is np.ndarray and lam_ref.shape == (len(self.index),):   # the loop's case
+            self._ref = lam_ref.astype(float, copy=False).tolist()
+            return
         if np.ndim(lam_ref) == 0:
             self._ref = [float(lam_ref)] * len(self.index)
             return
