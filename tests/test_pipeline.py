@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
 from impact_lfd.cli import main
 from impact_lfd.execution import SCENARIOS
+
+ROOT = Path(__file__).resolve().parents[1]
 
 KEYS = ("seed", "package_version", "params", "demos", "executions", "executions_ode", "cross_validation",
         "learning", "wall_time_s", "complete")
@@ -25,7 +28,11 @@ def test_reproduce_writes_summary_report_figures(tmp_path, monkeypatch):
     full = pipeline.executions_plan
     monkeypatch.setattr(pipeline, "executions_plan",
                         lambda scenarios=None: [r for r in full(scen) if r != ("nominal", "classical", "ode")])
-    s = reproduce(out, seed=0, video=False, progress=False, scenarios=scen, validation_cases=("drop",))
+    from impact_lfd.ablation import load_ablation
+
+    abl = load_ablation(ROOT / "docs" / "results" / "ablation.json")
+    s = reproduce(out, seed=0, video=False, progress=False, scenarios=scen, validation_cases=("drop",),
+                  ablation=abl)
     disk = json.loads((out / "summary.json").read_text())
     for k in KEYS:
         assert k in disk, k
@@ -53,6 +60,13 @@ def test_reproduce_writes_summary_report_figures(tmp_path, monkeypatch):
         assert any(f.startswith(prefix) for f in figs), prefix
     for f in figs:
         assert f"figures/{f}" in report
+    # the ablation brought in: its table (one row per value), its figure and its caption
+    assert "ablation.png" in figs and "## Ablation of the departures" in report
+    n_values = sum(len(e["values"]) for e in abl["departures"].values())
+    section = report.split("## Ablation of the departures", 1)[1].split("\n## ", 1)[0]
+    rows = [ln for ln in section.splitlines() if ln.startswith("| ") and not ln.startswith("| -")]
+    assert len(rows) == n_values + 1                                               # + the header row
+    assert disk["ablation"]["seeds"] == abl["seeds"] and disk["ablation"]["chosen_differs"] == {}
     # the loaded log of a run holds the same events as its metrics
     from impact_lfd.log import load_rollouts
 
@@ -127,3 +141,35 @@ def test_execute_bad_output_path_checked_first(tmp_path, capsys):
     rc = main(["execute", str(tmp_path / "missing.npz"), "--out", "/dev/null/no_dir/r.npz"])
     assert rc == 2
     assert "cannot create output directory" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("content, why", [(None, "no such file"), ("{not json", "not a readable JSON"),
+                                          ('{"seeds": [0]}', "not an ablation.json"),
+                                          ('{"seeds": [0], "scenarios": [], "departures": {"x": {}}}', "lacks")])
+def test_reproduce_bad_ablation_is_one_line_before_anything_runs(tmp_path, capsys, content, why):
+    f = tmp_path / "ablation.json"
+    if content is not None:
+        f.write_text(content)
+    out = tmp_path / "run"
+    rc = main(["reproduce", "--out", str(out), "--no-video", "--ablation", str(f)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and why in err[0] and "impact-lfd ablate" in err[0]
+    assert not out.exists()
+
+
+def test_ablation_section_marks_defaults_that_differ(tmp_path):
+    """The report's ablation section: one row per value, and a run whose defaults differ says so."""
+    from impact_lfd.ablation import chosen_mismatch, load_ablation
+    from impact_lfd.params import Params
+    from impact_lfd.report import ablation_section
+    from impact_lfd.results import slim_ablation
+
+    abl = load_ablation(ROOT / "docs" / "results")               # a directory holding ablation.json
+    assert chosen_mismatch(abl, Params()) == {}
+    p = Params()
+    p = p.replace(departures=p.departures.replace(loop_point="current"))
+    differs = chosen_mismatch(abl, p)
+    assert differs == {"loop_point": [abl["departures"]["loop_point"]["chosen"], "current"]}
+    text = "\n".join(ablation_section({"ablation": dict(slim_ablation(abl), chosen_differs=differs)}))
+    assert "differ from this run's" in text and "`loop_point`" in text
+    assert ablation_section({}) == []

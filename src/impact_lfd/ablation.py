@@ -221,6 +221,45 @@ def ablate(out_dir, seeds: list[int], names: Sequence[str] | None = None, params
     return res
 
 
+def load_ablation(path) -> dict[str, Any]:
+    """An ``ablation.json`` written by :func:`ablate` (or its directory), checked; one clear error otherwise.
+
+    Raises:
+        InputError: the file is missing, is not JSON, or lacks ``seeds``/``scenarios``/``departures``.
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = p / "ablation.json"
+    hint = "write one with `impact-lfd ablate --seeds 0..19 --out DIR` and pass DIR/ablation.json"
+    try:
+        a = json.loads(p.read_text())
+    except FileNotFoundError:
+        raise InputError(f"--ablation {str(path)!r}: no such file; {hint}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise InputError(f"--ablation {str(path)!r} is not a readable JSON file ({type(e).__name__}); {hint}") \
+            from None
+    missing = [k for k in ("seeds", "scenarios", "departures") if not isinstance(a, dict) or k not in a]
+    if missing or not isinstance(a.get("departures"), dict):
+        what = ", ".join(missing) or "'departures' as a mapping"
+        raise InputError(f"--ablation {str(path)!r} is not an ablation.json (missing {what}); {hint}")
+    for name, e in a["departures"].items():
+        need = [k for k in ("values", "chosen", "demo_success", "rs_success") if k not in e]
+        if need:
+            raise InputError(f"--ablation {str(path)!r}: departure {name!r} lacks {', '.join(need)}; {hint}")
+    return a
+
+
+def chosen_mismatch(res: dict[str, Any], params: Params) -> dict[str, Any]:
+    """Departures whose ``chosen`` value in an ablation differs from ``params``'s: {name: [ablation's, run's]}."""
+    out = {}
+    for name, e in res["departures"].items():
+        if name in DEPARTURES:
+            mine = DEPARTURES[name].current(params)
+            if mine != e["chosen"]:
+                out[name] = [e["chosen"], mine]
+    return out
+
+
 def value_label(name: str, value) -> str:
     """A grid value in words: the extension instants' ``"t_fw0,t_fw1;Z0,Z1"`` as ``t_fw = (...) s, Z = (...)``."""
     if name == "extension_instants" and isinstance(value, str) and ";" in value:

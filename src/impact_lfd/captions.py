@@ -248,6 +248,16 @@ def _peaking(stem: str, s: Summary) -> str:
             "marked so in the legend." + zoom)
 
 
+def _ablation(stem: str, s: Summary) -> str:
+    a = s.get("ablation") or {}
+    seeds = a.get("seeds") or []
+    span = f"seeds {seeds[0]}–{seeds[-1]}" if seeds else "its seeds"
+    return (f"Ablation of the departures from the thesis model ({span}, every scenario of this run, from "
+            "`impact-lfd ablate`): per departure and value, the share of demonstrations and of RS runs that "
+            "succeed, and the first impact phase's median length; the default is marked. Look for: the "
+            "default is the smallest value at which both succeed throughout.")
+
+
 #: file-stem prefix -> caption function; a stem matches its prefix exactly or followed by "_"
 CAPTIONS: dict[str, Callable[[str, Summary], str]] = {
     "fig3-6": _fig_3_6, "fig4-5": _fig_4_5, "fig4-6": _fig_4_6, "fig4-7": _fig_4_7, "fig4-8": _fig_4_8,
@@ -255,7 +265,7 @@ CAPTIONS: dict[str, Callable[[str, Summary], str]] = {
     "fig4-14": _fig_4_14, "fig4-15": _fig_4_15, "fig4-16": _fig_4_16, "figC-1": _fig_C_1, "figC-2": _fig_C_2,
     "figC-3": _fig_C_3, "figC-4": _fig_C_4, "figC-5": _fig_C_5, "peaking": _peaking,
     "fig3-2": _fig_3_2, "fig3-3": _fig_3_3, "fig3-7": _fig_3_7, "figD-1": _fig_D, "figD-2": _fig_D,
-    "figD-3": _fig_D, "figD-4": _fig_D, "validate": _validate,
+    "figD-3": _fig_D, "figD-4": _fig_D, "validate": _validate, "ablation": _ablation,
 }
 
 

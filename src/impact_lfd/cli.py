@@ -281,6 +281,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--no-video", action="store_true", help="skip rendering the MP4 videos")
     p.add_argument("--force", action="store_true", help="overwrite a previous run in --out")
+    p.add_argument("--ablation", default=None, metavar="FILE",
+                   help="an ablation.json of 'impact-lfd ablate' (or its directory) to show in the report")
     _add_variant(p)
     _add_ref_acceleration(p)
     _add_params(p)
@@ -511,8 +513,13 @@ def cmd_reproduce(args) -> int:
     from impact_lfd.pipeline import baseline_failed, peak_velocity_ratios, reproduce
 
     params = _with_detector(_with_ref_acceleration(_params(args.variant, args), args), args)
+    ablation = None
+    if args.ablation is not None:
+        from impact_lfd.ablation import load_ablation
+
+        ablation = load_ablation(args.ablation)             # checked before anything runs
     s = reproduce(args.out, seed=args.seed, params=params, video=not args.no_video, force=args.force,
-                  progress=True, detector=args.detector)
+                  progress=True, detector=args.detector, ablation=ablation)
     _config(Path(args.out), params)
     ok = {sc: {c: bool(m.get("success")) for c, m in d.items()} for sc, d in s.get("executions", {}).items()}
     for sc, d in ok.items():

@@ -145,7 +145,7 @@ def _figure_job(fn, args, kwargs):
 
 def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bool = False,
               progress: bool = True, scenarios=None, validation_cases=None, workers: int = 2,
-              detector: str = "contact") -> dict[str, Any]:
+              detector: str = "contact", ablation: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run the whole pipeline into ``out_dir``; returns the summary (also in ``DIR/summary.json``).
 
     The demonstrations and the learning run in this process; the cross-validation (one job
@@ -162,6 +162,9 @@ def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bo
             execution; its sensor noise is ``params.detector.sensor_noise_pos/vel``. A kinematic detector
             starts in free motion only: the runs that start in the lifting mode (:data:`FIGURE_RUNS`) keep
             the ``contact`` detector (``summary["detector_fallback"]`` says which).
+        ablation: an ``ablation.json`` of ``impact-lfd ablate`` (:func:`impact_lfd.ablation.load_ablation`),
+            shown in the report with its figure (``figures/ablation.png``); the ablation runs many seeds, so
+            it is run separately and only its result is brought in.
 
     Raises:
         InputError: ``out_dir`` holds a previous run and not ``force``, or an unknown ``detector``.
@@ -172,17 +175,18 @@ def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bo
     DETECTORS.check([detector])
     with _blas.limited():
         return _reproduce(out_dir, seed, params, video, force, progress, scenarios, validation_cases, workers,
-                          detector)
+                          detector, ablation)
 
 
 def _reproduce(out_dir, seed, params, video, force, progress, scenarios, validation_cases, workers,
-               detector="contact") -> dict[str, Any]:
+               detector="contact", ablation=None) -> dict[str, Any]:
     from impact_lfd.io import check_output_dir
     from impact_lfd.params import Params
 
     out = check_output_dir(out_dir, force=force, marker=MARKER)
     clear_previous(out)
-    return _Run(out, seed, params or Params(), progress, detector).run(video, scenarios, validation_cases, workers)
+    return _Run(out, seed, params or Params(), progress, detector).run(video, scenarios, validation_cases, workers,
+                                                                       ablation)
 
 
 class _Stage:
@@ -237,7 +241,7 @@ class _Run:
     def stage(self, name: str, fatal: bool = False) -> _Stage:
         return _Stage(self, name, fatal)
 
-    def run(self, video: bool, scenarios, validation_cases, workers: int) -> dict[str, Any]:
+    def run(self, video: bool, scenarios, validation_cases, workers: int, ablation=None) -> dict[str, Any]:
         from impact_lfd import plots_exec, plots_learning
         from impact_lfd.validate import CASES
 
@@ -271,6 +275,8 @@ class _Run:
                 self.summary["wall_time_s"]["figures_since_submit"] = time.perf_counter() - t_fig
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
+        if ablation is not None:
+            self._ablation(ablation)
         self._videos(video)
         return self._report()
 
@@ -378,6 +384,16 @@ class _Run:
             self.summary["cross_validation"] = assemble_validation(self.out / "validation", self.params, per_case)
             w["cross_validation_worker"] = dt_cv
             w["cross_validation_since_start"] = time.perf_counter() - self.t_cv
+
+    def _ablation(self, res: dict[str, Any]) -> None:
+        """An ablation of ``impact-lfd ablate`` into the summary and its figure beside the others."""
+        from impact_lfd.ablation import chosen_mismatch, plot_ablation
+        from impact_lfd.results import slim_ablation
+
+        with self.stage("ablation"):
+            self.summary["ablation"] = dict(slim_ablation(res), chosen_differs=chosen_mismatch(res, self.params))
+            path = plot_ablation(res, self.out / "figures" / "ablation.png")
+            self.summary["figures_ablation"] = [str(path.relative_to(self.out))]
 
     def _videos(self, video: bool) -> None:
         if not video:

@@ -501,8 +501,8 @@ def wall_times_section(summary: dict[str, Any]) -> list[str]:
 
 
 #: the pipeline stages the wall-time table shows (the summary's other timing keys are internal)
-STAGES = ("demos", "learning", "executions", "learning_figures", "cross_validation", "figures", "videos",
-          "report", "total")
+STAGES = ("demos", "learning", "executions", "learning_figures", "cross_validation", "figures", "ablation",
+          "videos", "report", "total")
 
 
 def figures_section(summary: dict[str, Any]) -> list[str]:
@@ -568,10 +568,32 @@ def videos_section(summary: dict[str, Any]) -> list[str]:
     return L
 
 
+def ablation_section(summary: dict[str, Any]) -> list[str]:
+    """The ablation brought in with ``reproduce --ablation``: its table and figure, and any default it
+    was run with that differs from this run's."""
+    a = summary.get("ablation")
+    if not a:
+        return []
+    from impact_lfd.results import ablation
+
+    L = ["## Ablation of the departures\n",
+         f"From `impact-lfd ablate` over seeds {a['seeds'][0]}–{a['seeds'][-1]} and the scenarios "
+         f"{', '.join(f'`{sc}`' for sc in a['scenarios'])} (brought in with `--ablation`, not run by this "
+         "`reproduce`). Each row changes one departure, all others at their defaults; ★ marks the default.\n",
+         ablation({"ablation": a})]
+    differs = a.get("chosen_differs") or {}
+    if differs:
+        L.append("**The ablation's defaults differ from this run's:** "
+                 + "; ".join(f"`{k}` {v[0]} there, {v[1]} here" for k, v in differs.items()) + ".\n")
+    for f in summary.get("figures_ablation") or []:
+        L.append(_figure(f, summary))
+    return L
+
+
 def report_markdown(summary: dict[str, Any], out: Path) -> str:
     """The report's Markdown text; paths relative to the report's directory ``out``."""
     L = (header_section(summary) + demos_section(summary) + learning_section(summary)
-         + executions_section(summary) + ode_executions_section(summary)
+         + executions_section(summary) + ode_executions_section(summary) + ablation_section(summary)
          + cross_validation_section(summary, Path(out)) + wall_times_section(summary)
          + figures_section(summary) + videos_section(summary))
     return "\n".join(L) + "\n"
