@@ -50,3 +50,27 @@ def test_no_merge_conflict_markers_in_tracked_text():
     bad = [f for f in files if f.endswith((".py", ".md", ".toml", ".cff", ".json"))
            and (root / f).is_file() and marker.search((root / f).read_text(errors="replace"))]
     assert not bad, f"merge-conflict markers in {bad}"
+
+
+def test_inline_settings_come_from_the_parameter_dataclasses():
+    """The settings the README quotes in prose are ``value`` markers rendered from Params and the spaces."""
+    from impact_lfd.params import Params
+
+    readme = (ROOT / "README.md").read_text()
+    keys = results.values_marked(readme)
+    assert "params.sim.mj_substeps" in keys and "space.default.ee_dx1_mm.high" in keys
+    p = Params()
+    assert results.setting("params.promp.t_fw[1]") == p.promp.t_fw[1]
+    assert results.setting("params.sim.mj_substeps") == p.sim.mj_substeps
+    # a quoted setting typed over by hand is rendered back
+    text = "<!-- value: params.sim.mj_substeps -->7<!-- /value --> substeps, <!-- value: params.sim.dt x1000 .1f -->" \
+           "2<!-- /value --> ms"
+    assert results.render_values(text) == (f"<!-- value: params.sim.mj_substeps -->{p.sim.mj_substeps}<!-- /value -->"
+                                           f" substeps, <!-- value: params.sim.dt x1000 .1f -->{1e3 * p.sim.dt:.1f}"
+                                           "<!-- /value --> ms")
+
+
+@pytest.mark.parametrize("key", ["params.sim.nope", "params.sim", "space.default.nope.low", "model.m_b"])
+def test_an_unknown_inline_setting_is_an_error(key):
+    with pytest.raises(KeyError):
+        results.render_values(f"<!-- value: {key} -->1<!-- /value -->")

@@ -289,8 +289,11 @@ def lifting_force(d: dict[str, Any]) -> str:
             for sc, runs in d["reproduce"]["executions"].items()}
     vals = {k: v for k, v in vals.items() if v is not None}
     lo = min(vals, key=vals.get)
+    from impact_lfd.params import Params
+
+    bound = Params().controller.lambda_N_min          # the run is of the defaults (ControllerParams)
     return (f"RS's smallest normal force while lifting, after the smooth-step ramp, is {vals[lo]:.1f} N "
-            f"(`{lo}`; the bound lambda_N^min is 15 N), seed 0.\n")
+            f"(`{lo}`; the bound lambda_N^min is {bound:g} N), seed 0.\n")
 
 
 def demos(d: dict[str, Any]) -> str:
@@ -693,15 +696,66 @@ def load(results_dir) -> dict[str, Any]:
     return out
 
 
+#: an inline setting: ``<!-- value: KEY [xSCALE] [FORMAT] -->TEXT<!-- /value -->``, TEXT rendered from KEY
+_VALUE = re.compile(r"(?P<open><!-- value: (?P<key>[\w.]+(?:\[\d+\])?)(?: x(?P<scale>[-+.\de]+))?"
+                    r"(?: (?P<fmt>[^ >]+))? -->)(?P<body>.*?)(?P<close><!-- /value -->)")
+
+
+def setting(key: str) -> Any:
+    """The value a README ``value`` marker quotes: ``params.SECTION.FIELD[i]`` (the defaults of
+    :class:`~impact_lfd.params.Params`, the one place the settings live) or ``space.NAME.KNOB.low|high|value``
+    (a registered perturbation space)."""
+    m = re.fullmatch(r"(?P<path>[\w.]+?)(?:\[(?P<i>\d+)\])?", key)
+    parts = m.group("path").split(".") if m else []
+    if parts[:1] == ["params"] and len(parts) == 3:
+        from impact_lfd.params import Params
+
+        v: Any = Params().to_dict()[parts[1]][parts[2]]
+    elif parts[:1] == ["space"] and len(parts) == 4:
+        from impact_lfd.registry import SPACES
+
+        sp = SPACES.get(parts[1])
+        var = {k: (lo, hi) for k, lo, hi in sp.variables}
+        fixed = dict(sp.fixed)
+        if parts[3] in ("low", "high") and parts[2] in var:
+            v = var[parts[2]][0 if parts[3] == "low" else 1]
+        elif parts[3] == "value" and parts[2] in fixed:
+            v = fixed[parts[2]]
+        else:
+            raise KeyError(f"README value {key!r}: space {parts[1]!r} has no {parts[2]}.{parts[3]}")
+    else:
+        raise KeyError(f"README value {key!r}: use params.SECTION.FIELD[i] or space.NAME.KNOB.low|high|value")
+    if m.group("i") is not None:
+        v = v[int(m.group("i"))]
+    return v
+
+
+def render_values(readme: str) -> str:
+    """``readme`` with every inline ``value`` marker's text replaced by the setting it names."""
+    def sub(m: re.Match) -> str:
+        v = setting(m.group("key"))
+        if m.group("scale"):
+            v = v * float(m.group("scale"))
+        return m.group("open") + format(v, m.group("fmt") or "g") + m.group("close")
+
+    return _VALUE.sub(sub, readme)
+
+
+def values_marked(readme: str) -> list[str]:
+    """The setting keys the README quotes inline."""
+    return [m.group("key") for m in _VALUE.finditer(readme)]
+
+
 def render(readme: str, data: dict[str, Any]) -> str:
-    """``readme`` with every marked table replaced by its rendering of ``data``."""
+    """``readme`` with every marked table replaced by its rendering of ``data``, and every inline setting
+    (``value`` marker) by the setting it names."""
     def sub(m: re.Match) -> str:
         name = m.group("name")
         if name not in TABLES:
             raise KeyError(f"README marks an unknown table {name!r}; known: {', '.join(TABLES)}")
         return m.group(1) + TABLES[name](data) + m.group(4)
 
-    return _MARK.sub(sub, readme)
+    return render_values(_MARK.sub(sub, readme))
 
 
 def marked(readme: str) -> list[str]:
