@@ -159,9 +159,10 @@ class Departures(_Validated):
 
         End-effector damping below 100 N s/m lengthens the first impact phase past the thesis's mode-0
         domain (t_fw = 0.5 s); without corner damping the second impact phase runs past its mode-1
-        domain (2.0 s) in 2 of 120 RS runs. The Baumgarte term is not needed for success, but without it
-        the grip force drifts and the normal-force fit residual of seed 0 rises from 1.6 % to 2.7 % of
-        its range (the learning target is 2 %); it stays at 75 1/s. The kinematic loops use the end
+        domain (2.0 s) in 2 of 120 RS runs. The Baumgarte term is not needed for success; it lowers the
+        normal-force fit residual of the demonstrations (the learning target is 2 % of the range) and
+        leaves the end effectors' slip along the box side unchanged (``scripts/baumgarte_residual.py``,
+        ``docs/results/baumgarte.json``); it stays at 75 1/s. The kinematic loops use the end
         effector's location on the box at the grasp, as written (4-19); the current point passes as well and
         is no departure.
         """

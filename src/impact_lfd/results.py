@@ -39,6 +39,7 @@ FILES = {
     "promp_acceleration": "reproduce_seed0_promp.json",  # slim summary of reproduce --ref-acceleration promp
     "loop_point": "loop_point.json",         # python scripts/loop_point_contact.py --seeds 10
     "departure_agreement": "departure_agreement.json",  # python scripts/departure_agreement.py
+    "baumgarte": "baumgarte.json",           # python scripts/baumgarte_residual.py --seeds 20
     "dual_panda": "dual_panda.json",         # PYTHONPATH=src python scripts/dual_panda_results.py
     "bad_inputs": "bad_inputs.json",         # python scripts/bad_inputs.py (checked by tests/test_bad_inputs.py)
     "sweep_default": "sweep_default.json",   # impact-lfd sweep --space default (slim sweep.json + analysis.json)
@@ -594,6 +595,25 @@ def loop_point(d: dict[str, Any]) -> str:
                                  "phase (`scripts/loop_point_contact.py`).\n")
 
 
+def baumgarte(d: dict[str, Any]) -> str:
+    """What the Baumgarte term of the loops (4-19) changes in the demonstrations: the normal-force fit residual
+    and the end effectors' slip along the box side while lifting (``scripts/baumgarte_residual.py``)."""
+    b = d["baumgarte"]
+    rows = []
+    for v in b["values"]:
+        e = b["summary"][str(v)]
+        rows.append([f"{v:g}" + (" ★" if v == b["chosen"] else ""), f"{100 * e['demo_success']:.0f} %",
+                     f"{e['force_fit_residual_pct_median']:.2f} [{e['force_fit_residual_pct_max']:.2f}] %",
+                     f"{e['seeds_over_target']} of {e['seeds']}",
+                     f"{e['grip_drift_mm_median']:.2f} [{e['grip_drift_mm_max']:.2f}]"])
+    return _table(["Baumgarte kd [1/s]", "demonstrations ok", "normal-force fit residual / range, median [max]",
+                   f"seeds over {b['target_pct']:g} %", "slip along the box side while lifting, median [max] mm"],
+                  rows) + (
+        f"\nSeeds {_seeds(b)}, 5 demonstrations each, the other settings at their defaults; the residual is the "
+        "larger of lambda_N1's and lambda_N2's in mode 1, the slip the largest over a seed's demonstrations "
+        "(`scripts/baumgarte_residual.py`).\n")
+
+
 def bad_inputs(d: dict[str, Any]) -> str:
     """Every bad input tried (``scripts/bad_inputs.py``): the command, and the one line it answers (exit code 2)."""
     rows = []
@@ -671,6 +691,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "speed": speed,
     "bad-inputs": bad_inputs,
     "loop-point": loop_point,
+    "baumgarte": baumgarte,
     "ripple": ripple,
     "ref-acceleration": ref_acceleration,
     "departure-agreement": departure_agreement,
