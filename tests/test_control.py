@@ -197,8 +197,8 @@ def test_finite_differences(seed):
 def test_loop_baumgarte_term():
     q, qd = random_state(7)
     p = Params()
+    p = p.replace(departures=p.departures.replace(loop_baumgarte_kd=75.0))    # selectable, 0 by default
     kd = p.departures.loop_baumgarte_kd
-    assert kd > 0
     b = lift(q, qd, p).problem.b[7:11]
     p0 = p.replace(departures=p.departures.replace(loop_baumgarte_kd=0.0))
     b0 = lift(q, qd, p0).problem.b[7:11]
@@ -268,10 +268,12 @@ def test_lift_hold_still():
     np.testing.assert_allclose(sol.lam_N, 25.0, atol=0.2)
 
 
+@pytest.mark.parametrize("kd", [0.0, 75.0])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_lift_random_moving_state(seed):
-    """Moving, rotated box with offsets: all constraints hold."""
+def test_lift_random_moving_state(seed, kd):
+    """Moving, rotated box with offsets: all constraints hold (with and without the Baumgarte term)."""
     p = Params()
+    p = p.replace(departures=p.departures.replace(loop_baumgarte_kd=kd))
     q, qd = random_state(seed)
     qd *= 0.2
     ref = q[BOX] + np.array([0.02, 0.03, -0.05])

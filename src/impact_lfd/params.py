@@ -159,14 +159,14 @@ class Departures(_Validated):
 
         End-effector damping below 100 N s/m lengthens the first impact phase past the thesis's mode-0
         domain (t_fw = 0.5 s); without corner damping the second impact phase runs past its mode-1
-        domain (2.0 s) in 2 of 120 RS runs. The Baumgarte term is not needed for success; it lowers the
-        normal-force fit residual of the demonstrations (the learning target is 2 % of the range) and
-        leaves the end effectors' slip along the box side unchanged (``scripts/baumgarte_residual.py``,
-        ``docs/results/baumgarte.json``); it stays at 75 1/s. The kinematic loops use the end
-        effector's location on the box at the grasp, as written (4-19); the current point passes as well and
-        is no departure.
+        domain (2.0 s) in 2 of 120 RS runs. The Baumgarte term of the loops is not needed for success, so
+        it is 0, as written; ``loop_baumgarte_kd`` stays selectable (``--set departures.loop_baumgarte_kd=75``
+        lowers the demonstrations' normal-force fit residual and leaves the end effectors' slip along the box
+        side unchanged: ``scripts/baumgarte_residual.py``, ``docs/results/baumgarte.json``). The kinematic
+        loops use the end effector's location on the box at the grasp, as written (4-19); the current point
+        passes as well and is no departure.
         """
-        return cls(name="stabilized", ee_joint_damping=100.0, ground_damping=10.0, loop_baumgarte_kd=75.0)
+        return cls(name="stabilized", ee_joint_damping=100.0, ground_damping=10.0, loop_baumgarte_kd=0.0)
 
 
 @dataclass(frozen=True)
