@@ -70,6 +70,14 @@ def test_inline_settings_come_from_the_parameter_dataclasses():
                                            "<!-- /value --> ms")
 
 
+def test_no_inline_setting_inside_a_code_span():
+    """GitHub hides an HTML comment in prose but prints it inside backticks."""
+    import re
+
+    readme = (ROOT / "README.md").read_text()
+    assert not re.search(r"`[^`\n]*<!-- value", readme)
+
+
 @pytest.mark.parametrize("key", ["params.sim.nope", "params.sim", "space.default.nope.low", "model.m_b"])
 def test_an_unknown_inline_setting_is_an_error(key):
     with pytest.raises(KeyError):
