@@ -75,7 +75,8 @@ def test_no_inline_setting_inside_a_code_span():
     import re
 
     readme = (ROOT / "README.md").read_text()
-    assert not re.search(r"`[^`\n]*<!-- value", readme)
+    spans = [m.group(0) for line in readme.splitlines() for m in re.finditer(r"`[^`]*`", line)]
+    assert spans and not [s for s in spans if "<!-- value" in s]
 
 
 @pytest.mark.parametrize("key", ["params.sim.nope", "params.sim", "space.default.nope.low", "model.m_b"])
