@@ -20,8 +20,10 @@ import json
 import math
 from pathlib import Path
 
+from impact_lfd.results import LEARNING_TARGETS  # noqa: E402
+
 #: the learning target of the forces' fit residual [% of the range] (the README's learning section)
-TARGET_PCT = 2.0
+TARGET_PCT = 100 * LEARNING_TARGETS["range"]
 
 
 def job(args):

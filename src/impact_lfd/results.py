@@ -267,21 +267,46 @@ def ablation(d: dict[str, Any]) -> str:
                    "first impact phase, median [max] ms", "peak input, median [max] N"], rows)
 
 
+#: the project's learning acceptance targets: RMS fit residual of positions [m] and angles [rad], of inputs
+#: and forces as a fraction of their range, and the mean's velocity error as a fraction of its range
+LEARNING_TARGETS = {"m": 1e-3, "rad": 0.01, "range": 0.02, "velocity": 0.01}
+
+
+def _learning_ok(sg: dict[str, Any]) -> bool:
+    t = LEARNING_TARGETS
+    if sg["unit"] in ("m", "rad"):
+        fit = sg["rms_residual"] < t[sg["unit"]]
+    else:
+        fit = bool(sg["range"]) and sg["rms_residual"] / sg["range"] < t["range"]
+    v = sg["velocity_error_rel"]
+    return fit and (v is None or not math.isfinite(v) or v < t["velocity"])
+
+
 def learning(d: dict[str, Any]) -> str:
-    """Seed 0: each signal's per-demonstration fit residual and the mean's velocity error (chapter 3)."""
+    """Seed 0: each signal's per-demonstration fit residual and the mean's velocity error (chapter 3), each
+    against :data:`LEARNING_TARGETS`."""
     L = d["reproduce"]["learning"]
     rows = []
+    missed = []
     for mode, m in L["modes"].items():
         for name, sg in m["signals"].items():
             unit = sg["unit"]
             res = sg["rms_residual"]
             shown = (f"{1e3 * res:.3g} mm" if unit == "m" else f"{res:.2g} rad" if unit == "rad"
                      else f"{res:.3g} {unit}")
+            ok = _learning_ok(sg)
+            if not ok:
+                missed.append(f"{name} (mode {mode})")
             rows.append([mode, name, shown, f"{100 * res / sg['range']:.2f} %" if sg["range"] else "–",
-                         f"{sg['velocity_error_rel']:.1e}"])
-    return _table(["mode", "signal", "RMS fit residual", "of its range", "mean's velocity error / range"], rows) \
-        + f"\nWithout the extra extension the velocity error at the end of mode 0 is " \
-          f"{L['boundary_issue_ratio']:.0f}x larger (`learning.boundary_issue`).\n"
+                         f"{sg['velocity_error_rel']:.1e}", "yes" if ok else "**no**"])
+    t = LEARNING_TARGETS
+    return _table(["mode", "signal", "RMS fit residual", "of its range", "mean's velocity error / range",
+                   "within target"], rows) \
+        + (f"\nTargets: positions < {1e3 * t['m']:g} mm, the angle < {t['rad']:g} rad, inputs and forces "
+           f"< {100 * t['range']:g} % of their range, the mean's velocity error < {100 * t['velocity']:g} % of its "
+           f"range. {'Missed by: ' + ', '.join(missed) + '.' if missed else 'Every signal meets them.'} "
+           f"Without the extra extension the velocity error at the end of mode 0 is "
+           f"{L['boundary_issue_ratio']:.0f}x larger (`learning.boundary_issue`).\n")
 
 
 def lifting_force(d: dict[str, Any]) -> str:
