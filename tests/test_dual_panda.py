@@ -1,4 +1,4 @@
-"""The dual-Panda task (issue 16): scene, robot model, QPs, torque-rate limit, scripted grasp-and-lift."""
+"""The dual-Panda task (issue 16): scene, robot model, QPs, torque-rate limit, scripted grasp-and-lift and place."""
 
 import warnings
 
@@ -8,14 +8,17 @@ import pytest
 
 from impact_lfd.control.modeqp import QPWorkspace, build_qp
 from impact_lfd.control.solvers import check_solution, make_solver
-from impact_lfd.dual_panda.control import LIFT, free_motion_qp, lifting_qp
+from impact_lfd.dual_panda.control import LIFT, PLACED, SHELF, PandaModeTracker, free_motion_qp, lifting_qp
 from impact_lfd.dual_panda.model import build_model, motor_names
 from impact_lfd.dual_panda.params import ARMS, DualPandaParams, SceneParams
 from impact_lfd.dual_panda.robot import PandaRobot
-from impact_lfd.dual_panda.scripted import initial_state, run_scripted
+from impact_lfd.dual_panda.plant import PandaContacts
+from impact_lfd.dual_panda.scripted import REST_WINDOW, initial_state, run_scripted
 from impact_lfd.errors import InputError
 
 P = DualPandaParams()
+#: the lift-only task of the first slice (lift, then hold): shorter than the whole task
+P_LIFT = P.replace(script=P.script.replace(place=False))
 
 
 @pytest.fixture(scope="module")
@@ -25,6 +28,11 @@ def model():
 
 @pytest.fixture(scope="module")
 def scripted():
+    return run_scripted(P_LIFT)
+
+
+@pytest.fixture(scope="module")
+def placed():
     return run_scripted(P)
 
 
@@ -196,13 +204,58 @@ def test_torque_rate_limit_holds_on_recorded_states(scripted, model):
         assert np.abs(x[qp.layout["u"]] - u_prev).max() <= rate * (1 + 1e-6)
 
 
+def test_scripted_grasp_lift_and_place_succeeds_with_the_torque_rate_limit(placed):
+    r, mt, c = placed, placed.metrics, P.controller
+    assert P.controller.torque_rate_on
+    assert r.success, r.reason
+    ev = list(r.events.values())
+    assert all(np.isfinite(ev)) and ev == sorted(ev)
+    # every mode is visited, in order, and the placed rule needs its window after the shelf contact
+    assert list(dict.fromkeys(r.mode.tolist())) == [0, 1, 2, SHELF, PLACED]
+    assert r.events["placed"] - r.events["first_shelf_contact"] >= c.place_settle - 1e-9
+    assert mt["lift_mm"] == pytest.approx(1e3 * P.script.lift, abs=5.0)
+    assert abs(mt["place_bottom_mm"]) < 2.0 and abs(mt["place_dx_mm"]) < 5.0
+    assert mt["shelf_peak_force_N"] > P.scene.box_mass * P.scene.g    # the box hits the shelf at speed
+    assert mt["peak_torque_rate_Nm_per_ms"] <= 1.0 + 1e-6
+    # the plates released the box: it rests on the shelf alone at the end
+    last = r.t >= r.t[-1] - REST_WINDOW
+    assert (r.wrench[last][:, :, 2] < c.contact_force_min).all()
+    assert r.support[last][:, 1].mean() == pytest.approx(P.scene.box_mass * P.scene.g, rel=0.02)
+
+
+def _contacts(support_shelf: float, edges) -> PandaContacts:
+    return PandaContacts(wrench=np.zeros((2, 6)), n_plate=np.zeros(2, dtype=int),
+                         support=np.array([0.0, support_shelf, 0.0]), shelf_edges=np.asarray(edges, float))
+
+
+def test_the_placed_rule_fires_on_a_recorded_rest_and_not_on_one_edge(placed):
+    r, c = placed, P.controller
+    last = np.flatnonzero(r.t >= r.t[-1] - REST_WINDOW)
+    assert (r.shelf_edges[last] > c.contact_force_min).all()          # a recorded rest on both halves
+
+    def replay(edges_scale, force_scale=1.0):
+        tr = PandaModeTracker(P)
+        tr.mode = SHELF
+        for i in last:
+            mode = tr.update(float(r.t[i]), _contacts(force_scale * r.support[i, 1], r.shelf_edges[i] * edges_scale))
+        return mode, tr.t_placed
+
+    mode, t_placed = replay(np.ones(2))
+    assert mode == PLACED
+    assert t_placed == pytest.approx(r.t[last[0]] + c.place_settle, abs=1e-9)
+    assert replay(np.array([1.0, 0.0]))[0] == SHELF                    # only the near half carries: tilted
+    assert replay(np.array([0.0, 1.0]))[0] == SHELF
+    assert replay(np.ones(2), force_scale=0.4)[0] == SHELF            # too little of the weight on the shelf
+
+
 def test_without_the_limit_the_switches_jump_more():
-    r = run_scripted(DualPandaParams(controller=P.controller.replace(torque_rate_on=False)), duration=0.45)
+    r = run_scripted(P_LIFT.replace(controller=P.controller.replace(torque_rate_on=False)), duration=0.45)
     assert np.abs(np.diff(r.u, axis=0)).max() > 2 * P.controller.torque_rate * P.sim.dt
 
 
 def test_a_box_out_of_reach_is_a_clear_error_before_any_rollout():
-    far = DualPandaParams(scene=SceneParams(box_x=1.6, table_half=(0.16, 0.16), shelf_x=1.8))
+    far = DualPandaParams(scene=SceneParams(box_x=1.6, table_half=(0.16, 0.16), shelf_x=1.8),
+                          script=P.script.replace(place_x=2.0))
     with pytest.raises(InputError, match="out of the arm's reach"):
         initial_state(far)
 
@@ -249,3 +302,13 @@ def test_bench_task_dual_panda_reports_the_lifting_step(tmp_path, capsys):
     assert 0 < res["lift_step_ms_median"] < 5.0
     assert set(res["lift_solve_us_median"]) == {"daqp", "piqp"}
     assert "lifting step" in capsys.readouterr().out
+
+
+def test_a_place_via_point_out_of_reach_is_a_clear_error_before_any_rollout():
+    from impact_lfd.errors import ParameterError
+
+    high = P.replace(script=P.script.replace(clearance=0.6))
+    with pytest.raises(InputError, match=r"box via point 2 .* out of the arms' reach"):
+        initial_state(high)
+    with pytest.raises(ParameterError, match="partly off the shelf"):
+        P.replace(script=P.script.replace(place_x=0.6))

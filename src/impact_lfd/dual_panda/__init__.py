@@ -11,7 +11,8 @@ package's control core:
   ``mj_fullM``, the bias forces, ``mj_jacSite`` and ``mj_jacDot``;
 * :mod:`~impact_lfd.dual_panda.control` -- free-motion and lifting QPs, the impact feedforward,
   the mode tracker, the controller;
-* :mod:`~impact_lfd.dual_panda.scripted` -- a scripted grasp-and-lift with quintic references.
+* :mod:`~impact_lfd.dual_panda.scripted` -- the scripted task (grasp, lift, place) with quintic references,
+  its metrics and its success check.
 
-Not yet: demonstrations, learning, RS execution, placing on the shelf, the commands' ``--task``.
+* :mod:`~impact_lfd.dual_panda.learning` -- demonstrations, segmentation, extension, ProMPs, RS.
 """

@@ -19,8 +19,33 @@ Built from the control core's classes (:mod:`impact_lfd.control.terms`,
   half the box weight, mapped with ``J^T``. No QP; with the torque-rate limit
   on, the change per period is clipped to ``rate dt``.
 
-Modes: 0 free motion, 1 impact phase (from the first plate contact), 2 lifting
-(both plates in contact with ``f_N >= lambda_min`` for ``grasp_settle``).
+Modes (the planar task's five, :mod:`impact_lfd.modes`):
+
+=====  ===========  ==========================================================  ======================
+mode   name         enters when                                                 event
+=====  ===========  ==========================================================  ======================
+0      free         start                                                       --
+1      impact       a plate touches the box (``f_N > contact_force_min``)       ``first_plate_contact``
+2      lift         both plates with ``f_N >= lambda_min`` for ``grasp_settle``  ``grasp_complete``
+3      shelf        the shelf's normal force on the box > ``contact_force_min``  ``first_shelf_contact``
+4      placed       both bottom edges loaded (each > ``contact_force_min``) and  ``placed``
+                    the shelf force >= ``place_force_frac`` m_b g, for
+                    ``place_settle``
+=====  ===========  ==========================================================  ======================
+
+The "placed" rule is the planar task's (4-28: both corners in contact for
+Delta_im) with a load condition: the near and far bottom halves of the box
+(box-frame x < 0 and x > 0, the transport direction) must each carry shelf
+force, and the shelf must carry at least ``place_force_frac`` of the box's
+weight, over an unbroken window of ``place_settle``. The first slice's
+prototype rule (shelf contacts and a small vertical speed) never fired: the
+held box's vertical speed rings at the soft contacts' frequency.
+
+Phases: free motion QP; impact feedforward (squeeze plus half the box weight);
+lifting QP; shelf-impact feedforward (squeeze, no box weight: the shelf takes
+it, as the planar IMPACT2 applies u_ff(t, 1) without feedback); placed: the
+free-motion QP backs the plates off along their normals (``release_gap`` over
+``t_release``, a quintic from the poses at ``placed``).
 """
 
 from __future__ import annotations
@@ -46,11 +71,13 @@ from impact_lfd.control.terms import (
 from impact_lfd.dual_panda.params import DualPandaParams
 from impact_lfd.dual_panda.robot import PandaRobot
 
-__all__ = ["FREE", "IMPACT", "LIFT", "MODE_NAMES", "free_motion_qp", "lifting_qp", "impact_feedforward",
-           "PandaModeTracker", "PandaController"]
+__all__ = ["FREE", "IMPACT", "LIFT", "SHELF", "PLACED", "MODE_NAMES", "EVENTS", "free_motion_qp", "lifting_qp",
+           "impact_feedforward", "PandaModeTracker", "PandaController", "ReleaseReference"]
 
-FREE, IMPACT, LIFT = 0, 1, 2
-MODE_NAMES = ("free", "impact", "lift")
+FREE, IMPACT, LIFT, SHELF, PLACED = 0, 1, 2, 3, 4
+MODE_NAMES = ("free", "impact", "lift", "shelf", "placed")
+#: the events, in order: the entering sample of modes 1..4
+EVENTS = ("first_plate_contact", "grasp_complete", "first_shelf_contact", "placed")
 
 
 def _layouts(robot: PandaRobot):
@@ -110,16 +137,47 @@ def lifting_qp(params: DualPandaParams, robot: PandaRobot) -> ModeQP:
     return ModeQP("lifting", L, [box, force, posture], [*eqs, cone, *cons], c.w_reg)
 
 
-def impact_feedforward(ctx, robot: PandaRobot, params: DualPandaParams) -> np.ndarray:
-    """Impact-phase torques: ``h_arms + sum_z J_z^T [squeeze n_z + m_b g / 2 e_z; 0]`` (14,)."""
+def impact_feedforward(ctx, robot: PandaRobot, params: DualPandaParams, shelf: bool = False) -> np.ndarray:
+    """Impact-phase torques (14,): ``h_arms + sum_z J_z^T [squeeze n_z + w e_z; 0]``.
+
+    Grasp impact: ``squeeze``, w = m_b g / 2 (the plates start carrying the box). Shelf impact
+    (``shelf=True``): ``squeeze_place``, w = 0 (the shelf takes the box's weight).
+    """
     sc, c = params.scene, params.controller
     arms = robot.arms
     u = np.array(ctx.bias[arms])
+    squeeze = c.squeeze_place if shelf else c.squeeze
     for k in range(2):
-        f = c.squeeze * ctx.R[k][:, 2]
-        f[2] += 0.5 * sc.box_mass * sc.g
+        f = squeeze * ctx.R[k][:, 2]
+        if not shelf:
+            f[2] += 0.5 * sc.box_mass * sc.g
         u += ctx.J[k, :3, arms].T @ f
     return u
+
+
+class ReleaseReference:
+    """The placed mode's plate references: from the poses at ``placed``, back off along the normals.
+
+    ``p_z(t) = p_z0 - s(t) release_gap n_z`` with a rest-to-rest quintic s over ``t_release``; the
+    rotations are held.
+    """
+
+    def __init__(self, params: DualPandaParams, t0: float, pos: np.ndarray, R: np.ndarray):
+        from impact_lfd.references import QuinticSpline
+
+        c = params.controller
+        self.R = [np.array(R[k]) for k in range(2)]
+        self._s = QuinticSpline([t0, t0 + c.t_release], np.array([0.0, c.release_gap]), np.zeros(2), np.zeros(2))
+        self._p0 = [np.array(pos[k]) for k in range(2)]
+        self._n = [np.array(R[k][:, 2]) for k in range(2)]
+        self._z = np.zeros(3)
+
+    def plates(self, t: float):
+        s, sd, sdd = (float(x[0]) for x in self._s(t))
+        if t > self._s.t[-1]:
+            s, sd, sdd = float(self._s.p[-1, 0]), 0.0, 0.0
+        return [(self._p0[k] - s * self._n[k], self.R[k], np.concatenate([-sd * self._n[k], self._z]),
+                 np.concatenate([-sdd * self._n[k], self._z])) for k in range(2)]
 
 
 class PandaModeTracker:
@@ -133,21 +191,36 @@ class PandaModeTracker:
         self.mode = FREE
         self.t_impact = math.nan
         self.t_grasp = math.nan
+        self.t_shelf = math.nan
+        self.t_placed = math.nan
         self._since = math.nan
 
+    @property
+    def events(self) -> dict[str, float]:
+        return dict(zip(EVENTS, (self.t_impact, self.t_grasp, self.t_shelf, self.t_placed), strict=True))
+
+    def _window(self, t: float, ok: bool, settle: float) -> bool:
+        """True once ``ok`` has held over an unbroken window of ``settle`` ending at t."""
+        if not ok:
+            self._since = math.nan
+            return False
+        if math.isnan(self._since):
+            self._since = t
+        return t - self._since >= settle - 1e-9
+
     def update(self, t: float, contacts) -> int:
-        c = self.params.controller
-        on = contacts.touching(c.contact_force_min)
-        if self.mode == FREE and on.any():
+        c, sc = self.params.controller, self.params.scene
+        if self.mode == FREE and contacts.touching(c.contact_force_min).any():
             self.mode, self.t_impact = IMPACT, t
-        if self.mode == IMPACT:
-            held = contacts.touching(c.lambda_min).all()
-            if not held:
-                self._since = math.nan
-            elif math.isnan(self._since):
-                self._since = t
-            if held and t - self._since >= c.grasp_settle - 1e-9:
-                self.mode, self.t_grasp = LIFT, t
+        if self.mode == IMPACT and self._window(t, bool(contacts.touching(c.lambda_min).all()), c.grasp_settle):
+            self.mode, self.t_grasp, self._since = LIFT, t, math.nan
+        if self.mode == LIFT and contacts.support[1] > c.contact_force_min:
+            self.mode, self.t_shelf = SHELF, t
+        if self.mode == SHELF:
+            loaded = bool((contacts.shelf_edges > c.contact_force_min).all()
+                          and contacts.support[1] >= c.place_force_frac * sc.box_mass * sc.g)
+            if self._window(t, loaded, c.place_settle):
+                self.mode, self.t_placed = PLACED, t
         return self.mode
 
 
@@ -173,11 +246,13 @@ class PandaController:
         self.tracker = PandaModeTracker(params)
         self.lim = _limits(params)
         self.last_lambda = np.zeros(12)
+        self.release: ReleaseReference | None = None
 
     def reset(self, u0: np.ndarray) -> None:
         self.tracker.reset()
         self.ctx.u_prev[...] = u0
         self.ctx.set_grasp(math.nan)
+        self.release = None
 
     def step(self, t: float, q: np.ndarray, qd: np.ndarray, contacts) -> np.ndarray:
         """The torques for the next control period."""
@@ -185,14 +260,16 @@ class PandaController:
         ctx, c = self.ctx, self.params.controller
         self.robot.update(ctx, t, q, qd, contacts)
         ref = self.reference
-        if mode == FREE:
+        if mode in (FREE, PLACED):
+            if mode == PLACED and self.release is None:
+                self.release = ReleaseReference(self.params, t, ctx.pos, ctx.R)
             qp, ws = self.qps[FREE], self.ws[FREE]
-            for k, (p, R, v, a) in enumerate(ref.plates(t)):
+            for k, (p, R, v, a) in enumerate((ref if mode == FREE else self.release).plates(t)):
                 qp.tasks[f"plate_{'lr'[k]}"].set_target(p, R, v, a)
             x = self.solver.solve(build_qp(qp, ctx, ws), ctx, mode)
             u = x[ws.mode_qp.layout["u"]]
-        elif mode == IMPACT:
-            u = impact_feedforward(ctx, self.robot, self.params)
+        elif mode in (IMPACT, SHELF):
+            u = impact_feedforward(ctx, self.robot, self.params, shelf=mode == SHELF)
             if c.torque_rate_on:
                 du = c.torque_rate * ctx.dt
                 u = np.clip(u, ctx.u_prev - du, ctx.u_prev + du)

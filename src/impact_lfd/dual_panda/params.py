@@ -40,11 +40,14 @@ class SceneParams(_Validated):
     flange_offset: float = 0.107        # flange along link7's z, where the hand was [m]
     box_size: float = 0.3               # side of the cubic box [m]
     box_mass: float = 1.0               # [kg]
-    box_x: float = 0.45                 # x of the box centre on the table [m]
+    #: x of the box centre on the table [m]; 0.38 (not the prototype's 0.45) so that the placed box,
+    #: wholly on the shelf, stays within the arms' reach (at x 0.76 the IK fails; at 0.72 the plate
+    #: Jacobian's smallest singular value is 0.08)
+    box_x: float = 0.38
     table_top: float = 0.25             # [m]
-    table_half: tuple[float, float] = (0.16, 0.16)   # half extents of the table top in x, y [m]
+    table_half: tuple[float, float] = (0.15, 0.16)   # half extents of the table top in x, y [m]
     shelf_top: float = 0.35             # [m]
-    shelf_x: float = 0.65               # x of the shelf's near edge [m]
+    shelf_x: float = 0.55               # x of the shelf's near edge [m] (2 cm beyond the box on the table)
     shelf_half: tuple[float, float] = (0.2, 0.4)     # half extents of the shelf top in x, y [m]
     g: float = 9.81                     # [m/s^2]
 
@@ -116,16 +119,30 @@ class PandaControllerParams(_Validated):
     torque_rate: float = 1000.0         # |d tau / dt| limit [N m / s] (1 N m per ms, the Panda's)
     torque_rate_on: bool = True
     qp_solver: str = "daqp"
+    # placing: the "placed" rule (PandaModeTracker) -- the shelf carries the box on both bottom edges
+    place_settle: float = 0.02          # both edges loaded and the shelf force above the fraction for this long [s]
+    place_force_frac: float = 0.5       # the shelf's normal force must reach this fraction of the box weight
+    squeeze_place: float = 30.0         # shelf-impact feedforward along the plate normal [N] (no box weight)
+    release_gap: float = 0.05           # placed: the plates back off this far along their normals [m]
+    t_release: float = 0.3              # over this time (quintic) [s]
 
     _positive = ("kp", "kd", "w_pose", "w_force", "w_reg", "lambda_min", "delta_st", "mu_assumed", "cop_margin",
-                 "torque_rate", "grasp_settle")
+                 "torque_rate", "grasp_settle", "place_settle", "place_force_frac", "release_gap", "t_release")
     _nonneg = ("w_posture", "kp_posture", "kd_posture", "squeeze", "lambda_ref", "torsion", "loop_kd",
                "contact_force_min")
 
 
 @dataclass(frozen=True)
 class ScriptParams(_Validated):
-    """The scripted grasp-and-lift: quintic plate approach, impact, quintic box lift."""
+    """The scripted task: quintic plate approach, impact, box lift, transport over the shelf, lowering.
+
+    The box reference after the grasp is one quintic spline through via points
+    (section 4-4, App. C): the grasp pose, ``lift`` above it (at rest), over
+    the shelf at ``place_x`` with its bottom ``clearance`` above the shelf top
+    (at rest), and ``place_inset`` below the shelf top, reached at
+    ``v_place`` downwards (so that the box hits the shelf at speed, as the
+    plates hit the box).
+    """
 
     gap: float = 0.05                   # plate-to-face distance at the start [m]
     inset: float = 0.02                 # the approach reference ends this far inside the face [m]
@@ -133,17 +150,29 @@ class ScriptParams(_Validated):
     t_approach: float = 0.3             # duration of the approach quintic [s]
     plate_z: float = 0.0                # plate centre height above the box centre [m]
     lift: float = 0.16                  # box lift height [m]
-    t_lift: float = 0.8                 # duration of the lift quintic [s]
-    t_hold: float = 0.3                 # hold after the lift [s]
+    t_lift: float = 0.6                 # duration of the lift segment [s]
+    t_hold: float = 0.3                 # hold after the lift when not placing (lift-only runs) [s]
     t_settle: float = 0.05              # settle before the approach [s]
+    place: bool = True                  # False: the lift-only task of the first slice (lift, then hold)
+    place_x: float = 0.72               # x of the box centre when placed [m] (wholly on the shelf: 2 cm margin)
+    clearance: float = 0.03             # box bottom above the shelf top at the end of the transport [m]
+    t_transport: float = 0.7            # duration of the transport segment [s]
+    t_lower: float = 0.3                # duration of the lowering segment [s]
+    v_place: float = 0.1                # downward speed of the lowering reference at its end [m/s]
+    place_inset: float = 0.01           # the lowering reference ends this far below the shelf top [m]
+    t_end_hold: float = 0.2             # after the release, before the run ends [s]
 
-    # demonstration noise (Appendix C style): approach speed, timing, lift via point (1 sigma)
+    # demonstration noise (Appendix C style): approach speed, timing, lift and place via points (1 sigma)
     v_impact_std: float = 0.05          # [m/s]
     t_approach_std: float = 0.02        # [s]
     lift_std: float = 0.01              # [m]
+    place_x_std: float = 0.004          # [m]
+    v_place_std: float = 0.02           # [m/s]
+    t_transport_std: float = 0.03       # [s]
 
-    _positive = ("gap", "v_impact", "t_approach", "t_lift")
-    _nonneg = ("inset", "lift", "t_hold", "t_settle", "v_impact_std", "t_approach_std", "lift_std")
+    _positive = ("gap", "v_impact", "t_approach", "t_lift", "t_transport", "t_lower", "v_place")
+    _nonneg = ("inset", "lift", "t_hold", "t_settle", "v_impact_std", "t_approach_std", "lift_std", "clearance",
+               "place_inset", "t_end_hold", "place_x_std", "v_place_std", "t_transport_std")
 
 
 @dataclass(frozen=True)
@@ -168,3 +197,10 @@ class DualPandaParams(_Validated):
     controller: PandaControllerParams = field(default_factory=PandaControllerParams)
     script: ScriptParams = field(default_factory=ScriptParams)
     learn: PandaLearnParams = field(default_factory=PandaLearnParams)
+
+    def validate(self) -> None:
+        sc, sp = self.scene, self.script
+        if sp.place and not (sc.shelf_x < sp.place_x - sc.box_size / 2
+                             and sp.place_x + sc.box_size / 2 < sc.shelf_x + 2 * sc.shelf_half[0]):
+            raise ParameterError(f"ScriptParams.place_x = {sp.place_x} m puts the box (side {sc.box_size} m) "
+                                 f"partly off the shelf (x {sc.shelf_x} to {sc.shelf_x + 2 * sc.shelf_half[0]} m)")

@@ -36,11 +36,14 @@ class PandaContacts:
             plate frame at its contact-face centre [N, N m]; f_z > 0 presses.
         n_plate: shape (2,), number of active plate-box contacts.
         support: shape (3,), the normal force of table, shelf and floor on the box [N].
+        shelf_edges: shape (2,), the shelf's normal force on the box's near (box-frame x < 0) and far
+            (x > 0) bottom half [N] (the two "corners" of the planar task, seen along the transport x).
     """
 
     wrench: np.ndarray
     n_plate: np.ndarray
     support: np.ndarray
+    shelf_edges: np.ndarray
 
     @property
     def lambda_N(self) -> np.ndarray:
@@ -121,7 +124,9 @@ class DualPandaPlant(Plant):
         wrench = np.zeros((2, 6))
         n_plate = np.zeros(2, dtype=int)
         support = np.zeros(3)
+        edges = np.zeros(2)
         f6 = self._f6
+        shelf = self._support[1]
         for k in range(d.ncon):
             c = d.contact[k]
             if c.efc_address < 0:
@@ -145,4 +150,9 @@ class DualPandaPlant(Plant):
                 n_plate[z] += 1
             elif other in self._support:
                 support[self._support.index(other)] += F[2]
-        return PandaContacts(wrench=wrench, n_plate=n_plate, support=support)
+                if other == shelf:
+                    # which bottom half: the contact point's x in the box frame
+                    Rb = d.xmat[self._box_body].reshape(3, 3)
+                    xb = float(Rb[:, 0] @ (c.pos - d.xpos[self._box_body]))
+                    edges[int(xb > 0.0)] += F[2]
+        return PandaContacts(wrench=wrench, n_plate=n_plate, support=support, shelf_edges=edges)

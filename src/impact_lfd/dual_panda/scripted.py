@@ -1,10 +1,14 @@
-"""A scripted grasp-and-lift of the ``dual_panda`` task with quintic references, and its metrics.
+"""The scripted ``dual_panda`` task with quintic references (grasp, lift, place), its metrics and success.
 
 The plates start ``script.gap`` from the box faces (joint positions by IK),
 approach along the face normals with a quintic that ends ``script.inset``
 inside the face at ``script.v_impact``, hit, squeeze in the impact phase, and
-lift the box by ``script.lift`` with a quintic of the box pose (the box
-rotation reference is the identity).
+move the box with a quintic spline of its position through the via points of
+:class:`~impact_lfd.dual_panda.params.ScriptParams` (lift, transport over the
+shelf, lowering into it at ``v_place``; the box rotation reference is the
+identity). The shelf impact, the placed mode and the release follow
+(:mod:`impact_lfd.dual_panda.control`). With ``script.place = False`` the box
+is lifted and held (the first slice's lift-only task).
 """
 
 from __future__ import annotations
@@ -24,7 +28,13 @@ from impact_lfd.references import QuinticSpline
 from impact_lfd.state import State
 
 __all__ = ["nominal_plate_rotations", "plate_targets", "ScriptedReference", "initial_state", "run_scripted",
-           "ScriptedRun"]
+           "ScriptedRun", "box_via_points", "task_duration", "evaluate_success", "SUCCESS_HEIGHT_TOL",
+           "REST_WINDOW"]
+
+#: tolerance of the box bottom against the shelf top in the success check [m] (the planar task's)
+SUCCESS_HEIGHT_TOL = 2e-3
+#: window at the end of a run over which the box must rest on the shelf [s] (the planar task's)
+REST_WINDOW = 0.05
 
 #: a joint seed per arm for the IK (elbow up, wrist turned towards the box)
 _SEED = np.array([0.0, 0.3, 0.0, -2.0, 0.0, 2.0, 0.8])
@@ -57,7 +67,31 @@ def initial_state(params: DualPandaParams, model=None) -> State:
     for qa in robot.arm_qadr:
         q0[qa] = _SEED
     q = solve_ik(model, q0, plate_targets(params, params.script.gap))
+    check_reach(params, model, q)
     return State(q, np.zeros(model.nv), 0.0)
+
+
+def check_reach(params: DualPandaParams, model, q0: np.ndarray) -> None:
+    """Every box via point must be within the arms' reach with the plates at the grasp (IK per via point).
+
+    Raises:
+        InputError: naming the via point; before any rollout.
+    """
+    from impact_lfd.errors import InputError
+
+    sc = params.scene
+    half = sc.box_size / 2
+    Rs = nominal_plate_rotations()
+    q = q0
+    _, ps, _ = box_via_points(params, 0.0)
+    for j, p in enumerate(ps[1:], start=1):
+        targets = [(p + np.array([0.0, s * half, params.script.plate_z]), R) for s, R in zip((1.0, -1.0), Rs,
+                                                                                               strict=True)]
+        try:
+            q = solve_ik(model, q, targets)
+        except InputError as e:
+            raise InputError(f"box via point {j} at {np.round(p, 3).tolist()} is out of the arms' reach ({e}); "
+                             f"move it closer (ScriptParams.lift / place_x / clearance)") from None
 
 
 class ScriptedReference:
@@ -78,6 +112,7 @@ class ScriptedReference:
         self._lift = None
         self._t_lift0 = math.nan
         self.lambda_ref = c.lambda_ref
+        self.duration = task_duration(params)
 
     def plates(self, t: float):
         out = []
@@ -87,18 +122,44 @@ class ScriptedReference:
         return out
 
     def box(self, t: float, t_grasp: float):
-        sp = self.params.script
         if self._lift is None or self._t_lift0 != t_grasp:
-            p0 = self.box0
-            p1 = p0 + np.array([0.0, 0.0, sp.lift])
-            self._lift = QuinticSpline([t_grasp, t_grasp + sp.t_lift], np.stack([p0, p1]), np.zeros((2, 3)),
-                                       np.zeros((2, 3)))
+            ts, ps, vs = box_via_points(self.params, t_grasp)
+            self._lift = QuinticSpline(ts, ps, vs, np.zeros_like(ps))
             self._t_lift0 = t_grasp
         p, v, a = self._lift(t)
         return p, np.eye(3), np.concatenate([v, np.zeros(3)]), np.concatenate([a, np.zeros(3)])
 
     def force(self, t: float) -> float:
         return self.lambda_ref
+
+
+def box_via_points(params: DualPandaParams, t_grasp: float):
+    """The box-position via points after the grasp: times (K,), positions (K, 3), velocities (K, 3).
+
+    Grasp pose (rest) -> ``lift`` above it (rest) [-> over the shelf at ``place_x``, bottom ``clearance``
+    above the shelf top (rest) -> ``place_inset`` below the shelf top at ``v_place`` downwards].
+    """
+    sc, sp = params.scene, params.script
+    p0 = np.array([sc.box_x, 0.0, sc.table_top + sc.box_size / 2])
+    p1 = p0 + np.array([0.0, 0.0, sp.lift])
+    ts, ps, vs = [t_grasp, t_grasp + sp.t_lift], [p0, p1], [np.zeros(3), np.zeros(3)]
+    if sp.place:
+        z_placed = sc.shelf_top + sc.box_size / 2
+        ts += [ts[-1] + sp.t_transport, ts[-1] + sp.t_transport + sp.t_lower]
+        ps += [np.array([sp.place_x, 0.0, z_placed + sp.clearance]), np.array([sp.place_x, 0.0,
+                                                                                 z_placed - sp.place_inset])]
+        vs += [np.zeros(3), np.array([0.0, 0.0, -sp.v_place])]
+    return np.array(ts), np.stack(ps), np.stack(vs)
+
+
+def task_duration(params: DualPandaParams) -> float:
+    """The run's length [s]: every segment, 0.1 s for the grasp impact, and the release and end hold
+    (lift only: ``t_hold`` after the lift)."""
+    sp, c = params.script, params.controller
+    T = sp.t_settle + sp.t_approach + 0.1 + sp.t_lift
+    if not sp.place:
+        return T + sp.t_hold
+    return T + sp.t_transport + sp.t_lower + 0.1 + c.t_release + sp.t_end_hold
 
 
 @dataclass
@@ -114,7 +175,12 @@ class ScriptedRun:
     step_s: np.ndarray          # controller time per step [s]
     t_impact: float
     t_grasp: float
+    support: np.ndarray         # (T, 3) table, shelf, floor normal forces on the box [N]
+    shelf_edges: np.ndarray     # (T, 2) shelf normal force on the box's near / far bottom half [N]
+    events: dict = field(default_factory=dict)
     metrics: dict = field(default_factory=dict)
+    success: bool = False
+    reason: str | None = None
 
 
 def run_scripted(params: DualPandaParams | None = None, duration: float | None = None,
@@ -138,9 +204,9 @@ def run_scripted(params: DualPandaParams | None = None, duration: float | None =
     ctrl.reset(np.array(ctrl.ctx.bias[robot.arms]))
     T = duration if duration is not None else getattr(ref, "duration", None)
     if T is None:
-        T = sp.t_settle + sp.t_approach + 0.1 + sp.t_lift + sp.t_hold
+        T = task_duration(p)
     n = int(round(T / p.sim.dt))
-    log = {k: [] for k in ("t", "q", "qd", "u", "mode", "wrench", "step")}
+    log = {k: [] for k in ("t", "q", "qd", "u", "mode", "wrench", "step", "support", "edges")}
     q, qd = np.zeros(plant.nq), np.zeros(plant.nv)
     for _ in range(n):
         t = plant.read_state(q, qd)
@@ -154,16 +220,27 @@ def run_scripted(params: DualPandaParams | None = None, duration: float | None =
         log["u"].append(u)
         log["mode"].append(ctrl.tracker.mode)
         log["wrench"].append(con.wrench)
+        log["support"].append(con.support)
+        log["edges"].append(con.shelf_edges)
         plant.step(u)
     run = ScriptedRun(np.array(log["t"]), np.array(log["q"]), np.array(log["qd"]), np.array(log["u"]),
                       np.array(log["mode"]), np.array(log["wrench"]), np.array(log["step"]),
-                      ctrl.tracker.t_impact, ctrl.tracker.t_grasp)
+                      ctrl.tracker.t_impact, ctrl.tracker.t_grasp, np.array(log["support"]),
+                      np.array(log["edges"]), ctrl.tracker.events)
     run.metrics = metrics(run, p, robot)
+    if sp.place:
+        run.success, run.reason = evaluate_success(run, p, robot)
+        run.metrics["success"] = run.success
     return run
 
 
 def metrics(run: ScriptedRun, params: DualPandaParams, robot: PandaRobot) -> dict:
-    """Lift height, tilt, normal forces, slip while held, impact peak force, torque rates, step cost."""
+    """Lift height, tilt, normal forces, slip while held, impact peak forces, torque rates, placement, step cost.
+
+    ``lift_mm`` is the box's highest rise above the table; ``slip_mm`` / ``normal_drift_mm`` are taken
+    over the lifting mode (from ``grasp_complete`` to ``first_shelf_contact``: the lift and the transport
+    when placing).
+    """
     sc, c = params.scene, params.controller
     z0 = sc.table_top + sc.box_size / 2
     bq = robot.box_qadr
@@ -175,7 +252,7 @@ def metrics(run: ScriptedRun, params: DualPandaParams, robot: PandaRobot) -> dic
     fN = run.wrench[:, :, 2]
     out = {"t_impact": run.t_impact, "t_grasp": run.t_grasp,
            "impact_phase_ms": 1e3 * (run.t_grasp - run.t_impact),
-           "lift_mm": 1e3 * float(box_z[-1] - z0), "tilt_deg": tilt,
+           "lift_mm": 1e3 * float(box_z.max() - z0), "tilt_deg": tilt,
            "peak_normal_force_N": float(fN.max()),
            "peak_torque_rate_Nm_per_ms": float(np.abs(np.diff(run.u, axis=0)).max()) * 1e-3 / params.sim.dt,
            "step_ms_median": 1e3 * float(np.median(run.step_s)),
@@ -186,6 +263,15 @@ def metrics(run: ScriptedRun, params: DualPandaParams, robot: PandaRobot) -> dic
         out["slip_mm"], out["normal_drift_mm"] = slip_mm(run, robot, lift)
     if impact.any():
         out["impact_peak_normal_force_N"] = float(fN[impact | (np.roll(impact, -1))].max())
+    ev = run.events
+    if ev and math.isfinite(ev.get("first_shelf_contact", math.nan)):
+        out["t_shelf"] = ev["first_shelf_contact"]
+        out["t_placed"] = ev["placed"]
+        out["shelf_phase_ms"] = 1e3 * (ev["placed"] - ev["first_shelf_contact"])
+        out["shelf_peak_force_N"] = float(run.support[:, 1].max())
+        corners = box_corners(run.q[-1], robot, sc.box_size / 2)
+        out["place_dx_mm"] = 1e3 * float(run.q[-1, bq] - params.script.place_x)
+        out["place_bottom_mm"] = 1e3 * float(corners[:, 2].min() - sc.shelf_top)
     return out
 
 
@@ -212,3 +298,52 @@ def slip_mm(run: ScriptedRun, robot: PandaRobot, held: np.ndarray) -> tuple[floa
     along = np.einsum("tkj,kj->tk", drift, n0)
     tang = drift - along[:, :, None] * n0[None]
     return 1e3 * float(np.linalg.norm(tang, axis=2).max()), 1e3 * float(np.abs(along).max())
+
+
+def box_corners(q: np.ndarray, robot: PandaRobot, half: float) -> np.ndarray:
+    """The box's 8 corners in the world at q, shape (8, 3)."""
+    import mujoco
+
+    qa = robot.box_qadr
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(q[qa + 3:qa + 7], dtype=float))
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+    return q[qa:qa + 3] + (half * signs) @ R.reshape(3, 3).T
+
+
+def evaluate_success(run: ScriptedRun, params: DualPandaParams, robot: PandaRobot) -> tuple[bool, str | None]:
+    """The planar task's success definition (:func:`impact_lfd.rollout.evaluate_success`) on this task.
+
+    A run succeeds when no event is missing, both plates stayed in contact (``f_N > contact_force_min``)
+    from ``grasp_complete`` to ``first_shelf_contact``, and at the end the box rests on the shelf: over
+    the last :data:`REST_WINDOW` both bottom halves carry shelf force on average, the box bottom is at
+    the shelf top within :data:`SUCCESS_HEIGHT_TOL`, and the box lies wholly over the shelf top.
+
+    Returns:
+        (success, reason): reason is None on success, else the first failed check.
+    """
+    sc, c = params.scene, params.controller
+    missing = [e for e, t in run.events.items() if not math.isfinite(t)]
+    if missing:
+        return False, f"missing event(s): {', '.join(missing)}"
+    g, s1 = run.events["grasp_complete"], run.events["first_shelf_contact"]
+    held = (run.t >= g) & (run.t < s1)
+    lost = held & ~(run.wrench[:, :, 2] > c.contact_force_min).all(axis=1)
+    if lost.any():
+        return False, f"grasp lost at t = {float(run.t[lost][0]):.3f} s"
+    last = run.t >= run.t[-1] - REST_WINDOW
+    edges = run.shelf_edges[last].mean(axis=0)
+    if not (edges > 0.0).all():
+        return False, (f"the box does not rest on the shelf at the end (mean shelf force on its near / far "
+                       f"half {edges[0]:.2f} / {edges[1]:.2f} N over the last {REST_WINDOW * 1e3:.0f} ms)")
+    corners = box_corners(run.q[-1], robot, sc.box_size / 2)
+    bottom = float(corners[:, 2].min())
+    if abs(bottom - sc.shelf_top) > SUCCESS_HEIGHT_TOL:
+        return False, (f"box bottom at z = {bottom:.4f} m, not within {SUCCESS_HEIGHT_TOL * 1e3:.0f} mm of the "
+                       f"shelf top")
+    x0, x1 = sc.shelf_x, sc.shelf_x + 2 * sc.shelf_half[0]
+    if not ((corners[:, 0] > x0).all() and (corners[:, 0] < x1).all()
+            and (np.abs(corners[:, 1]) < sc.shelf_half[1]).all()):
+        return False, (f"the box is not wholly over the shelf (corner x from {corners[:, 0].min():.4f} to "
+                       f"{corners[:, 0].max():.4f} m; the shelf spans {x0:.3f} to {x1:.3f} m)")
+    return True, None
