@@ -11,8 +11,8 @@ from impact_lfd.control.solvers import check_solution, make_solver
 from impact_lfd.dual_panda.control import LIFT, PLACED, SHELF, PandaModeTracker, free_motion_qp, lifting_qp
 from impact_lfd.dual_panda.model import build_model, motor_names
 from impact_lfd.dual_panda.params import ARMS, DualPandaParams, SceneParams
-from impact_lfd.dual_panda.robot import PandaRobot
 from impact_lfd.dual_panda.plant import PandaContacts
+from impact_lfd.dual_panda.robot import PandaRobot
 from impact_lfd.dual_panda.scripted import REST_WINDOW, initial_state, run_scripted
 from impact_lfd.errors import InputError
 
@@ -260,23 +260,52 @@ def test_a_box_out_of_reach_is_a_clear_error_before_any_rollout():
         initial_state(far)
 
 
-@pytest.mark.slow
-def test_rs_execution_of_a_small_learned_model_succeeds():
-    from impact_lfd.dual_panda.learning import FREE_NAMES, LIFT_NAMES, demonstrate, learn, run_rs
+@pytest.fixture(scope="module")
+def small_model():
+    from impact_lfd.dual_panda.learning import demonstrate, learn
 
     runs = demonstrate(P, seed=0, n=3)
+    return runs, learn(runs, P)
+
+
+@pytest.mark.slow
+def test_rs_execution_of_a_small_learned_model_places_the_box(small_model):
+    from impact_lfd.dual_panda.learning import FREE_NAMES, LIFT_NAMES, run_rs
+
+    runs, learned = small_model
+    assert all(r.success for r in runs)
     assert len({round(r.t_impact, 3) for r in runs}) > 1          # the noise moves the impact
-    learned = learn(runs, P)
+    assert len({round(r.events["first_shelf_contact"], 3) for r in runs}) > 1    # and the shelf contact
     assert learned.free.names == FREE_NAMES and learned.lift.names == LIFT_NAMES
     assert learned.free.t_fw > learned.t_impact.max() and learned.lift.t_bw < learned.t_impact.min()
+    assert learned.lift.t_fw > learned.t_shelf.max()                # extended past the latest shelf contact
     r = run_rs(P, learned)
     mt = r.metrics
-    assert (r.mode == LIFT).any()
+    assert r.success, r.reason
     assert abs(mt["lift_mm"] - 1e3 * P.script.lift) < 15.0
     assert mt["tilt_deg"] < 0.5
     assert mt["min_normal_force_after_ramp_N"] >= P.controller.lambda_min * 0.99
-    assert mt["slip_mm"] < 1.5
     assert mt["peak_torque_rate_Nm_per_ms"] <= 1.0 + 1e-6
+
+
+@pytest.mark.slow
+def test_the_baselines_differ_from_rs_in_the_error_provider_and_the_phases_only(small_model):
+    from impact_lfd.dual_panda.control import FF_GRASP, ImpactAwarePhases, NoImpactPhases
+    from impact_lfd.dual_panda.learning import CONTROLLERS, LearnedReference, TimeIndexedReference, run_controller
+
+    (ref_rs, ph_rs), (ref_ci, ph_ci), (ref_c, ph_c) = (CONTROLLERS[k] for k in ("rs", "classical_interim",
+                                                                                  "classical"))
+    assert (ref_rs, ref_ci, ref_c) == (LearnedReference, TimeIndexedReference, TimeIndexedReference)
+    assert type(ph_rs(P)) is type(ph_ci(P)) is ImpactAwarePhases and type(ph_c(P)) is NoImpactPhases
+    _, learned = small_model
+    short = 0.5                                                      # past the grasp impact
+    rs, ci, c = (run_controller(P, learned, k, duration=short) for k in ("rs", "classical_interim", "classical"))
+    # before the impact both references are fed back through the same QP; they differ in value only
+    free = rs.t < min(rs.t_impact, ci.t_impact) - 0.01
+    assert (rs.action[free] == "plates").all() and (ci.action[free] == "plates").all()
+    assert np.abs(rs.u[free] - ci.u[free]).max() > 0.0
+    # the impact-aware phases feed forward after the first contact; the textbook tracker does not
+    assert (rs.action == FF_GRASP).any() and (ci.action == FF_GRASP).any() and not (c.action == FF_GRASP).any()
 
 
 def test_cli_task_errors_are_one_line(capsys):

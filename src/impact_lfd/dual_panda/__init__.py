@@ -12,7 +12,6 @@ package's control core:
 * :mod:`~impact_lfd.dual_panda.control` -- free-motion and lifting QPs, the impact feedforward,
   the mode tracker, the controller;
 * :mod:`~impact_lfd.dual_panda.scripted` -- the scripted task (grasp, lift, place) with quintic references,
-  its metrics and its success check.
-
+  its metrics and its success check;
 * :mod:`~impact_lfd.dual_panda.learning` -- demonstrations, segmentation, extension, ProMPs, RS.
 """

@@ -72,7 +72,8 @@ from impact_lfd.dual_panda.params import DualPandaParams
 from impact_lfd.dual_panda.robot import PandaRobot
 
 __all__ = ["FREE", "IMPACT", "LIFT", "SHELF", "PLACED", "MODE_NAMES", "EVENTS", "free_motion_qp", "lifting_qp",
-           "impact_feedforward", "PandaModeTracker", "PandaController", "ReleaseReference"]
+           "impact_feedforward", "PandaModeTracker", "PandaController", "ReleaseReference", "ImpactAwarePhases",
+           "NoImpactPhases", "PLATES", "FF_GRASP", "BOX", "FF_SHELF", "RELEASE"]
 
 FREE, IMPACT, LIFT, SHELF, PLACED = 0, 1, 2, 3, 4
 MODE_NAMES = ("free", "impact", "lift", "shelf", "placed")
@@ -224,8 +225,61 @@ class PandaModeTracker:
         return self.mode
 
 
+#: actions of a phase map
+PLATES, FF_GRASP, BOX, FF_SHELF, RELEASE = "plates", "ff_grasp", "box", "ff_shelf", "release"
+
+
+class ImpactAwarePhases:
+    """The thesis's phase map: a QP per mode, feedforward only in the impact phases (section 3-3)."""
+
+    name = "impact phases"
+    ACTIONS = {FREE: PLATES, IMPACT: FF_GRASP, LIFT: BOX, SHELF: FF_SHELF, PLACED: RELEASE}
+
+    def reset(self) -> None:
+        pass
+
+    def action(self, mode: int, t: float, contacts, tracker) -> str:
+        return self.ACTIONS[mode]
+
+    def t_grasp(self, tracker) -> float:
+        return tracker.t_grasp
+
+
+class NoImpactPhases:
+    """The textbook time-indexed tracker of fig. 2-1a: feedback at every instant, no impact phase.
+
+    Plate-pose tasks until both plates touch the box at the same sample (latched; ``f_N >
+    contact_force_min``), the box and force tasks from that sample (where the force ramp starts) through
+    the shelf impact until ``placed``; then the release (as every controller). The planar
+    :class:`impact_lfd.control.controllers.NoImpactPhases` on this task.
+    """
+
+    name = "no impact phase"
+
+    def __init__(self, params: DualPandaParams):
+        self.f_min = params.controller.contact_force_min
+        self.t_latch = math.nan
+
+    def reset(self) -> None:
+        self.t_latch = math.nan
+
+    def action(self, mode: int, t: float, contacts, tracker) -> str:
+        if mode == PLACED:
+            return RELEASE
+        if math.isnan(self.t_latch) and contacts is not None and bool(contacts.touching(self.f_min).all()):
+            self.t_latch = float(t)
+        return PLATES if math.isnan(self.t_latch) else BOX
+
+    def t_grasp(self, tracker) -> float:
+        return self.t_latch
+
+
 class PandaController:
-    """Phase map of the ``dual_panda`` task: free-motion QP, impact feedforward, lifting QP.
+    """A reference provider (the error) and a phase map over the ``dual_panda`` mode QPs.
+
+    As the planar :class:`impact_lfd.control.controllers.Controller`: the reference provider is the error
+    definition, the phase map says what runs in each detected mode (:class:`ImpactAwarePhases`, the
+    default, or :class:`NoImpactPhases`).
 
     Args:
         params: the task's parameters.
@@ -233,10 +287,17 @@ class PandaController:
         reference: an object with ``plates(t) -> [(p, R, v6, a6)] * 2``, ``box(t, t_grasp) -> (p, R, v6, a6)``,
             ``force(t) -> lambda_ref`` and ``posture`` (14,) joint positions.
         solver: a QP solver name (default ``params.controller.qp_solver``, DAQP).
+        phases: the phase map (default :class:`ImpactAwarePhases`).
+
+    After each :meth:`step`, ``last_action`` is what ran and ``last_error`` the fed-back task's
+    (position [m], velocity [m/s]) error: the larger over the plates in plate steps, the box's in box
+    steps, NaN in feedforward steps.
     """
 
-    def __init__(self, params: DualPandaParams, robot: PandaRobot, reference, solver: str | None = None):
+    def __init__(self, params: DualPandaParams, robot: PandaRobot, reference, solver: str | None = None,
+                 phases=None):
         self.params, self.robot, self.reference = params, robot, reference
+        self.phases = phases if phases is not None else ImpactAwarePhases()
         self.ctx = robot.new_context()
         self.solver = make_solver(solver or params.controller.qp_solver)
         self.qps = {FREE: free_motion_qp(params, robot), LIFT: lifting_qp(params, robot)}
@@ -247,9 +308,12 @@ class PandaController:
         self.lim = _limits(params)
         self.last_lambda = np.zeros(12)
         self.release: ReleaseReference | None = None
+        self.last_action = PLATES
+        self.last_error = (math.nan, math.nan)
 
     def reset(self, u0: np.ndarray) -> None:
         self.tracker.reset()
+        self.phases.reset()
         self.ctx.u_prev[...] = u0
         self.ctx.set_grasp(math.nan)
         self.release = None
@@ -257,33 +321,41 @@ class PandaController:
     def step(self, t: float, q: np.ndarray, qd: np.ndarray, contacts) -> np.ndarray:
         """The torques for the next control period."""
         mode = self.tracker.update(t, contacts)
+        action = self.phases.action(mode, t, contacts, self.tracker)
         ctx, c = self.ctx, self.params.controller
         self.robot.update(ctx, t, q, qd, contacts)
         ref = self.reference
-        if mode in (FREE, PLACED):
-            if mode == PLACED and self.release is None:
+        err = (math.nan, math.nan)
+        if action in (PLATES, RELEASE):
+            if action == RELEASE and self.release is None:
                 self.release = ReleaseReference(self.params, t, ctx.pos, ctx.R)
             qp, ws = self.qps[FREE], self.ws[FREE]
-            for k, (p, R, v, a) in enumerate((ref if mode == FREE else self.release).plates(t)):
+            targets = (ref if action == PLATES else self.release).plates(t)
+            for k, (p, R, v, a) in enumerate(targets):
                 qp.tasks[f"plate_{'lr'[k]}"].set_target(p, R, v, a)
             x = self.solver.solve(build_qp(qp, ctx, ws), ctx, mode)
             u = x[ws.mode_qp.layout["u"]]
-        elif mode in (IMPACT, SHELF):
-            u = impact_feedforward(ctx, self.robot, self.params, shelf=mode == SHELF)
+            err = (max(float(np.linalg.norm(ctx.pos[k] - targets[k][0])) for k in range(2)),
+                   max(float(np.linalg.norm(ctx.vel[k, :3] - targets[k][2][:3])) for k in range(2)))
+        elif action in (FF_GRASP, FF_SHELF):
+            u = impact_feedforward(ctx, self.robot, self.params, shelf=action == FF_SHELF)
             if c.torque_rate_on:
                 du = c.torque_rate * ctx.dt
                 u = np.clip(u, ctx.u_prev - du, ctx.u_prev + du)
             u = np.clip(u, -self.lim, self.lim)
         else:
             qp, ws = self.qps[LIFT], self.ws[LIFT]
-            ctx.set_grasp(self.tracker.t_grasp)
-            p, R, v, a = ref.box(t, self.tracker.t_grasp)
+            t_grasp = self.phases.t_grasp(self.tracker)
+            ctx.set_grasp(t_grasp)
+            p, R, v, a = ref.box(t, t_grasp)
             qp.tasks["box_pose"].set_target(p, R, v, a)
             qp.tasks["normal_force"].set_target(ref.force(t))
             x = self.solver.solve(build_qp(qp, ctx, ws), ctx, mode)
             L = ws.mode_qp.layout
             u = x[L["u"]]
             self.last_lambda = x[L["lam"]].copy()
+            err = (float(np.linalg.norm(ctx.box_pos - p)), float(np.linalg.norm(ctx.box_vel[:3] - v[:3])))
+        self.last_action, self.last_error = action, err
         u = np.array(u)
         ctx.u_prev[...] = u
         return u

@@ -182,9 +182,10 @@ class PandaLearnParams(_Validated):
     n_demos: int = 5
     Z_free: int = 20                    # basis functions of the free-motion ProMP
     Z_lift: int = 30                    # basis functions of the lifting ProMP
+    Z_classical: int = 60               # basis functions of the time-indexed (classical) ProMP
     margin: float = 0.1                 # extension beyond the demonstrations' impact / grasp times [s]
 
-    _positive = ("n_demos", "Z_free", "Z_lift", "margin")
+    _positive = ("n_demos", "Z_free", "Z_lift", "Z_classical", "margin")
 
 
 @dataclass(frozen=True)

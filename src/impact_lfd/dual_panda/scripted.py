@@ -24,6 +24,7 @@ from impact_lfd.dual_panda.model import build_model
 from impact_lfd.dual_panda.params import DualPandaParams
 from impact_lfd.dual_panda.plant import DualPandaPlant
 from impact_lfd.dual_panda.robot import PandaRobot, solve_ik
+from impact_lfd.errors import ImpactLfdError, SimulationDiverged
 from impact_lfd.references import QuinticSpline
 from impact_lfd.state import State
 
@@ -35,6 +36,8 @@ __all__ = ["nominal_plate_rotations", "plate_targets", "ScriptedReference", "ini
 SUCCESS_HEIGHT_TOL = 2e-3
 #: window at the end of a run over which the box must rest on the shelf [s] (the planar task's)
 REST_WINDOW = 0.05
+#: half-width of the window around each switch of the phase map for the "at the switches" metrics [s]
+SWITCH_WINDOW = 0.01
 
 #: a joint seed per arm for the IK (elbow up, wrist turned towards the box)
 _SEED = np.array([0.0, 0.3, 0.0, -2.0, 0.0, 2.0, 0.8])
@@ -178,41 +181,55 @@ class ScriptedRun:
     support: np.ndarray         # (T, 3) table, shelf, floor normal forces on the box [N]
     shelf_edges: np.ndarray     # (T, 2) shelf normal force on the box's near / far bottom half [N]
     events: dict = field(default_factory=dict)
+    error: np.ndarray | None = None   # (T, 2) the fed-back task's position [m] and velocity [m/s] error
+    action: np.ndarray | None = None  # (T,) what the phase map ran (control.PLATES, ...)
     metrics: dict = field(default_factory=dict)
     success: bool = False
     reason: str | None = None
+    failure: str | None = None        # the error that ended the run early (an infeasible QP), or None
 
 
 def run_scripted(params: DualPandaParams | None = None, duration: float | None = None,
-                 solver: str | None = None, reference=None) -> ScriptedRun:
-    """Run the scripted grasp-and-lift; returns the log and :func:`metrics`.
+                 solver: str | None = None, reference=None, phases=None, disturbance=None,
+                 initial: State | None = None) -> ScriptedRun:
+    """Run the task (grasp, lift, place); returns the log, :func:`metrics` and :func:`evaluate_success`.
 
-    ``reference``: a factory ``posture (14,) -> reference provider`` (default the
-    :class:`ScriptedReference`; :mod:`impact_lfd.dual_panda.learning` passes a learned one).
+    Args:
+        reference: a factory ``posture (14,) -> reference provider`` (default the
+            :class:`ScriptedReference`; :mod:`impact_lfd.dual_panda.learning` passes learned ones).
+        phases: the phase map (default :class:`~impact_lfd.dual_panda.control.ImpactAwarePhases`).
+        disturbance: ``t -> world wrench (6,) on the box or None`` (scenarios).
+        initial: the initial state (default :func:`initial_state`).
     """
     p = params or DualPandaParams()
     sp = p.script
     model = build_model(p)
     plant = DualPandaPlant(p, model)
-    s0 = initial_state(p, model)
+    s0 = initial if initial is not None else initial_state(p, model)
     plant.reset(s0)
     robot = PandaRobot(p, model)
     arms_q = np.concatenate(robot.arm_qadr)
     ref = (reference or (lambda posture: ScriptedReference(p, posture)))(s0.q[arms_q])
-    ctrl = PandaController(p, robot, ref, solver)
+    ctrl = PandaController(p, robot, ref, solver, phases)
     robot.update(ctrl.ctx, 0.0, s0.q, s0.qd)
     ctrl.reset(np.array(ctrl.ctx.bias[robot.arms]))
     T = duration if duration is not None else getattr(ref, "duration", None)
     if T is None:
         T = task_duration(p)
     n = int(round(T / p.sim.dt))
-    log = {k: [] for k in ("t", "q", "qd", "u", "mode", "wrench", "step", "support", "edges")}
+    log = {k: [] for k in ("t", "q", "qd", "u", "mode", "wrench", "step", "support", "edges", "err", "action")}
     q, qd = np.zeros(plant.nq), np.zeros(plant.nv)
+    failure = None
     for _ in range(n):
         t = plant.read_state(q, qd)
         con = plant.contacts()
         t0 = time.perf_counter()
-        u = ctrl.step(t, q, qd, con)
+        try:
+            u = ctrl.step(t, q, qd, con)
+        except ImpactLfdError as e:
+            # an infeasible QP ends the run (as the planar rollout): recorded, never silent
+            failure = f"{type(e).__name__}: {e}"
+            break
         log["step"].append(time.perf_counter() - t0)
         log["t"].append(t)
         log["q"].append(q.copy())
@@ -222,11 +239,20 @@ def run_scripted(params: DualPandaParams | None = None, duration: float | None =
         log["wrench"].append(con.wrench)
         log["support"].append(con.support)
         log["edges"].append(con.shelf_edges)
-        plant.step(u)
+        log["err"].append(ctrl.last_error)
+        log["action"].append(ctrl.last_action)
+        try:
+            plant.step(u, disturbance(t) if disturbance is not None else None)
+        except SimulationDiverged as e:
+            failure = f"{type(e).__name__}: {e}"
+            break
+    if not log["t"]:
+        raise SimulationDiverged(f"dual_panda run failed at its first step: {failure}")
     run = ScriptedRun(np.array(log["t"]), np.array(log["q"]), np.array(log["qd"]), np.array(log["u"]),
                       np.array(log["mode"]), np.array(log["wrench"]), np.array(log["step"]),
                       ctrl.tracker.t_impact, ctrl.tracker.t_grasp, np.array(log["support"]),
-                      np.array(log["edges"]), ctrl.tracker.events)
+                      np.array(log["edges"]), ctrl.tracker.events, np.array(log["err"]), np.array(log["action"]))
+    run.failure = failure
     run.metrics = metrics(run, p, robot)
     if sp.place:
         run.success, run.reason = evaluate_success(run, p, robot)
@@ -272,6 +298,42 @@ def metrics(run: ScriptedRun, params: DualPandaParams, robot: PandaRobot) -> dic
         corners = box_corners(run.q[-1], robot, sc.box_size / 2)
         out["place_dx_mm"] = 1e3 * float(run.q[-1, bq] - params.script.place_x)
         out["place_bottom_mm"] = 1e3 * float(corners[:, 2].min() - sc.shelf_top)
+    out.update(impact_metrics(run, params))
+    return out
+
+
+def impact_metrics(run: ScriptedRun, params: DualPandaParams) -> dict:
+    """The fed-back error near the events and the torques at the phase map's switches.
+
+    * ``peak_{position,velocity}_error_near_impacts``: the largest fed-back task error within
+      ``NEAR_IMPACT_WINDOW`` (the planar task's 50 ms) of any event [m, m/s] (feedforward steps have none);
+    * ``peak_torque_rate_at_switches_Nm_per_ms`` / ``peak_torque_at_switches_Nm``: the largest
+      ``|d tau| / dt`` and ``|tau|`` over the joints within ``SWITCH_WINDOW`` of a switch of the phase map
+      (what runs: plate QP, feedforward, box QP, release).
+    """
+    from impact_lfd.execution import NEAR_IMPACT_WINDOW
+
+    out: dict = {}
+    t = run.t
+    if run.error is None or len(t) < 2:
+        return out
+    near = np.zeros(len(t), dtype=bool)
+    for te in run.events.values():
+        if math.isfinite(te):
+            near |= np.abs(t - te) <= NEAR_IMPACT_WINDOW + 1e-9
+    for j, name in enumerate(("position_error_near_impacts_m", "velocity_error_near_impacts_mps")):
+        x = run.error[near, j]
+        x = x[np.isfinite(x)]
+        out[f"peak_{name}"] = float(x.max()) if x.size else None
+    rate = np.zeros(len(t))
+    rate[1:] = np.abs(np.diff(run.u, axis=0)).max(axis=1) * 1e-3 / params.sim.dt
+    sw = np.flatnonzero(run.action[1:] != run.action[:-1]) + 1
+    at = np.zeros(len(t), dtype=bool)
+    for i in sw:
+        at |= np.abs(t - t[i]) <= SWITCH_WINDOW + 1e-9
+    out["switches"] = [[float(t[i]), str(run.action[i - 1]), str(run.action[i])] for i in sw]
+    out["peak_torque_rate_at_switches_Nm_per_ms"] = float(rate[at].max()) if at.any() else None
+    out["peak_torque_at_switches_Nm"] = float(np.abs(run.u[at]).max()) if at.any() else None
     return out
 
 
@@ -323,6 +385,8 @@ def evaluate_success(run: ScriptedRun, params: DualPandaParams, robot: PandaRobo
         (success, reason): reason is None on success, else the first failed check.
     """
     sc, c = params.scene, params.controller
+    if run.failure is not None:
+        return False, run.failure
     missing = [e for e, t in run.events.items() if not math.isfinite(t)]
     if missing:
         return False, f"missing event(s): {', '.join(missing)}"
