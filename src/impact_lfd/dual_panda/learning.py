@@ -40,7 +40,7 @@ from impact_lfd.errors import LearningError
 from impact_lfd.promp import ProMP
 
 __all__ = ["noisy_params", "demonstrate", "LearnedPanda", "learn", "LearnedReference", "TimeIndexedReference",
-           "run_rs", "run_controller", "CONTROLLERS", "FREE_NAMES", "LIFT_NAMES"]
+           "run_rs", "run_controller", "run_scenario", "CONTROLLERS", "FREE_NAMES", "LIFT_NAMES"]
 
 FREE_NAMES = tuple(f"{a}_{s}" for a in ("l", "r") for s in ("x", "y", "z", "rx", "ry", "rz"))
 LIFT_NAMES = ("box_x", "box_y", "box_z", "box_rx", "box_ry", "box_rz", "fN_l", "fN_r") + tuple(
@@ -273,3 +273,16 @@ def run_controller(params: DualPandaParams, learned: LearnedPanda, controller: s
 def run_rs(params: DualPandaParams, learned: LearnedPanda, solver: str | None = None, **kw) -> ScriptedRun:
     """Reference-spreading execution of a learned model from the nominal initial state."""
     return run_controller(params, learned, "rs", solver, **kw)
+
+
+def run_scenario(params: DualPandaParams, learned: LearnedPanda, scenario: str, controller: str = "rs",
+                 solver: str | None = None) -> ScriptedRun:
+    """Execute ``controller`` in one of :data:`impact_lfd.dual_panda.scenarios.SCENARIOS`."""
+    from impact_lfd.dual_panda.scenarios import scenario as get
+
+    setup = get(scenario).setup(params, learned, build_model(params))
+    run = run_controller(params, learned, controller, solver, initial=setup.initial,
+                         disturbance=setup.disturbance)
+    run.metrics["scenario"] = scenario
+    run.metrics["scenario_description"] = setup.description
+    return run

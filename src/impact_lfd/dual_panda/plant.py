@@ -3,7 +3,8 @@
 State: MuJoCo's ``q`` (nq = 21: box free joint, then 7 joints per arm) and
 ``qd`` (nv = 20). Input: the 14 joint torques, arm ``l`` then ``r`` [N m].
 ``f_box`` (optional): a world-frame wrench ``[f (3), m (3)]`` on the box
-centre (scenario disturbances).
+centre; ``f_plates`` (optional, (2, 6)): world-frame wrenches on the plate
+bodies (scenario disturbances and loads).
 
 :meth:`DualPandaPlant.contacts` reports the contact forces in task terms
 (:class:`PandaContacts`): per plate the wrench on the box in the plate frame
@@ -71,6 +72,7 @@ class DualPandaPlant(Plant):
         self._support = [m.geom(n).id for n in ("table", "shelf", "floor")]
         self._box_geom = m.geom("box").id
         self._box_body = m.body("box").id
+        self._plate_bodies = [m.body(f"{a}_plate").id for a in ARMS]
         self._f6 = np.zeros(6)
         mujoco.mj_forward(m, self.data)
 
@@ -88,7 +90,7 @@ class DualPandaPlant(Plant):
         d.time = float(state.t)
         mujoco.mj_forward(self.model, d)
 
-    def step(self, u: np.ndarray, f_box: np.ndarray | None = None) -> None:
+    def step(self, u: np.ndarray, f_box: np.ndarray | None = None, f_plates: np.ndarray | None = None) -> None:
         d, m = self.data, self.model
         u = np.asarray(u, dtype=float)
         if u.shape != (self.nu,):
@@ -100,6 +102,9 @@ class DualPandaPlant(Plant):
             d.xfrc_applied[self._box_body] = np.asarray(f_box, dtype=float).reshape(6)
         else:
             d.xfrc_applied[self._box_body] = 0.0
+        fp = np.zeros((2, 6)) if f_plates is None else np.asarray(f_plates, dtype=float).reshape(2, 6)
+        for k, b in enumerate(self._plate_bodies):
+            d.xfrc_applied[b] = fp[k]
         t0 = d.time
         for _ in range(self._substeps):
             mujoco.mj_step(m, d)

@@ -198,7 +198,8 @@ def run_scripted(params: DualPandaParams | None = None, duration: float | None =
         reference: a factory ``posture (14,) -> reference provider`` (default the
             :class:`ScriptedReference`; :mod:`impact_lfd.dual_panda.learning` passes learned ones).
         phases: the phase map (default :class:`~impact_lfd.dual_panda.control.ImpactAwarePhases`).
-        disturbance: ``t -> world wrench (6,) on the box or None`` (scenarios).
+        disturbance: ``(t, contacts) -> (box wrench (6,) or None, plate wrenches (2, 6) or None)``, world
+            frame (scenarios).
         initial: the initial state (default :func:`initial_state`).
     """
     p = params or DualPandaParams()
@@ -242,7 +243,7 @@ def run_scripted(params: DualPandaParams | None = None, duration: float | None =
         log["err"].append(ctrl.last_error)
         log["action"].append(ctrl.last_action)
         try:
-            plant.step(u, disturbance(t) if disturbance is not None else None)
+            plant.step(u, *(disturbance(t, con) if disturbance is not None else (None, None)))
         except SimulationDiverged as e:
             failure = f"{type(e).__name__}: {e}"
             break
@@ -298,8 +299,35 @@ def metrics(run: ScriptedRun, params: DualPandaParams, robot: PandaRobot) -> dic
         corners = box_corners(run.q[-1], robot, sc.box_size / 2)
         out["place_dx_mm"] = 1e3 * float(run.q[-1, bq] - params.script.place_x)
         out["place_bottom_mm"] = 1e3 * float(corners[:, 2].min() - sc.shelf_top)
+    out.update(contact_order(run, params))
     out.update(impact_metrics(run, params))
     return out
+
+
+def contact_order(run: ScriptedRun, params: DualPandaParams) -> dict:
+    """Each plate's first contact time, each bottom half's first shelf-contact time, and which came first.
+
+    A plate touches at its first sample with ``f_N > contact_force_min``; a half at its first sample with
+    shelf force above it. Ties (one sample): the larger force first.
+    """
+    f_min = params.controller.contact_force_min
+
+    def first(x):
+        on = x > f_min
+        ts = [float(run.t[np.argmax(on[:, j])]) if on[:, j].any() else None for j in range(2)]
+        if None in ts:
+            who = None if ts == [None, None] else (0 if ts[1] is None else 1)
+        elif ts[0] != ts[1]:
+            who = int(ts[1] < ts[0])
+        else:
+            i = int(np.argmax(on[:, 0]))
+            who = int(x[i, 1] > x[i, 0])
+        return ts, who
+
+    tp, wp = first(run.wrench[:, :, 2])
+    te, we = first(run.shelf_edges)
+    return {"plate_contact_times": tp, "first_plate": None if wp is None else ("l", "r")[wp],
+            "edge_contact_times": te, "first_edge": None if we is None else ("near", "far")[we]}
 
 
 def impact_metrics(run: ScriptedRun, params: DualPandaParams) -> dict:
