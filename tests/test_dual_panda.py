@@ -308,15 +308,63 @@ def test_the_baselines_differ_from_rs_in_the_error_provider_and_the_phases_only(
     assert (rs.action == FF_GRASP).any() and (ci.action == FF_GRASP).any() and not (c.action == FF_GRASP).any()
 
 
+@pytest.mark.slow
+def test_the_reversed_scenarios_reverse_the_contact_order_and_rs_places_the_box(small_model):
+    from impact_lfd.dual_panda.learning import run_scenario
+
+    _, learned = small_model
+    plates = run_scenario(P, learned, "plates_reversed")
+    tl, tr = plates.metrics["plate_contact_times"]
+    assert plates.metrics["first_plate"] == "r" and tr < tl                 # r clearly first
+    corners = run_scenario(P, learned, "corners_reversed")
+    tn, tf = corners.metrics["edge_contact_times"]
+    assert corners.metrics["first_edge"] == "far" and tf < tn               # the far half clearly first
+    for r in (plates, corners):
+        assert r.success, r.reason
+        assert r.metrics["peak_torque_rate_Nm_per_ms"] <= 1.0 + 1e-6
+
+
+def test_unknown_dual_panda_scenario_and_controller_are_input_errors():
+    from impact_lfd.dual_panda.learning import run_controller
+    from impact_lfd.dual_panda.scenarios import scenario
+
+    with pytest.raises(InputError, match="unknown dual_panda scenario 'quake'; valid: nominal, offset"):
+        scenario("quake")
+    with pytest.raises(InputError, match="unknown dual_panda controller 'pid'; valid: rs, classical_interim"):
+        run_controller(P, None, "pid")
+
+
 def test_cli_task_errors_are_one_line(capsys):
     from impact_lfd.cli import main
 
     assert main(["bench", "--task", "nope", "--out", "x.json"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["impact-lfd: error: unknown task 'nope'; valid tasks: planar, dual_panda"]
-    assert main(["demos", "--task", "dual_panda"]) == 2
+    assert main(["reproduce", "--task", "dual_panda"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "does not run the dual_panda task yet" in err[0]
+
+
+@pytest.mark.slow
+def test_demos_learn_execute_task_dual_panda(tmp_path, capsys):
+    from impact_lfd.cli import main
+    from impact_lfd.dual_panda.commands import load_model
+
+    demos, model, run = tmp_path / "d.npz", tmp_path / "m.npz", tmp_path / "r.npz"
+    assert main(["demos", "--task", "dual_panda", "--n", "2", "--seed", "1", "--out", str(demos)]) == 0
+    assert "2/2 succeeded" in capsys.readouterr().out
+    assert main(["learn", "--task", "dual_panda", str(demos), "--out", str(model)]) == 0
+    learned, params = load_model(model)
+    assert params == P and learned.classical is not None and len(learned.t_impact) == 2
+    assert main(["execute", "--task", "dual_panda", str(model), "--scenario", "nominal", "--out", str(run)]) == 0
+    out = capsys.readouterr().out
+    assert "nominal / rs: ok" in out and run.with_suffix(".json").exists()
+    # a scenario this task does not have: one line, exit 2
+    assert main(["execute", "--task", "dual_panda", str(model), "--scenario", "lift_offset", "--out",
+                 str(tmp_path / "x.npz")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["impact-lfd: error: scenario 'lift_offset' does not exist in the dual_panda task; use one of "
+                   "nominal, offset, disturbed, impact_timing_early, impact_timing_late, reversed"]
 
 
 def test_bench_task_dual_panda_reports_the_lifting_step(tmp_path, capsys):

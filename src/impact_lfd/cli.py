@@ -355,8 +355,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 #: the tasks of ``--task`` (planar the default); the commands that run each
 TASKS = {"planar": "the thesis's planar box-and-shelf task",
-         "dual_panda": "two Franka Pandas grab a box (issue 16, in progress: 'bench' only so far)"}
-TASK_COMMANDS = {"dual_panda": ("bench",)}
+         "dual_panda": "two Franka Pandas grab a box and place it on a shelf (bench, demos, learn, execute)"}
+TASK_COMMANDS = {"dual_panda": ("bench", "demos", "learn", "execute")}
 
 
 def _check_task(args) -> None:
@@ -714,6 +714,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args([a for a in argv if a != "--debug"])
         with _blas.limited(), _warnings_as_lines(debug):
             _check_task(args)
+            if getattr(args, "task", "planar") == "dual_panda" and args.command in ("demos", "learn", "execute"):
+                from impact_lfd.dual_panda.commands import run
+
+                return run(args)
             return COMMANDS[args.command](args)
     except (InputError, ParameterError, DataFileError, RenderUnavailable) as e:
         _report(debug)

@@ -637,23 +637,84 @@ def generalization(d: dict[str, Any]) -> str:
                   f"{r['shelf_height_offset'][0] * 100:+.1f} … {r['shelf_height_offset'][1] * 100:+.1f} cm.\n")
 
 
+def _fv(v, fmt: str, none: str = "–") -> str:
+    return none if v is None else format(v, fmt)
+
+
 def dual_panda(d: dict[str, Any]) -> str:
-    """The dual-Panda slice (issue 16): scripted runs with and without the torque-rate limit, RS, the bench."""
+    """The dual-Panda task: scripted runs (limit on and off, lift only), RS of seed 0, seeds, the bench."""
     g = d["dual_panda"]
     rows = []
     for name, r in g["runs"].items():
-        rows.append([name, f"{r['lift_mm']:.1f}", f"{r['tilt_deg']:.3f}", f"{r['impact_peak_normal_force_N']:.0f}",
-                     f"{r['min_normal_force_after_ramp_N']:.1f}", f"{r['slip_mm']:.2f}",
-                     f"{r['peak_torque_rate_Nm_per_ms']:.2f}", f"{r['lift_step_ms_median']:.3f}"])
-    out = _table(["run", "lift [mm]", "tilt [°]", "impact peak f_N [N]", "min f_N after ramp [N]", "slip [mm]",
-                  "peak torque rate [N m/ms]", "lifting step [ms]"], rows)
+        placed = {True: "yes", False: "no", None: "–"}[r.get("success")]
+        rows.append([name, placed, f"{r['lift_mm']:.1f}", f"{r['impact_peak_normal_force_N']:.0f}",
+                     _fv(r.get("shelf_peak_force_N"), ".0f"), f"{r['min_normal_force_after_ramp_N']:.1f}",
+                     f"{r['slip_mm']:.2f}", f"{r['peak_torque_rate_Nm_per_ms']:.2f}",
+                     f"{r['lift_step_ms_median']:.3f}"])
+    out = _table(["run", "placed", "lift [mm]", "impact peak f_N [N]", "shelf peak force [N]",
+                  "min f_N after ramp [N]", "slip while held [mm]", "peak torque rate [N m/ms]",
+                  "lifting step [ms]"], rows)
     b = g["bench"]
     parts = ", ".join(f"{k} {v:.0f}" for k, v in b["parts_us_median"].items())
     solves = ", ".join(f"{k} {v:.0f}" for k, v in b["lift_solve_us_median"].items())
-    return out + (f"\n{g['demos_lifted']}/{g['n_demos']} demonstrations (seed 0) lifted the box. "
+    sd = g["seeds"]
+    seeds = f"{sd['seeds'][0]}–{sd['seeds'][-1]}" if len(sd["seeds"]) > 1 else str(sd["seeds"][0])
+    n = len(sd["seeds"])
+    rs_all = sum(sd["rs_success"].values())
+    return out + (f"\nSeeds {seeds}: {sd['demos_succeeded']}/{sd['demos']} demonstrations succeeded (grasp, lift, "
+                  f"place); RS succeeded in {rs_all}/{n * len(sd['rs_success'])} runs ({len(sd['rs_success'])} "
+                  f"scenarios x {n} seeds), peak torque rate at most "
+                  f"{sd['rs_peak_torque_rate_max_Nm_per_ms']:.3f} N m/ms. "
                   f"`bench --task dual_panda`: lifting control step {b['lift_step_ms_median']:.3f} ms median "
                   f"({b['solver']}); replayed lifting states, medians [µs]: {parts}; lifting QP solve [µs]: "
                   f"{solves} (MuJoCo {g['mujoco']}).\n")
+
+
+def dual_panda_baselines(d: dict[str, Any]) -> str:
+    """RS against classical_interim and the textbook classical on the nominal dual-Panda task, limit on / off."""
+    g = d["dual_panda"]
+    rows = []
+    for c, lims in g["baselines"].items():
+        for lim, r in lims.items():
+            rows.append([f"`{c}`", lim, f"{r['success']}/{r['runs']}",
+                         _fv(r["peak_torque_rate_Nm_per_ms_median"], ".2f"),
+                         _fv(r["peak_torque_at_switches_Nm_median"], ".1f"),
+                         _fv(r["peak_velocity_error_near_impacts_mps_median"], ".3f"),
+                         _fv(r["min_normal_force_after_ramp_N_median"], ".1f"),
+                         _fv(r["placement_error_mm_median"], ".1f"),
+                         "; ".join(r["failures"]) or "–"])
+    return _table(["controller", "torque-rate limit", "success", "peak torque rate [N m/ms]",
+                   "peak torque at the switches [N m]", "peak velocity error near events [m/s]",
+                   "min f_N after ramp [N]", "placement error [mm]", "failures"], rows)
+
+
+def dual_panda_scenarios(d: dict[str, Any]) -> str:
+    """RS over the seeds and the three controllers of seed 0 in every dual-Panda scenario."""
+    g = d["dual_panda"]
+    sd, sc0 = g["seeds"], g["scenarios_seed0"]
+    n = len(sd["seeds"])
+    rows = []
+
+    def order(r, key, times, names):
+        if r.get(key) is None or r.get(times) is None or None in r[times]:
+            return "–"
+        a, b = r[times]
+        return f"{r[key]} ({abs(b - a) * 1e3:.0f} ms)"
+
+    def ok(r):
+        return "yes" if r["success"] else "no: " + str(r["reason"]).split(" (")[0].split(" at t =")[0]
+
+    for name, row in sc0.items():
+        rs = row["rs"]
+        rows.append([name, f"{sd['rs_success'][name]}/{n}", ok(rs),
+                     order(rs, "first_plate", "plate_contact_times", ("l", "r")),
+                     order(rs, "first_edge", "edge_contact_times", ("near", "far")),
+                     _fv(rs["peak_velocity_error_near_impacts_mps"], ".3f"),
+                     ok(row["classical_interim"]), ok(row["classical"])])
+    desc = "; ".join(f"**{k}**: {v['description']}" for k, v in sc0.items())
+    return _table(["scenario", "RS success (seeds)", "RS seed 0", "first plate (gap)", "first bottom half (gap)",
+                   "RS peak velocity error near events [m/s]", "`classical_interim` seed 0", "`classical` seed 0"],
+                  rows) + f"\n{desc}.\n"
 
 
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
@@ -673,6 +734,8 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "departure-agreement": departure_agreement,
     "validation-as-written": validation_as_written,
     "dual-panda": dual_panda,
+    "dual-panda-baselines": dual_panda_baselines,
+    "dual-panda-scenarios": dual_panda_scenarios,
     "what-you-get": what_you_get,
     "scenarios": scenarios,
     "detect": detect,

@@ -1,4 +1,4 @@
-"""The ``dual_panda`` task (issue 16, in progress): two torque-controlled Franka Pandas grab a box at speed.
+"""The ``dual_panda`` task: two torque-controlled Franka Pandas grab a box at speed and place it on a shelf.
 
 The thesis's recommended experiment (section 5-2-3), in simulation, on the
 package's control core:
@@ -13,5 +13,8 @@ package's control core:
   the mode tracker, the controller;
 * :mod:`~impact_lfd.dual_panda.scripted` -- the scripted task (grasp, lift, place) with quintic references,
   its metrics and its success check;
-* :mod:`~impact_lfd.dual_panda.learning` -- demonstrations, segmentation, extension, ProMPs, RS.
+* :mod:`~impact_lfd.dual_panda.learning` -- demonstrations, segmentation, extension, ProMPs, and the
+  executions (``rs``, ``classical_interim``, ``classical``);
+* :mod:`~impact_lfd.dual_panda.scenarios` -- the scenarios of this task;
+* :mod:`~impact_lfd.dual_panda.commands` -- ``demos`` / ``learn`` / ``execute --task dual_panda``.
 """

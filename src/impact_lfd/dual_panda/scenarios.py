@@ -27,8 +27,9 @@ reports ``first_plate`` and ``first_edge`` of every run.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
