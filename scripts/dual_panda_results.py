@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import time
 from pathlib import Path
@@ -57,7 +58,7 @@ def _clean(v):
 def _exec(run, learned) -> dict:
     m = dict(run.metrics)
     m["success"], m["reason"] = bool(run.success), run.reason
-    if learned.final_box_mean is not None:
+    if learned.final_box_mean is not None and run.success:
         # the planar task's placement error: the final box position against the demonstrations' mean (x, y)
         m["placement_error_mm"] = 1e3 * float(np.linalg.norm(run.q[-1, :2] - learned.final_box_mean[:2]))
     return {k: _clean(m.get(k)) for k in EXEC_KEYS}
@@ -85,6 +86,7 @@ def main(argv=None) -> None:
     p = DualPandaParams()
     off = p.replace(controller=p.controller.replace(torque_rate_on=False))
     t_start = time.perf_counter()
+    load_start = os.getloadavg()
     runs = {"scripted": run_scripted(p), "scripted, no torque-rate limit": run_scripted(off),
             "scripted lift only": run_scripted(p.replace(script=p.script.replace(place=False)))}
     per_seed, baselines, scen0 = [], {c: {"limit on": [], "limit off": []} for c in CONTROLLERS}, {}
@@ -143,6 +145,7 @@ def main(argv=None) -> None:
            "seeds": summary, "per_seed": per_seed, "baselines": base_summary, "scenarios_seed0": scen0,
            "bench": {k: v for k, v in bench_dual_panda(p, quick=True).items() if k != "metrics"},
            "wall_s": time.perf_counter() - t_start,
+           "load_average": {"start": list(load_start), "end": list(os.getloadavg()), "cores": os.cpu_count()},
            "machine": platform.machine(), "mujoco": mujoco.__version__}
     path = Path(a.out) if a.out else (None if a.quick else
                                       Path(__file__).resolve().parents[1] / "docs" / "results" / "dual_panda.json")

@@ -667,7 +667,24 @@ def dual_panda(d: dict[str, Any]) -> str:
                   f"{sd['rs_peak_torque_rate_max_Nm_per_ms']:.3f} N m/ms. "
                   f"`bench --task dual_panda`: lifting control step {b['lift_step_ms_median']:.3f} ms median "
                   f"({b['solver']}); replayed lifting states, medians [µs]: {parts}; lifting QP solve [µs]: "
-                  f"{solves} (MuJoCo {g['mujoco']}).\n")
+                  f"{solves} (MuJoCo {g['mujoco']}).{_dual_panda_notes(g)}\n")
+
+
+def _dual_panda_notes(g: dict[str, Any]) -> str:
+    out = ""
+    dep = g.get("departures", {}).get("grasp_settle")
+    if dep:
+        n = len(g["seeds"]["seeds"]) * len(dep["rs_success_default"])
+        fails = "; ".join(f"seed {s} {sc}: {why}" for s, sc, why in dep["rs_failures_as_written"]) or "none"
+        out += (f" Grasp settle (both plates at f_N >= lambda_min for this long): "
+                f"{dep['default_s'] * 1e3:.0f} ms, RS {sum(dep['rs_success_default'].values())}/{n}; the "
+                f"prototype's {dep['as_written_s'] * 1e3:.0f} ms, RS {sum(dep['rs_success_as_written'].values())}/{n} "
+                f"(failures: {fails}).")
+    la = g.get("load_average")
+    if la:
+        out += (f" Timings on {la['cores']} shared cores under load (load average {la['start'][0]:.1f} at the "
+                f"start, {la['end'][0]:.1f} at the end).")
+    return out
 
 
 def dual_panda_baselines(d: dict[str, Any]) -> str:

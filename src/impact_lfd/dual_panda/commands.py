@@ -3,12 +3,12 @@
 Files (written with :func:`impact_lfd.io.save_npz`, a JSON header with the provenance):
 
 * demonstrations (``kind = "dual_panda_demos"``): per demonstration k the arrays ``d{k}_t``, ``_q``,
-  ``_qd``, ``_u``, ``_mode``, ``_wrench``, ``_support``, ``_edges``; the header holds the parameters,
+  ``_qd``, ``_u``, ``_mode``, ``_wrench``, ``_support``, ``_edges``, ``_depth``; the header holds the parameters,
   the seed and each demonstration's events, success and reason;
 * a learned model (``kind = "dual_panda_model"``): the free-motion, lifting and time-indexed ProMPs
   (:meth:`impact_lfd.promp.ProMP.to_arrays`), the demonstrations' event times and mean final box
   position; the header holds the parameters;
-* an execution (``kind = "dual_panda_execution"``): t, q, qd, u, mode, wrench, support, edges, error;
+* an execution (``kind = "dual_panda_execution"``): t, q, qd, u, mode, wrench, support, edges, depth, error;
   its metrics in a ``.json`` beside it.
 
 ``execute --scenario`` takes the planar task's names where this task has the same scenario; the planar
@@ -30,7 +30,7 @@ from impact_lfd.errors import DataFileError, InputError
 __all__ = ["run", "params_to_dict", "params_from_dict", "save_demos", "load_demos", "save_model", "load_model"]
 
 _DEMOS, _MODEL, _EXEC = "dual_panda_demos", "dual_panda_model", "dual_panda_execution"
-_ARRAYS = ("t", "q", "qd", "u", "mode", "wrench", "support", "edges")
+_ARRAYS = ("t", "q", "qd", "u", "mode", "wrench", "support", "edges", "depth")
 #: the planar scenario names this task runs from the command line -> this task's scenario
 CLI_SCENARIOS = {"nominal": "nominal", "offset": "offset", "disturbed": "disturbed",
                  "impact_timing_early": "impact_timing_early", "impact_timing_late": "impact_timing_late",
@@ -77,7 +77,7 @@ def load_demos(path):
             ev = {e: (math.nan if v is None else float(v)) for e, v in info["events"].items()}
             r = ScriptedRun(a["t"], a["q"], a["qd"], a["u"], a["mode"], a["wrench"], np.zeros(len(a["t"])),
                             ev["first_plate_contact"], ev["grasp_complete"], a["support"], a["edges"], ev)
-            r.success, r.reason = bool(info["success"]), info["reason"]
+            r.success, r.reason, r.depth = bool(info["success"]), info["reason"], a["depth"]
             runs.append(r)
     except KeyError as e:
         raise DataFileError(path, f"incomplete dual_panda demonstrations (missing {e})") from None

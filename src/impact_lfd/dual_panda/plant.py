@@ -39,12 +39,15 @@ class PandaContacts:
         support: shape (3,), the normal force of table, shelf and floor on the box [N].
         shelf_edges: shape (2,), the shelf's normal force on the box's near (box-frame x < 0) and far
             (x > 0) bottom half [N] (the two "corners" of the planar task, seen along the transport x).
+        depth: shape (2,), per plate the deepest penetration of its contacts with the box [m] (0 without
+            contact): the planar task's indentation delta (4-6, 4-7); > 0 means touching.
     """
 
     wrench: np.ndarray
     n_plate: np.ndarray
     support: np.ndarray
     shelf_edges: np.ndarray
+    depth: np.ndarray | None = None
 
     @property
     def lambda_N(self) -> np.ndarray:
@@ -130,6 +133,7 @@ class DualPandaPlant(Plant):
         n_plate = np.zeros(2, dtype=int)
         support = np.zeros(3)
         edges = np.zeros(2)
+        depth = np.zeros(2)
         f6 = self._f6
         shelf = self._support[1]
         for k in range(d.ncon):
@@ -153,6 +157,7 @@ class DualPandaPlant(Plant):
                 wrench[z, :3] += R.T @ F
                 wrench[z, 3:] += R.T @ np.cross(c.pos - p, F)
                 n_plate[z] += 1
+                depth[z] = max(depth[z], -float(c.dist))
             elif other in self._support:
                 support[self._support.index(other)] += F[2]
                 if other == shelf:
@@ -160,4 +165,4 @@ class DualPandaPlant(Plant):
                     Rb = d.xmat[self._box_body].reshape(3, 3)
                     xb = float(Rb[:, 0] @ (c.pos - d.xpos[self._box_body]))
                     edges[int(xb > 0.0)] += F[2]
-        return PandaContacts(wrench=wrench, n_plate=n_plate, support=support, shelf_edges=edges)
+        return PandaContacts(wrench=wrench, n_plate=n_plate, support=support, shelf_edges=edges, depth=depth)

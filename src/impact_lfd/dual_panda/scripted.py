@@ -187,6 +187,7 @@ class ScriptedRun:
     success: bool = False
     reason: str | None = None
     failure: str | None = None        # the error that ended the run early (an infeasible QP), or None
+    depth: np.ndarray | None = None   # (T, 2) per plate the deepest penetration into the box [m] (> 0: touching)
 
 
 def run_scripted(params: DualPandaParams | None = None, duration: float | None = None,
@@ -218,7 +219,8 @@ def run_scripted(params: DualPandaParams | None = None, duration: float | None =
     if T is None:
         T = task_duration(p)
     n = int(round(T / p.sim.dt))
-    log = {k: [] for k in ("t", "q", "qd", "u", "mode", "wrench", "step", "support", "edges", "err", "action")}
+    log = {k: [] for k in ("t", "q", "qd", "u", "mode", "wrench", "step", "support", "edges", "err", "action",
+                           "depth")}
     q, qd = np.zeros(plant.nq), np.zeros(plant.nv)
     failure = None
     for _ in range(n):
@@ -241,6 +243,7 @@ def run_scripted(params: DualPandaParams | None = None, duration: float | None =
         log["support"].append(con.support)
         log["edges"].append(con.shelf_edges)
         log["err"].append(ctrl.last_error)
+        log["depth"].append(con.depth)
         log["action"].append(ctrl.last_action)
         try:
             plant.step(u, *(disturbance(t, con) if disturbance is not None else (None, None)))
@@ -254,6 +257,7 @@ def run_scripted(params: DualPandaParams | None = None, duration: float | None =
                       ctrl.tracker.t_impact, ctrl.tracker.t_grasp, np.array(log["support"]),
                       np.array(log["edges"]), ctrl.tracker.events, np.array(log["err"]), np.array(log["action"]))
     run.failure = failure
+    run.depth = np.array(log["depth"])
     run.metrics = metrics(run, p, robot)
     if sp.place:
         run.success, run.reason = evaluate_success(run, p, robot)
@@ -404,8 +408,9 @@ def box_corners(q: np.ndarray, robot: PandaRobot, half: float) -> np.ndarray:
 def evaluate_success(run: ScriptedRun, params: DualPandaParams, robot: PandaRobot) -> tuple[bool, str | None]:
     """The planar task's success definition (:func:`impact_lfd.rollout.evaluate_success`) on this task.
 
-    A run succeeds when no event is missing, both plates stayed in contact (``f_N > contact_force_min``)
-    from ``grasp_complete`` to ``first_shelf_contact``, and at the end the box rests on the shelf: over
+    A run succeeds when no event is missing, both plates stayed in contact (a penetration > 0, the planar
+    ``ee_touching``: indentation > 0; where a run has no recorded depth, ``f_N > contact_force_min``) from
+    ``grasp_complete`` to ``first_shelf_contact``, and at the end the box rests on the shelf: over
     the last :data:`REST_WINDOW` both bottom halves carry shelf force on average, the box bottom is at
     the shelf top within :data:`SUCCESS_HEIGHT_TOL`, and the box lies wholly over the shelf top.
 
@@ -420,7 +425,8 @@ def evaluate_success(run: ScriptedRun, params: DualPandaParams, robot: PandaRobo
         return False, f"missing event(s): {', '.join(missing)}"
     g, s1 = run.events["grasp_complete"], run.events["first_shelf_contact"]
     held = (run.t >= g) & (run.t < s1)
-    lost = held & ~(run.wrench[:, :, 2] > c.contact_force_min).all(axis=1)
+    touching = run.depth > 0.0 if run.depth is not None else run.wrench[:, :, 2] > c.contact_force_min
+    lost = held & ~touching.all(axis=1)
     if lost.any():
         return False, f"grasp lost at t = {float(run.t[lost][0]):.3f} s"
     last = run.t >= run.t[-1] - REST_WINDOW
