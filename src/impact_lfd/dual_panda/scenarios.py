@@ -136,7 +136,8 @@ class ImpactTimingEarly(PandaScenario):
 
 @dataclass(frozen=True)
 class PlatesReversed(PandaScenario):
-    """The box moved towards plate r: r touches first, ``shift`` before l (the demonstrations: l, same sample)."""
+    """The box moved towards plate r so that r touches first (aimed at ``shift`` before l; the demonstrations
+    touch in the same sample, l with the larger force). Each plate's contact moves by about ``shift / 2``."""
 
     name: ClassVar[str] = "plates_reversed"
     shift: float = 0.015
@@ -145,8 +146,8 @@ class PlatesReversed(PandaScenario):
         t_c = learned.events_mean["first_plate_contact"]
         dy = -_plate_speed(learned, t_c, 1) * self.shift / 2
         return PandaSetup(_box_moved(params, model, dy), None,
-                          f"box moved {dy * 1e3:+.1f} mm towards plate r: r touches about "
-                          f"{self.shift * 1e3:.0f} ms before l")
+                          f"box moved {dy * 1e3:+.1f} mm towards plate r (aimed at r touching "
+                          f"{self.shift * 1e3:.0f} ms before l; the measured lead is in contact_order)")
 
 
 @dataclass(frozen=True)
