@@ -1,4 +1,4 @@
-"""The dual-Panda task (issue 16): scene, robot model, QPs, torque-rate limit, scripted grasp-and-lift."""
+"""The dual-Panda task (issue 16): scene, robot model, QPs, torque-rate limit, scripted grasp-and-lift and place."""
 
 import warnings
 
@@ -8,14 +8,17 @@ import pytest
 
 from impact_lfd.control.modeqp import QPWorkspace, build_qp
 from impact_lfd.control.solvers import check_solution, make_solver
-from impact_lfd.dual_panda.control import LIFT, free_motion_qp, lifting_qp
+from impact_lfd.dual_panda.control import LIFT, PLACED, SHELF, PandaModeTracker, free_motion_qp, lifting_qp
 from impact_lfd.dual_panda.model import build_model, motor_names
 from impact_lfd.dual_panda.params import ARMS, DualPandaParams, SceneParams
+from impact_lfd.dual_panda.plant import PandaContacts
 from impact_lfd.dual_panda.robot import PandaRobot
-from impact_lfd.dual_panda.scripted import initial_state, run_scripted
+from impact_lfd.dual_panda.scripted import REST_WINDOW, initial_state, run_scripted
 from impact_lfd.errors import InputError
 
 P = DualPandaParams()
+#: the lift-only task of the first slice (lift, then hold): shorter than the whole task
+P_LIFT = P.replace(script=P.script.replace(place=False))
 
 
 @pytest.fixture(scope="module")
@@ -25,6 +28,11 @@ def model():
 
 @pytest.fixture(scope="module")
 def scripted():
+    return run_scripted(P_LIFT)
+
+
+@pytest.fixture(scope="module")
+def placed():
     return run_scripted(P)
 
 
@@ -196,34 +204,134 @@ def test_torque_rate_limit_holds_on_recorded_states(scripted, model):
         assert np.abs(x[qp.layout["u"]] - u_prev).max() <= rate * (1 + 1e-6)
 
 
+def test_scripted_grasp_lift_and_place_succeeds_with_the_torque_rate_limit(placed):
+    r, mt, c = placed, placed.metrics, P.controller
+    assert P.controller.torque_rate_on
+    assert r.success, r.reason
+    ev = list(r.events.values())
+    assert all(np.isfinite(ev)) and ev == sorted(ev)
+    # every mode is visited, in order, and the placed rule needs its window after the shelf contact
+    assert list(dict.fromkeys(r.mode.tolist())) == [0, 1, 2, SHELF, PLACED]
+    assert r.events["placed"] - r.events["first_shelf_contact"] >= c.place_settle - 1e-9
+    assert mt["lift_mm"] == pytest.approx(1e3 * P.script.lift, abs=5.0)
+    assert abs(mt["place_bottom_mm"]) < 2.0 and abs(mt["place_dx_mm"]) < 5.0
+    assert mt["shelf_peak_force_N"] > P.scene.box_mass * P.scene.g    # the box hits the shelf at speed
+    assert mt["peak_torque_rate_Nm_per_ms"] <= 1.0 + 1e-6
+    # the plates released the box: it rests on the shelf alone at the end
+    last = r.t >= r.t[-1] - REST_WINDOW
+    assert (r.wrench[last][:, :, 2] < c.contact_force_min).all()
+    assert r.support[last][:, 1].mean() == pytest.approx(P.scene.box_mass * P.scene.g, rel=0.02)
+
+
+def _contacts(support_shelf: float, edges) -> PandaContacts:
+    return PandaContacts(wrench=np.zeros((2, 6)), n_plate=np.zeros(2, dtype=int),
+                         support=np.array([0.0, support_shelf, 0.0]), shelf_edges=np.asarray(edges, float))
+
+
+def test_the_placed_rule_fires_on_a_recorded_rest_and_not_on_one_edge(placed):
+    r, c = placed, P.controller
+    last = np.flatnonzero(r.t >= r.t[-1] - REST_WINDOW)
+    assert (r.shelf_edges[last] > c.contact_force_min).all()          # a recorded rest on both halves
+
+    def replay(edges_scale, force_scale=1.0):
+        tr = PandaModeTracker(P)
+        tr.mode = SHELF
+        for i in last:
+            mode = tr.update(float(r.t[i]), _contacts(force_scale * r.support[i, 1], r.shelf_edges[i] * edges_scale))
+        return mode, tr.t_placed
+
+    mode, t_placed = replay(np.ones(2))
+    assert mode == PLACED
+    assert t_placed == pytest.approx(r.t[last[0]] + c.place_settle, abs=1e-9)
+    assert replay(np.array([1.0, 0.0]))[0] == SHELF                    # only the near half carries: tilted
+    assert replay(np.array([0.0, 1.0]))[0] == SHELF
+    assert replay(np.ones(2), force_scale=0.4)[0] == SHELF            # too little of the weight on the shelf
+
+
 def test_without_the_limit_the_switches_jump_more():
-    r = run_scripted(DualPandaParams(controller=P.controller.replace(torque_rate_on=False)), duration=0.45)
+    r = run_scripted(P_LIFT.replace(controller=P.controller.replace(torque_rate_on=False)), duration=0.45)
     assert np.abs(np.diff(r.u, axis=0)).max() > 2 * P.controller.torque_rate * P.sim.dt
 
 
 def test_a_box_out_of_reach_is_a_clear_error_before_any_rollout():
-    far = DualPandaParams(scene=SceneParams(box_x=1.6, table_half=(0.16, 0.16), shelf_x=1.8))
+    far = DualPandaParams(scene=SceneParams(box_x=1.6, table_half=(0.16, 0.16), shelf_x=1.8),
+                          script=P.script.replace(place_x=2.0))
     with pytest.raises(InputError, match="out of the arm's reach"):
         initial_state(far)
 
 
-@pytest.mark.slow
-def test_rs_execution_of_a_small_learned_model_succeeds():
-    from impact_lfd.dual_panda.learning import FREE_NAMES, LIFT_NAMES, demonstrate, learn, run_rs
+@pytest.fixture(scope="module")
+def small_model():
+    from impact_lfd.dual_panda.learning import demonstrate, learn
 
     runs = demonstrate(P, seed=0, n=3)
+    return runs, learn(runs, P)
+
+
+@pytest.mark.slow
+def test_rs_execution_of_a_small_learned_model_places_the_box(small_model):
+    from impact_lfd.dual_panda.learning import FREE_NAMES, LIFT_NAMES, run_rs
+
+    runs, learned = small_model
+    assert all(r.success for r in runs)
     assert len({round(r.t_impact, 3) for r in runs}) > 1          # the noise moves the impact
-    learned = learn(runs, P)
+    assert len({round(r.events["first_shelf_contact"], 3) for r in runs}) > 1    # and the shelf contact
     assert learned.free.names == FREE_NAMES and learned.lift.names == LIFT_NAMES
     assert learned.free.t_fw > learned.t_impact.max() and learned.lift.t_bw < learned.t_impact.min()
+    assert learned.lift.t_fw > learned.t_shelf.max()                # extended past the latest shelf contact
     r = run_rs(P, learned)
     mt = r.metrics
-    assert (r.mode == LIFT).any()
+    assert r.success, r.reason
     assert abs(mt["lift_mm"] - 1e3 * P.script.lift) < 15.0
     assert mt["tilt_deg"] < 0.5
     assert mt["min_normal_force_after_ramp_N"] >= P.controller.lambda_min * 0.99
-    assert mt["slip_mm"] < 1.5
     assert mt["peak_torque_rate_Nm_per_ms"] <= 1.0 + 1e-6
+
+
+@pytest.mark.slow
+def test_the_baselines_differ_from_rs_in_the_error_provider_and_the_phases_only(small_model):
+    from impact_lfd.dual_panda.control import FF_GRASP, ImpactAwarePhases, NoImpactPhases
+    from impact_lfd.dual_panda.learning import CONTROLLERS, LearnedReference, TimeIndexedReference, run_controller
+
+    (ref_rs, ph_rs), (ref_ci, ph_ci), (ref_c, ph_c) = (CONTROLLERS[k] for k in ("rs", "classical_interim",
+                                                                                  "classical"))
+    assert (ref_rs, ref_ci, ref_c) == (LearnedReference, TimeIndexedReference, TimeIndexedReference)
+    assert type(ph_rs(P)) is type(ph_ci(P)) is ImpactAwarePhases and type(ph_c(P)) is NoImpactPhases
+    _, learned = small_model
+    short = 0.5                                                      # past the grasp impact
+    rs, ci, c = (run_controller(P, learned, k, duration=short) for k in ("rs", "classical_interim", "classical"))
+    # before the impact both references are fed back through the same QP; they differ in value only
+    free = rs.t < min(rs.t_impact, ci.t_impact) - 0.01
+    assert (rs.action[free] == "plates").all() and (ci.action[free] == "plates").all()
+    assert np.abs(rs.u[free] - ci.u[free]).max() > 0.0
+    # the impact-aware phases feed forward after the first contact; the textbook tracker does not
+    assert (rs.action == FF_GRASP).any() and (ci.action == FF_GRASP).any() and not (c.action == FF_GRASP).any()
+
+
+@pytest.mark.slow
+def test_the_reversed_scenarios_reverse_the_contact_order_and_rs_places_the_box(small_model):
+    from impact_lfd.dual_panda.learning import run_scenario
+
+    _, learned = small_model
+    plates = run_scenario(P, learned, "plates_reversed")
+    tl, tr = plates.metrics["plate_contact_times"]
+    assert plates.metrics["first_plate"] == "r" and tr < tl                 # r clearly first
+    corners = run_scenario(P, learned, "corners_reversed")
+    tn, tf = corners.metrics["edge_contact_times"]
+    assert corners.metrics["first_edge"] == "far" and tf < tn               # the far half clearly first
+    for r in (plates, corners):
+        assert r.success, r.reason
+        assert r.metrics["peak_torque_rate_Nm_per_ms"] <= 1.0 + 1e-6
+
+
+def test_unknown_dual_panda_scenario_and_controller_are_input_errors():
+    from impact_lfd.dual_panda.learning import run_controller
+    from impact_lfd.dual_panda.scenarios import scenario
+
+    with pytest.raises(InputError, match="unknown dual_panda scenario 'quake'; valid: nominal, offset"):
+        scenario("quake")
+    with pytest.raises(InputError, match="unknown dual_panda controller 'pid'; valid: rs, classical_interim"):
+        run_controller(P, None, "pid")
 
 
 def test_cli_task_errors_are_one_line(capsys):
@@ -232,9 +340,31 @@ def test_cli_task_errors_are_one_line(capsys):
     assert main(["bench", "--task", "nope", "--out", "x.json"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["impact-lfd: error: unknown task 'nope'; valid tasks: planar, dual_panda"]
-    assert main(["demos", "--task", "dual_panda"]) == 2
+    assert main(["reproduce", "--task", "dual_panda"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "does not run the dual_panda task yet" in err[0]
+
+
+@pytest.mark.slow
+def test_demos_learn_execute_task_dual_panda(tmp_path, capsys):
+    from impact_lfd.cli import main
+    from impact_lfd.dual_panda.commands import load_model
+
+    demos, model, run = tmp_path / "d.npz", tmp_path / "m.npz", tmp_path / "r.npz"
+    assert main(["demos", "--task", "dual_panda", "--n", "2", "--seed", "1", "--out", str(demos)]) == 0
+    assert "2/2 succeeded" in capsys.readouterr().out
+    assert main(["learn", "--task", "dual_panda", str(demos), "--out", str(model)]) == 0
+    learned, params = load_model(model)
+    assert params == P and learned.classical is not None and len(learned.t_impact) == 2
+    assert main(["execute", "--task", "dual_panda", str(model), "--scenario", "nominal", "--out", str(run)]) == 0
+    out = capsys.readouterr().out
+    assert "nominal / rs: ok" in out and run.with_suffix(".json").exists()
+    # a scenario this task does not have: one line, exit 2
+    assert main(["execute", "--task", "dual_panda", str(model), "--scenario", "lift_offset", "--out",
+                 str(tmp_path / "x.npz")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["impact-lfd: error: scenario 'lift_offset' does not exist in the dual_panda task; use one of "
+                   "nominal, offset, disturbed, impact_timing_early, impact_timing_late, reversed"]
 
 
 def test_bench_task_dual_panda_reports_the_lifting_step(tmp_path, capsys):
@@ -249,3 +379,13 @@ def test_bench_task_dual_panda_reports_the_lifting_step(tmp_path, capsys):
     assert 0 < res["lift_step_ms_median"] < 5.0
     assert set(res["lift_solve_us_median"]) == {"daqp", "piqp"}
     assert "lifting step" in capsys.readouterr().out
+
+
+def test_a_place_via_point_out_of_reach_is_a_clear_error_before_any_rollout():
+    from impact_lfd.errors import ParameterError
+
+    high = P.replace(script=P.script.replace(clearance=0.6))
+    with pytest.raises(InputError, match=r"box via point 2 .* out of the arms' reach"):
+        initial_state(high)
+    with pytest.raises(ParameterError, match="partly off the shelf"):
+        P.replace(script=P.script.replace(place_x=0.6))

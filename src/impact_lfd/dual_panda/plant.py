@@ -3,7 +3,8 @@
 State: MuJoCo's ``q`` (nq = 21: box free joint, then 7 joints per arm) and
 ``qd`` (nv = 20). Input: the 14 joint torques, arm ``l`` then ``r`` [N m].
 ``f_box`` (optional): a world-frame wrench ``[f (3), m (3)]`` on the box
-centre (scenario disturbances).
+centre; ``f_plates`` (optional, (2, 6)): world-frame wrenches on the plate
+bodies (scenario disturbances and loads).
 
 :meth:`DualPandaPlant.contacts` reports the contact forces in task terms
 (:class:`PandaContacts`): per plate the wrench on the box in the plate frame
@@ -36,11 +37,17 @@ class PandaContacts:
             plate frame at its contact-face centre [N, N m]; f_z > 0 presses.
         n_plate: shape (2,), number of active plate-box contacts.
         support: shape (3,), the normal force of table, shelf and floor on the box [N].
+        shelf_edges: shape (2,), the shelf's normal force on the box's near (box-frame x < 0) and far
+            (x > 0) bottom half [N] (the two "corners" of the planar task, seen along the transport x).
+        depth: shape (2,), per plate the deepest penetration of its contacts with the box [m] (0 without
+            contact): the planar task's indentation delta (4-6, 4-7); > 0 means touching.
     """
 
     wrench: np.ndarray
     n_plate: np.ndarray
     support: np.ndarray
+    shelf_edges: np.ndarray
+    depth: np.ndarray | None = None
 
     @property
     def lambda_N(self) -> np.ndarray:
@@ -68,6 +75,7 @@ class DualPandaPlant(Plant):
         self._support = [m.geom(n).id for n in ("table", "shelf", "floor")]
         self._box_geom = m.geom("box").id
         self._box_body = m.body("box").id
+        self._plate_bodies = [m.body(f"{a}_plate").id for a in ARMS]
         self._f6 = np.zeros(6)
         mujoco.mj_forward(m, self.data)
 
@@ -85,7 +93,7 @@ class DualPandaPlant(Plant):
         d.time = float(state.t)
         mujoco.mj_forward(self.model, d)
 
-    def step(self, u: np.ndarray, f_box: np.ndarray | None = None) -> None:
+    def step(self, u: np.ndarray, f_box: np.ndarray | None = None, f_plates: np.ndarray | None = None) -> None:
         d, m = self.data, self.model
         u = np.asarray(u, dtype=float)
         if u.shape != (self.nu,):
@@ -97,6 +105,9 @@ class DualPandaPlant(Plant):
             d.xfrc_applied[self._box_body] = np.asarray(f_box, dtype=float).reshape(6)
         else:
             d.xfrc_applied[self._box_body] = 0.0
+        fp = np.zeros((2, 6)) if f_plates is None else np.asarray(f_plates, dtype=float).reshape(2, 6)
+        for k, b in enumerate(self._plate_bodies):
+            d.xfrc_applied[b] = fp[k]
         t0 = d.time
         for _ in range(self._substeps):
             mujoco.mj_step(m, d)
@@ -121,7 +132,10 @@ class DualPandaPlant(Plant):
         wrench = np.zeros((2, 6))
         n_plate = np.zeros(2, dtype=int)
         support = np.zeros(3)
+        edges = np.zeros(2)
+        depth = np.zeros(2)
         f6 = self._f6
+        shelf = self._support[1]
         for k in range(d.ncon):
             c = d.contact[k]
             if c.efc_address < 0:
@@ -143,6 +157,12 @@ class DualPandaPlant(Plant):
                 wrench[z, :3] += R.T @ F
                 wrench[z, 3:] += R.T @ np.cross(c.pos - p, F)
                 n_plate[z] += 1
+                depth[z] = max(depth[z], -float(c.dist))
             elif other in self._support:
                 support[self._support.index(other)] += F[2]
-        return PandaContacts(wrench=wrench, n_plate=n_plate, support=support)
+                if other == shelf:
+                    # which bottom half: the contact point's x in the box frame
+                    Rb = d.xmat[self._box_body].reshape(3, 3)
+                    xb = float(Rb[:, 0] @ (c.pos - d.xpos[self._box_body]))
+                    edges[int(xb > 0.0)] += F[2]
+        return PandaContacts(wrench=wrench, n_plate=n_plate, support=support, shelf_edges=edges, depth=depth)
