@@ -54,3 +54,54 @@ def test_tiny_grid_writes_every_key_and_resumes(tmp_path, monkeypatch):
     n = len((tmp_path / "ablation.jsonl").read_text().splitlines())
     ablate(tmp_path, [0], ["baumgarte_kd"], workers=1, scenarios=["nominal"], progress=False)
     assert len((tmp_path / "ablation.jsonl").read_text().splitlines()) == n == 1
+
+
+def test_the_default_run_is_made_once_and_filed_under_every_departure(tmp_path, monkeypatch):
+    """Each departure at its default is the same (parameters, seed): one job, one row per departure."""
+    from concurrent.futures import Future
+
+    import impact_lfd.ablation as A
+    import impact_lfd.pipeline as P
+
+    calls = []
+
+    def fake_job(name, value, seed, params_dict, scenarios):
+        calls.append((name, value, seed))
+        return {"departure": name, "value": value, "seed": seed, "demo_success": [True],
+                "rs": {"nominal": {"success": True, "failure": None, "first_impact_phase_s": 0.05,
+                                   "peak_input_N": 10.0 + value}}}
+
+    class Inline:                                   # an executor that runs each job at submit
+        def __init__(self, *a, **k):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *a):
+            return False
+
+        def submit(self, fn, *args):
+            f = Future()
+            f.set_result(fn(*args))
+            return f
+
+    p = Params()
+    ee, corner = p.departures.ee_joint_damping, p.departures.ground_damping
+    monkeypatch.setattr(A, "_job", fake_job)
+    monkeypatch.setattr(P, "make_pool", Inline)
+    monkeypatch.setitem(A.DEPARTURES, "ee_damping", A.replace_grid("ee_damping", (50.0, ee)))
+    monkeypatch.setitem(A.DEPARTURES, "corner_damping", A.replace_grid("corner_damping", (0.0, corner)))
+    res = ablate(tmp_path, [0, 1], ["ee_damping", "corner_damping"], scenarios=["nominal"], progress=False)
+    assert len(calls) == 6                          # 8 (departure, value, seed), the defaults shared per seed
+    rows = [json.loads(ln) for ln in (tmp_path / "ablation.jsonl").read_text().splitlines()]
+    assert len(rows) == 8
+    shared = [r for r in rows if "same_run_as" in r]
+    assert len(shared) == 2 and all(r["rs"]["nominal"]["peak_input_N"] == 10.0 + ee for r in shared)
+    assert res["departures"]["corner_damping"]["peak_input_N"][str(corner)] == [10.0 + ee, 10.0 + ee]
+    # resumed with a row lost: the same run already on file serves it, no job runs
+    (tmp_path / "ablation.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows
+                                                     if not (r["departure"] == "corner_damping"
+                                                             and r["value"] == corner and r["seed"] == 1)))
+    ablate(tmp_path, [0, 1], ["ee_damping", "corner_damping"], scenarios=["nominal"], progress=False)
+    assert len(calls) == 6 and len((tmp_path / "ablation.jsonl").read_text().splitlines()) == 8

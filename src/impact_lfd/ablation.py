@@ -207,14 +207,35 @@ def ablate(out_dir, seeds: list[int], names: Sequence[str] | None = None, params
     done = {_key(r) for r in rows}
     todo = [(n, v, s) for n in names for v in DEPARTURES[n].values for s in seeds
             if (n, json.dumps(v), s) not in done]
-    if todo:
+    # every departure at its default value is the same run (the defaults): run each distinct
+    # (parameters, seed) once and file its row under every (departure, value) that asks for it
+    def config(n, v, s) -> str:
+        return json.dumps([DEPARTURES[n].apply(params, v).to_dict(), s], sort_keys=True)
+
+    have = {config(r["departure"], r["value"], r["seed"]): r for r in rows if r["departure"] in DEPARTURES}
+    groups: dict[str, list[tuple]] = {}
+    for job in todo:
+        groups.setdefault(config(*job), []).append(job)
+    if groups:
         with make_pool(workers) as pool, RowWriter(rows_path) as f:
-            futs = [pool.submit(_job, n, v, s, params.to_dict(), scenarios) for n, v, s in todo]
+            def file(row, jobs):
+                for n, v, s in jobs:
+                    r = dict(row, departure=n, value=v, seed=s)
+                    if (n, v) != (row["departure"], row["value"]):
+                        r["same_run_as"] = [row["departure"], row["value"]]
+                    f.write(r)
+                    rows.append(r)
+
+            futs = {}
+            for key, jobs in groups.items():
+                if key in have:                        # resumed: the same run is already recorded
+                    file(have[key], jobs)
+                else:
+                    futs[pool.submit(_job, *jobs[0], params.to_dict(), scenarios)] = jobs
             for fut in tqdm(as_completed(futs), total=len(futs), desc="ablation", unit="job",
                             disable=not progress):
-                row = fut.result()
-                f.write(row)
-                rows.append(row)
+                jobs = futs[fut]
+                file(fut.result(), jobs)
     res = summarize(rows, seeds, names, scenarios, params)
     write_json(out / "ablation.json", res)
     plot_ablation(res, out / "ablation.png")
