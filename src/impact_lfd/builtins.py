@@ -26,10 +26,10 @@ def _contact(params, initial_mode=(0, 0)):
     return ModeTracker(params, initial_mode)
 
 
-def _observer(params):
+def _observer(params, thresholds=None):
     from impact_lfd.detectors import MomentumObserver
 
-    return MomentumObserver(params)
+    return MomentumObserver(params, thresholds)
 
 
 def _jerk(params, bounds=None):

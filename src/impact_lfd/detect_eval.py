@@ -6,8 +6,10 @@ detector (the thesis's rules on the simulator's indentations): these give the
 reference events. Each kinematic detector (:func:`impact_lfd.detectors.kinematic_names`)
 then runs *offline* over the same logs -- it reads only t, q, qd and u, never
 the contacts -- without and with sensor noise (``DetectorParams.eval_noise_pos``,
-``eval_noise_vel``). The ``jerk`` detector's bounds are learned from that seed's
-demonstrations (with the same noise).
+``eval_noise_vel``). The ``jerk`` detector's bounds and the ``observer``'s
+thresholds are learned from that seed's demonstrations (with the same noise):
+:func:`impact_lfd.detectors.learn_jerk_bounds`,
+:func:`impact_lfd.detectors.learn_observer_thresholds`.
 
 A detected event within ``DetectorParams.match_window`` of the reference one
 matches it (its timing error counts); otherwise the reference event counts as
@@ -25,7 +27,10 @@ rules give on the same run's contact readout.
     {"seeds": [...], "scenarios": [...], "noise": {"pos_std_m": .., "vel_std_mps": ..},
      "detectors": {NAME: {"events": n, "missed": n, "false": n, "mean_abs_error_s": .., "max_abs_error_s": ..,
                           "by_event": {EVENT: {same keys}}, "noisy": {same keys, "by_event"}}},
-     "best": NAME, "jerk_bounds": {...}, "online": {"detector": NAME, "seed": 0, "runs": {SCENARIO:
+     "tolerance_s": .., "truth_sensitivity": {"1um": n events that move > tolerance under delta > +-1 um, ...},
+     (each detector also: "beyond_tolerance": [{"seed", "run", "event", "error_s", "truth_moves_at_m"}]),
+     "best": NAME, "jerk_bounds": {...}, "observer_thresholds": {"clean"|"noisy": {"ee_min", "ee_max",
+        "corner_min", "corner_max"}}, "online": {"detector": NAME, "seed": 0, "runs": {SCENARIO:
         {"clean": {"success": .., "failure": .., "events": {..}, "contact_events": {..}, "error_s": {..}},
          "noisy": {...}}}}}
 
@@ -55,16 +60,24 @@ def noisy_params(params: Params, seed: int = 0) -> Params:
                                              sensor_noise_seed=int(seed)))
 
 
+#: what each kinematic detector learns from demonstrations: name -> (learner, keyword of its factory)
+def _learners():
+    from impact_lfd.detectors import learn_jerk_bounds, learn_observer_thresholds
+
+    return {"jerk": (learn_jerk_bounds, "bounds"), "observer": (learn_observer_thresholds, "thresholds")}
+
+
 def make_detector(name: str, params: Params, demos=None, bounds=None):
-    """The registered detector ``name``; ``jerk`` learns its bounds from ``demos`` if given."""
-    from impact_lfd.detectors import learn_jerk_bounds
+    """The registered detector ``name``; ``jerk`` (bounds) and ``observer`` (thresholds) learn their
+    settings from ``demos`` if given, or take ``bounds`` (the learned values) as they are."""
     from impact_lfd.registry import DETECTORS
 
     factory = DETECTORS.get(name)
-    if name == "jerk":
+    learner = _learners().get(name)
+    if learner is not None:
         if bounds is None and demos is not None:
-            bounds = learn_jerk_bounds(demos, params)
-        return factory(params, bounds=bounds)
+            bounds = learner[0](demos, params)
+        return factory(params, **{learner[1]: bounds})
     return factory(params)
 
 
@@ -72,8 +85,12 @@ def _events(ev: dict) -> dict:
     return {e: (None if v is None or not math.isfinite(v) else float(v)) for e, v in ev.items()}
 
 
-def contact_events(log, params: Params) -> dict:
-    """The contact rules (4-25..4-28) on a log's contact readout (for runs a kinematic detector drove)."""
+def contact_events(log, params: Params, shift: float = 0.0) -> dict:
+    """The contact rules (4-25..4-28) on a log's contact readout (for runs a kinematic detector drove).
+
+    ``shift`` [m]: the contact condition is delta > shift instead of delta > 0 (the sensitivity of the
+    reference events, ``DetectorParams.truth_shifts``).
+    """
     from impact_lfd.kinematics import corners_world, ee_alongside
     from impact_lfd.modes import ModeTracker
 
@@ -83,28 +100,47 @@ def contact_events(log, params: Params) -> dict:
         q = log.q[n]
         c = corners_world(q, mp)
         on_shelf = np.array([False, False, c[0, 0] >= mp.x_shelf, c[1, 0] >= mp.x_shelf])
-        tr.update_flags(float(log.t[n]), log.delta[n], on_shelf, ee_alongside(q, mp))
+        tr.update_flags(float(log.t[n]), log.delta[n] - shift, on_shelf, ee_alongside(q, mp))
     return _events(tr.events)
 
 
+def truth_moves(log, params: Params) -> dict[str, float | None]:
+    """Per event: the smallest of ``DetectorParams.truth_shifts`` [m] under which the contact-derived
+    event (delta > +-shift) moves by more than ``tolerance`` (or is lost); None if none does."""
+    ref = _events(log.events)
+    tol = params.detector.tolerance
+    out: dict[str, float | None] = {e: None for e in EVENTS}
+    for s in sorted(params.detector.truth_shifts):
+        for sign in (1.0, -1.0):
+            ev = contact_events(log, params, sign * s)
+            for e in EVENTS:
+                if out[e] is None and ref[e] is not None and (ev[e] is None or abs(ev[e] - ref[e]) > tol):
+                    out[e] = s
+    return out
+
+
 def _offline(logs, kinds, names, params, demos, seed) -> list[dict]:
-    from impact_lfd.detectors import detect_offline, learn_jerk_bounds
+    from impact_lfd.detectors import detect_offline
 
     runs = []
-    bounds = {"clean": learn_jerk_bounds(demos, params), "noisy": learn_jerk_bounds(demos, noisy_params(params, seed))}
+    learners = _learners()
+    # each detector's learned settings, from this seed's demonstrations without and with the sensor noise
+    learned = {name: {"clean": learners[name][0](demos, params),
+                      "noisy": learners[name][0](demos, noisy_params(params, seed))}
+               for name in names if name in learners}
     for j, (lg, (kind, label)) in enumerate(zip(logs, kinds, strict=True)):
         run = {"kind": kind, "name": label, "truth": _events(lg.events), "first_ee": lg.first_ee,
-               "first_corner": lg.first_corner, "detected": {}}
+               "first_corner": lg.first_corner, "truth_moves_m": truth_moves(lg, params), "detected": {}}
         for name in names:
             run["detected"][name] = {}
             for noise in ("clean", "noisy"):
                 p = params if noise == "clean" else noisy_params(params, 1000 * seed + j)
-                det = make_detector(name, p, bounds=bounds[noise] if name == "jerk" else None)
+                det = make_detector(name, p, bounds=learned[name][noise] if name in learned else None)
                 r = detect_offline(det, lg)
                 run["detected"][name][noise] = {"events": r["events"], "first_ee": r["first_ee"],
                                                 "first_corner": r["first_corner"]}
         runs.append(run)
-    return runs, bounds
+    return runs, learned
 
 
 def seed_job(seed: int, params_dict: dict, scenarios: list[str], names: list[str]) -> dict[str, Any]:
@@ -126,8 +162,10 @@ def seed_job(seed: int, params_dict: dict, scenarios: list[str], names: list[str
             kinds.append(("rs", sc))
     except ImpactLfdError as e:
         row["error"] = f"{type(e).__name__}: {e}"
-    row["runs"], bounds = _offline(logs, kinds, names, params, demos, seed)
-    row["jerk_bounds"] = {k: list(v) for k, v in bounds.items()}
+    row["runs"], learned = _offline(logs, kinds, names, params, demos, seed)
+    for name, key in (("jerk", "jerk_bounds"), ("observer", "observer_thresholds")):
+        if name in learned:
+            row[key] = {k: list(v) for k, v in learned[name].items()}
     return row
 
 
@@ -205,16 +243,35 @@ def summarize(rows: list[dict], seeds: list[int], names: list[str], scenarios: l
                                     "rs": sum(r["kind"] == "rs" for row in seed_rows for r in row["runs"])},
                            "errors": [f"seed {r['seed']}: {r['error']}" for r in seed_rows if "error" in r],
                            "detectors": {}}
+    tol = params.detector.tolerance
+    out["tolerance_s"] = tol
+    allruns = [(row["seed"], r) for row in seed_rows for r in row["runs"]]
+    if allruns and all("truth_moves_m" in r for _, r in allruns):
+        # how many reference events move by more than the tolerance when delta > 0 becomes delta > +-s
+        out["truth_sensitivity"] = {f"{s * 1e6:g}um": sum(1 for _, r in allruns for e in EVENTS
+                                                          if r["truth_moves_m"][e] is not None
+                                                          and r["truth_moves_m"][e] <= s)
+                                    for s in sorted(params.detector.truth_shifts)}
     for name in names:
         d = _block(seed_rows, name, "clean", window)
         d["noisy"] = _block(seed_rows, name, "noisy", window)
+        # every event detected more than the tolerance off (or not at all) without noise
+        d["beyond_tolerance"] = [
+            {"seed": seed, "run": r["name"], "event": e,
+             "error_s": None if r["detected"][name]["clean"]["events"][e] is None
+             else r["detected"][name]["clean"]["events"][e] - r["truth"][e],
+             "truth_moves_at_m": r.get("truth_moves_m", {}).get(e)}
+            for seed, r in allruns for e in EVENTS if r["truth"][e] is not None
+            and (r["detected"][name]["clean"]["events"][e] is None
+                 or abs(r["detected"][name]["clean"]["events"][e] - r["truth"][e]) > tol + 1e-9)]
         out["detectors"][name] = d
     out["best"] = best_detector(out["detectors"]) if names else None
-    jb = [row["jerk_bounds"] for row in seed_rows if "jerk_bounds" in row]
-    if jb:
-        out["jerk_bounds"] = {k: {"ee_max": max(b[k][0] for b in jb), "corner_max": max(b[k][1] for b in jb),
-                                  "ee_min": min(b[k][0] for b in jb), "corner_min": min(b[k][1] for b in jb)}
-                              for k in ("clean", "noisy")}
+    for key in ("jerk_bounds", "observer_thresholds"):
+        jb = [row[key] for row in seed_rows if key in row]
+        if jb:
+            out[key] = {k: {"ee_max": max(b[k][0] for b in jb), "corner_max": max(b[k][1] for b in jb),
+                            "ee_min": min(b[k][0] for b in jb), "corner_min": min(b[k][1] for b in jb)}
+                        for k in ("clean", "noisy")}
     online = [r for r in rows if r.get("key") == "online"]
     out["online"] = online[-1] if online else None
     if out["online"]:
@@ -309,4 +366,5 @@ def detect_eval(out_dir, seeds: list[int], params: Params | None = None, workers
     return res
 
 
-__all__ = ["best_detector", "contact_events", "detect_eval", "make_detector", "noisy_params", "plot", "summarize"]
+__all__ = ["best_detector", "contact_events", "detect_eval", "make_detector", "noisy_params", "plot", "summarize",
+           "truth_moves"]

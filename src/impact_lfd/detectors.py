@@ -48,8 +48,8 @@ import numpy as np  # noqa: E402
 from impact_lfd.errors import InputError  # noqa: E402
 from impact_lfd.log import DONE, EVENTS, FREE, IMPACT1, IMPACT2, LIFT  # noqa: E402
 
-__all__ += ["KinematicDetector", "MomentumObserver", "JerkBound", "learn_jerk_bounds", "detect_offline",
-            "kinematic_names"]
+__all__ += ["KinematicDetector", "MomentumObserver", "JerkBound", "learn_jerk_bounds", "learn_observer_thresholds",
+            "detect_offline", "kinematic_names"]
 
 #: relative tolerance on the sampling period a kinematic detector accepts
 _DT_RTOL = 1e-3
@@ -172,24 +172,36 @@ class MomentumObserver(KinematicDetector):
     The robot's own model of each end effector on its x/y slides (the model of
     eq. 4-2 without the contact terms): m_j qdd_j = u_j + m_j g - D qd_j + f_ext,j
     with g = [0, -g] and D the slide damping (``Departures.ee_joint_damping``).
-    The discrete observer on the momentum p_j = m_j qd_j,
+    Integrated over one control period (n-1, n] with u held, this is the
+    momentum balance
 
-        f^_j[n] = (p_j[n] - p_j[n-1]) / dt - u_j[n-1] - m_j g + D qd_j[n],
+        m_j (qd_j[n] - qd_j[n-1]) = dt (u_j[n-1] + m_j g) - D int qd_j dt + int f_ext,j dt,
+
+    so the period's mean external force is
+
+        f^_j[n] = m_j (qd_j[n] - qd_j[n-1]) / dt - u_j[n-1] - m_j g + D I_j[n] / dt,
         r_j[n]  = r_j[n-1] + a (f^_j[n] - r_j[n-1]),   a = K dt / (1 + K dt),
 
-    is the standard first-order momentum observer r = K (p - int(u + m g - D qd + r))
-    sampled at dt; r_j estimates the external force on end effector j. Its
-    push into the box is the component along the box side's inward normal
-    (the box's x axis from the camera's theta_b): contact when it exceeds
-    ``ee_force_threshold``.
+    the standard first-order momentum observer r = K (p - int(u + m g - D qd + r))
+    sampled at dt. The damping impulse I_j = int qd_j dt over the period is the
+    position increment q_j[n] - q_j[n-1], exactly (for any motion, and for
+    MuJoCo's implicit substeps); with position noise (``sensor_noise_pos`` > 0)
+    that costs D sqrt(2) sigma_p / dt of force noise (14 N at 1e-4 m), and the
+    trapezoidal rule on the measured velocities, dt (qd[n-1] + qd[n]) / 2, is
+    used instead (``DetectorParams.observer_damping_impulse``). r_j estimates the
+    mean external force on end effector j over the period; its push into the
+    box is the component along the box side's inward normal (the box's x axis
+    from the camera's theta_b): contact when it exceeds the end-effector
+    threshold.
 
     The box: with the camera's box twist, the same residual on the box's
     momentum, m_b a_b - m_b g + r_1 + r_2 (the end effectors push on the box with
-    -r_j) and I_b thetadd_b + sum_j (p_j - c) x r_j, estimates the wrench of the
-    support. Split into vertical forces at the two bottom corners (two equations,
-    force and moment about the centre, friction moment taken at the corners' mean
-    height), a corner over the shelf is supported when its force exceeds
-    ``shelf_force_threshold``.
+    -r_j, at their points q_j, the contact points of eqs. 4-6, 4-7) and
+    I_b thetadd_b + sum_j (q_j - c) x r_j, estimates the wrench of the support.
+    Split into vertical forces at the two bottom corners (two equations, force
+    and moment about the centre, friction moment taken at the corners' mean
+    height), a corner over the shelf is supported when its force exceeds the
+    corner threshold.
 
     Events: the rules of the contact detector (4-25..4-28) on these estimates:
     first_ee_contact when either push crosses its threshold; grasp_complete
@@ -198,25 +210,33 @@ class MomentumObserver(KinematicDetector):
     for Delta_im. ``first_ee`` / ``first_corner``: the larger estimate at the
     entering sample.
 
-    With sensor noise the thresholds rise by ``noise_sigmas`` standard
-    deviations of the residual's noise (from the known velocity noise std).
+    Thresholds: ``thresholds=(ee, corner)`` [N], as learned from demonstrations
+    by :func:`learn_observer_thresholds`; without them ``ee_force_threshold`` and
+    ``shelf_force_threshold``, raised with sensor noise by ``noise_sigmas``
+    standard deviations of the residual's noise (from the known velocity noise
+    std).
     """
 
     name = "observer"
 
-    def __init__(self, params):
+    def __init__(self, params, thresholds: tuple[float, float] | None = None):
         super().__init__(params)
         K = float(self.dp.observer_gain_noisy if self.noise[1] > 0 else self.dp.observer_gain)
         dt = self.dt
         self.alpha = K * dt / (1.0 + K * dt)
-        sv = self.noise[1]
-        # std of the filtered residual for white velocity noise: m sqrt(2) sv / dt * sqrt(a / (2 - a))
-        gain = math.sqrt(2.0) * sv / dt * math.sqrt(self.alpha / (2.0 - self.alpha))
-        m_ee = max(self.mp.m_1, self.mp.m_2)
-        s = self.dp.noise_sigmas
-        self.thr_ee = float(self.dp.ee_force_threshold) + s * m_ee * gain
-        # a corner's force: about the box's total vertical force (m_b and both end effectors' noise)
-        self.thr_corner = float(self.dp.shelf_force_threshold) + s * math.sqrt(self.mp.m_b**2 + 2 * m_ee**2) * gain
+        mode = self.dp.observer_damping_impulse
+        self.damping_impulse = ("velocity" if self.noise[0] > 0 else "position") if mode == "auto" else mode
+        if thresholds is not None:
+            self.thr_ee, self.thr_corner = (float(x) for x in thresholds)
+        else:
+            sv = self.noise[1]
+            # std of the filtered residual for white velocity noise: m sqrt(2) sv / dt * sqrt(a / (2 - a))
+            gain = math.sqrt(2.0) * sv / dt * math.sqrt(self.alpha / (2.0 - self.alpha))
+            m_ee = max(self.mp.m_1, self.mp.m_2)
+            s = self.dp.noise_sigmas
+            self.thr_ee = float(self.dp.ee_force_threshold) + s * m_ee * gain
+            # a corner's force: about the box's total vertical force (m_b and both end effectors' noise)
+            self.thr_corner = float(self.dp.shelf_force_threshold) + s * math.sqrt(self.mp.m_b**2 + 2 * m_ee**2) * gain
         self.m = np.array([self.mp.m_1, self.mp.m_1, self.mp.m_2, self.mp.m_2])
         self.mg = self.m * np.array([0.0, -self.mp.g, 0.0, -self.mp.g])
         self.D = float(params.departures.ee_joint_damping)
@@ -237,30 +257,31 @@ class MomentumObserver(KinematicDetector):
         self._prev = (q, qd)
         dt, a, mp = self.dt, self.alpha, self.mp
         v, v0 = qd[3:7], qd0[3:7]
-        f_ee = self.m * (v - v0) / dt - u - self.mg + self.D * v
+        if self.damping_impulse == "position":
+            impulse = q[3:7] - q0[3:7]                          # int qd dt, exactly
+        else:
+            impulse = 0.5 * dt * (v0 + v)                       # trapezoidal rule
+        f_ee = self.m * (v - v0) / dt - u - self.mg + self.D * impulse / dt
         self.r_ee += a * (f_ee - self.r_ee)
         # box: support wrench = m_b a_b - m_b g + sum_j f_ext,j (about the box centre)
         ab = (qd[0:3] - qd0[0:3]) / dt
         c = q[0:2]
-        th = q[2]
-        nx = np.array([math.cos(th), math.sin(th)])          # the box's x axis: EE 1's side normal, inwards
-        rad = mp.ee_radius
-        p1 = q[3:5] + rad * nx                               # contact points on the sides
-        p2 = q[5:7] - rad * nx
         f1, f2 = f_ee[0:2], f_ee[2:4]
         fx = mp.m_b * ab[0] + f1[0] + f2[0]
         fy = mp.m_b * ab[1] + mp.m_b * mp.g + f1[1] + f2[1]
-        tau = mp.I_b * ab[2] + _cross(p1 - c, f1) + _cross(p2 - c, f2)
+        # the end effectors act on the box at their points q_j (the contact points of 4-6, 4-7)
+        tau = mp.I_b * ab[2] + _cross(q[3:5] - c, f1) + _cross(q[5:7] - c, f2)
         self.r_box += a * (np.array([fx, fy, tau]) - self.r_box)
         return self.r_ee, self.r_box
 
-    def _step(self, t, q, qd, u) -> None:
+    def estimates(self, q, qd, u) -> tuple[np.ndarray, np.ndarray]:
+        """Update the residuals with one sample; return (push (2,), corner_force (2,)) [N]."""
         r, rb = self.residuals(q, qd, u)
         th = q[2]
         nx = np.array([math.cos(th), math.sin(th)])
         # the box pushes end effector 1 along -x_B, end effector 2 along +x_B
         self.push = np.array([-float(r[0:2] @ nx), float(r[2:4] @ nx)])
-        corners, over = self.corners_over_shelf(q)
+        corners = self._corners(q)
         xb, yb = q[0], q[1]
         rx = corners[:, 0] - xb
         ry = float(corners[:, 1].mean() - yb)
@@ -271,6 +292,16 @@ class MomentumObserver(KinematicDetector):
         n4 = (m_v - rx[0] * fy) / span if abs(span) > 1e-9 else fy / 2
         n3 = fy - n4
         self.corner_force = np.array([n3, n4])
+        return self.push, self.corner_force
+
+    def _corners(self, q):
+        from impact_lfd.kinematics import corners_world
+
+        return corners_world(q, self.mp)
+
+    def _step(self, t, q, qd, u) -> None:
+        self.estimates(q, qd, u)
+        over = self._corners(q)[:, 0] >= self.mp.x_shelf
         on_ee = self.push > self.thr_ee
         on_c = (self.corner_force > self.thr_corner) & over
         m = self.mode
@@ -291,6 +322,85 @@ class MomentumObserver(KinematicDetector):
         elif m == IMPACT2:
             if self._pair.update(t, on_c[0], on_c[1]):                # (4-28)
                 self._enter(DONE, "placed", t)
+
+
+def learn_observer_thresholds(logs, params) -> tuple[float, float]:
+    """The ``observer``'s contact thresholds (end effector, corner) [N] from labelled demonstrations.
+
+    The demonstrations come with contact labels (their indentations, the
+    thesis's delta > 0 of 4-25..4-28); the observer runs over them seeing only
+    kinematics (with the params' sensor noise, as it will in use):
+
+    * floor: the largest |estimate| where the contact is known to be open -- an
+      end effector in free motion (before 2 samples ahead of first_ee_contact),
+      a corner over the shelf while lifting (10 ms after grasp_complete to 2
+      samples ahead of first_shelf_contact) -- times
+      ``DetectorParams.observer_floor_margin``: the residual's model error and
+      noise, below which no estimate is evidence of contact;
+    * threshold: the value at or above the floor that misclassifies the fewest
+      samples of the impact phases (from first contact to the event, widened by
+      ``observer_learn_pad`` each side), contact meaning delta > 0 at the
+      sample (an end effector level with its side, a corner over the shelf):
+      a one-feature classifier of the labels the events are defined on. The
+      observer's estimate is the mean force over the sampling period, the label
+      the indentation at its end; where a contact opens or closes within the
+      period the two disagree, and the threshold settles that trade-off from
+      the data.
+    """
+    from impact_lfd.kinematics import ee_alongside
+
+    det = MomentumObserver(params, thresholds=(math.inf, math.inf))
+    dp = params.detector
+    dt = params.sim.dt
+    pad = float(dp.observer_learn_pad)
+    floor = [0.0, 0.0]
+    xs: tuple[list, list] = ([], [])
+    ys: tuple[list, list] = ([], [])
+    for lg in logs:
+        det.reset()
+        ev = lg.events
+        if not all(math.isfinite(ev[e]) for e in EVENTS):
+            continue
+        t1 = ev["first_ee_contact"] - 2 * dt
+        g0 = ev["grasp_complete"] + 0.01
+        s1 = ev["first_shelf_contact"] - 2 * dt
+        w1 = (ev["first_ee_contact"] - pad, ev["grasp_complete"] + pad)
+        w2 = (ev["first_shelf_contact"] - pad, ev["placed"] + pad)
+        for n in range(len(lg)):
+            t = float(lg.t[n])
+            det.observe(t, lg.q[n], lg.qd[n], None, None if n == 0 else lg.u[n - 1])
+            if n < 2:
+                continue
+            over = det._corners(lg.q[n])[:, 0] >= det.mp.x_shelf
+            if t < t1:
+                floor[0] = max(floor[0], float(np.abs(det.push).max()))
+            elif g0 < t < s1 and over.any():
+                floor[1] = max(floor[1], float(np.abs(det.corner_force[over]).max()))
+            if w1[0] <= t <= w1[1]:
+                al = ee_alongside(lg.q[n], det.mp)
+                for j in range(2):
+                    xs[0].append(det.push[j])
+                    ys[0].append(bool(lg.delta[n, j] > 0 and al[j]))
+            if w2[0] <= t <= w2[1]:
+                for j in range(2):
+                    if over[j]:
+                        xs[1].append(det.corner_force[j])
+                        ys[1].append(bool(lg.delta[n, 2 + j] > 0))
+            if t > w2[1]:
+                break
+    if not xs[0] or not xs[1]:
+        raise InputError("learn_observer_thresholds: the demonstrations hold no complete impact phases "
+                         "(every event of 4-25..4-28)")
+    out = []
+    for k in range(2):
+        f = floor[k] * float(dp.observer_floor_margin)
+        x, y = np.array(xs[k]), np.array(ys[k], dtype=bool)
+        cand = np.unique(np.concatenate([[f], x[x > f]]))
+        xp, xn = np.sort(x[y]), np.sort(x[~y])
+        # misclassified: contacts at or below the threshold, open contacts above it
+        err = np.searchsorted(xp, cand, side="right") + (len(xn) - np.searchsorted(xn, cand, side="right"))
+        out.append(float(cand[int(np.argmin(err))]))
+    return out[0], out[1]
 
 
 def _larger(x, on) -> str:

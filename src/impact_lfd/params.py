@@ -25,6 +25,8 @@ from impact_lfd.errors import ParameterError
 
 #: the choices of ``Departures.loop_point``
 LOOP_POINTS = ("grasp", "current")
+#: how the momentum observer takes the slide damping's impulse (DetectorParams.observer_damping_impulse)
+DAMPING_IMPULSES = ("auto", "position", "velocity")
 
 # --------------------------------------------------------------------------
 # validation helpers
@@ -475,13 +477,28 @@ class DetectorParams(_Validated):
             the end of a micro impact by ~1.5 ms per 1000 1/s (measured).
         observer_gain_noisy: the gain used when the sensors are noisy
             (``sensor_noise_vel`` > 0) [1/s].
+        observer_damping_impulse: how the observer takes the slide damping's
+            impulse D int qd dt over a period: ``"position"`` -- D (q[n] - q[n-1]),
+            exact; ``"velocity"`` -- the trapezoidal rule D dt (qd[n-1] + qd[n]) / 2;
+            ``"auto"`` -- position unless the positions are noisy
+            (``sensor_noise_pos`` > 0: the difference of two noisy positions costs
+            D sqrt(2) sigma_p / dt of force noise).
         ee_force_threshold: estimated normal push on an end effector above which it
-            is in contact [N] (model error of the residual in free motion, seed 0: <= 0.12 N).
-        shelf_force_threshold: estimated normal force of a box corner over the
-            shelf above which it is supported [N] (model error while lifting over the shelf, seed 0: <= 0.23 N).
-        noise_sigmas: with sensor noise, the thresholds are raised by this many
-            standard deviations of the residual's noise (the robot knows its
-            sensors' noise).
+            is in contact [N], when the thresholds are not learned from demonstrations
+            (:func:`impact_lfd.detectors.learn_observer_thresholds`, which
+            ``detect-eval`` uses).
+        shelf_force_threshold: the same for the normal force of a box corner over
+            the shelf [N].
+        noise_sigmas: with sensor noise, these two fixed thresholds are raised by
+            this many standard deviations of the residual's noise (the robot knows
+            its sensors' noise); learned thresholds see the noise in the
+            demonstrations instead.
+        observer_floor_margin: a learned observer threshold is at least this
+            times the largest estimate the demonstrations show where the contact is
+            known to be open (free motion, lifting over the shelf).
+        observer_learn_pad: the impact-phase samples a learned observer threshold
+            classifies run from this before the phase's first contact to this after
+            its end event [s].
         jerk_margin: the jerk bound is the largest jerk of the demonstrations'
             free motion (end effectors) and lifting over the shelf (box corners)
             times this margin.
@@ -492,15 +509,25 @@ class DetectorParams(_Validated):
             measured position [m, rad] and velocity [m/s, rad/s]; 0: none.
         sensor_noise_seed: seed of that noise (each rollout restarts it).
         eval_noise_pos, eval_noise_vel: the noise ``detect-eval`` tests with.
+        truth_shifts: ``detect-eval`` also reruns the contact rules with the
+            contact condition delta > +-s for each s here [m], to show how far a
+            reference event moves under a change of the indentation by micrometres
+            (a contact whose force dips to almost zero, or separates for a sample)
+            [m].
+        tolerance: the timing error ``detect-eval`` reports each event beyond [s]
+            (with how far the reference itself moves under ``truth_shifts``).
         match_window: a detected event within this of the contact-derived one
             matches it; otherwise it counts as missed and false [s].
     """
 
     observer_gain: float = 1e6
     observer_gain_noisy: float = 200.0
+    observer_damping_impulse: str = "auto"
     ee_force_threshold: float = 1.0
     shelf_force_threshold: float = 1.0
     noise_sigmas: float = 4.0
+    observer_floor_margin: float = 1.5
+    observer_learn_pad: float = 0.005
     jerk_margin: float = 1.5
     jerk_bound_ee: float = 2.0e3
     jerk_bound_corner: float = 2.0e3
@@ -509,13 +536,20 @@ class DetectorParams(_Validated):
     sensor_noise_seed: int = 0
     eval_noise_pos: float = 1e-4
     eval_noise_vel: float = 1e-3
+    truth_shifts: tuple[float, ...] = (1e-6, 2e-6, 5e-6)
+    tolerance: float = 0.01
     match_window: float = 0.05
 
     _positive = ("observer_gain", "observer_gain_noisy", "ee_force_threshold", "shelf_force_threshold", "jerk_margin",
-                 "jerk_bound_ee",
-                 "jerk_bound_corner", "match_window")
+                 "jerk_bound_ee", "observer_floor_margin",
+                 "jerk_bound_corner", "match_window", "tolerance")
     _nonneg = ("noise_sigmas", "sensor_noise_pos", "sensor_noise_vel", "sensor_noise_seed", "eval_noise_pos",
-               "eval_noise_vel")
+               "eval_noise_vel", "observer_learn_pad")
+
+    def validate(self) -> None:
+        if self.observer_damping_impulse not in DAMPING_IMPULSES:
+            raise ParameterError(f"DetectorParams.observer_damping_impulse = {self.observer_damping_impulse!r}; "
+                                 f"use one of {', '.join(DAMPING_IMPULSES)}")
 
 
 @dataclass(frozen=True)
