@@ -8,7 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from impact_lfd.detectors import ImpactDetector, JerkBound, MomentumObserver, detect_offline, learn_jerk_bounds
+from impact_lfd.detectors import (
+    ImpactDetector,
+    JerkBound,
+    MomentumObserver,
+    detect_offline,
+    learn_jerk_bounds,
+    learn_observer_thresholds,
+)
 from impact_lfd.errors import InputError
 from impact_lfd.log import DONE, EVENTS, RolloutLog
 from impact_lfd.params import Params
@@ -102,6 +109,124 @@ def test_observer_on_a_held_push():
     assert ev["grasp_complete"] == pytest.approx(110 * DT + dim + DT, abs=DT / 2)
 
 
+def _implicit_slides(n=200, substeps=4, pulse=None):
+    """End effectors on damped slides integrated as MuJoCo's implicit substeps do (damping at the substep's
+    end velocity), with a varying input; ``pulse`` = (first sample, last sample, force (4,)) adds a known
+    external force over those control periods. Returns (t, q, qd, u) with the box still, away from them."""
+    mp = P.model
+    D = P.departures.ee_joint_damping
+    m = np.array([mp.m_1, mp.m_1, mp.m_2, mp.m_2])
+    mg = m * np.array([0.0, -mp.g, 0.0, -mp.g])
+    h = DT / substeps
+    t = np.arange(n) * DT
+    q = np.zeros((n, 7))
+    qd = np.zeros((n, 7))
+    q[0, 0:2] = 0.4, 0.05
+    q[0, 3:7] = 0.1, 0.3, 0.8, 0.3
+    u = np.zeros((n, 4))
+    for k in range(n - 1):
+        u[k] = -mg + 5.0 * np.sin(40.0 * t[k] + np.arange(4))
+        f = u[k] + mg
+        if pulse is not None and pulse[0] <= k + 1 <= pulse[1]:
+            f = f + pulse[2]
+        x, v = q[k, 3:7].copy(), qd[k, 3:7].copy()
+        for _ in range(substeps):
+            v = (m * v + h * f) / (m + h * D)          # m (v' - v) = h (f - D v')
+            x = x + h * v
+        q[k + 1], qd[k + 1] = q[k], qd[k]
+        q[k + 1, 3:7], qd[k + 1, 3:7] = x, v
+    u[-1] = u[-2]
+    return t, q, qd, u
+
+
+def test_observer_damping_impulse_is_exact_from_positions():
+    """The momentum balance over a period holds with D (q[n] - q[n-1]) for the damping impulse, whatever the
+    substeps: the residual of a damped free motion is round-off, and a known external force is recovered; the
+    trapezoidal rule on the velocities (the noisy-position choice) is off by a measurable amount."""
+    t, q, qd, u = _implicit_slides()
+    errs = {}
+    for mode in ("position", "velocity"):
+        det = MomentumObserver(P.replace(detector=P.detector.replace(observer_damping_impulse=mode)))
+        r = []
+        for k in range(len(t)):
+            det.observe(t[k], q[k], qd[k], None, None if k == 0 else u[k - 1])
+            r.append(det.r_ee.copy())
+        errs[mode] = float(np.abs(np.array(r)).max())
+    assert errs["position"] < 1e-8
+    assert errs["velocity"] > 1e-3
+    force = np.array([-3.0, 2.0, 4.0, -1.0])
+    t, q, qd, u = _implicit_slides(pulse=(100, 140, force))
+    det = MomentumObserver(P)
+    for k in range(121):
+        det.observe(t[k], q[k], qd[k], None, None if k == 0 else u[k - 1])
+    np.testing.assert_allclose(det.r_ee, force, atol=1e-6)
+
+
+def test_observer_box_wrench_acts_at_the_end_effector_points():
+    """The box resting on the shelf on both corners; end effector 1 holds it from the left with a normal push N
+    and drags it down by friction T, end effector 2 pushes normally from the right, all at rest. Statics: the
+    left corner carries (m_b g + 2 T) / 2, the right one m_b g / 2 (the forces act at the points q_j of 4-6,
+    4-7; taken 1 cm inside the box, the split is off by ee_radius T / w_b = 0.4 N)."""
+    mp = P.model
+    N, T, e = 20.0, 4.0, 0.01
+    n = 60
+    t = np.arange(n) * DT
+    q = np.zeros((n, 7))
+    q[:, 0], q[:, 1] = mp.x_shelf + 0.2, mp.y_shelf + mp.h_b / 2
+    q[:, 3], q[:, 4] = q[0, 0] - mp.w_b / 2, q[0, 1] + e
+    q[:, 5], q[:, 6] = q[0, 0] + mp.w_b / 2, q[0, 1] + e
+    qd = np.zeros((n, 7))
+    # the external forces on the end effectors (from the box): EE 1 (-N, T), EE 2 (N, 0); at rest u = -f - m g
+    u = np.tile([N, -T + mp.m_1 * mp.g, -N, mp.m_2 * mp.g], (n, 1))
+    det = MomentumObserver(P)
+    for k in range(n):
+        det.observe(t[k], q[k], qd[k], None, None if k == 0 else u[k - 1])
+    g = mp.m_b * mp.g
+    np.testing.assert_allclose(det.push, [N, N], atol=1e-6)
+    np.testing.assert_allclose(det.corner_force, [(g + 2 * T) / 2, g / 2], atol=1e-6)
+
+
+def test_learned_observer_thresholds_on_seed0(seed0_demos):
+    """Learned from seed 0's labelled demonstrations: above the open-contact floor, and with them every event of
+    those demonstrations is found within the tolerance (measured: at most 1 ms off)."""
+    te, tc = learn_observer_thresholds(seed0_demos, P)
+    floor = [0.0, 0.0]
+    for lg in seed0_demos:
+        det = MomentumObserver(P, thresholds=(math.inf, math.inf))
+        for k in range(len(lg)):
+            tk = float(lg.t[k])
+            det.observe(tk, lg.q[k], lg.qd[k], None, None if k == 0 else lg.u[k - 1])
+            if 2 <= k and tk < lg.events["first_ee_contact"] - 2 * DT:
+                floor[0] = max(floor[0], float(np.abs(det.push).max()))
+    assert te >= P.detector.observer_floor_margin * floor[0] and tc > 0
+    for lg in seed0_demos:
+        r = detect_offline(MomentumObserver(P, thresholds=(te, tc)), lg)
+        for e in EVENTS:
+            assert abs(r["events"][e] - lg.events[e]) <= P.detector.tolerance, e
+    with pytest.raises(InputError, match="no complete impact phases"):
+        learn_observer_thresholds([], P)
+
+
+def test_truth_moves_flags_a_zero_force_flicker(seed0_demos):
+    """One sample of delta_1 = -0.5 um shortly before grasp_complete (a contact that separates by half a
+    micrometre) restarts the 4-26 wait: the reference event moves by more than the tolerance, and truth_moves
+    says so at the smallest shift (1 um)."""
+    import copy
+
+    from impact_lfd.detect_eval import contact_events, truth_moves
+
+    lg = copy.deepcopy(seed0_demos[0])
+    k = int(np.searchsorted(lg.t, lg.events["grasp_complete"] - 0.005))
+    lg.delta = lg.delta.copy()
+    lg.delta[k, 0] = -0.5e-6
+    ev = contact_events(lg, P)
+    assert ev["grasp_complete"] - seed0_demos[0].events["grasp_complete"] > P.detector.tolerance
+    lg.events = {e: (math.nan if v is None else v) for e, v in ev.items()}
+    moves = truth_moves(lg, P)
+    assert moves["grasp_complete"] == min(P.detector.truth_shifts)
+    assert moves["first_ee_contact"] is None
+
+
 def test_jerk_finds_synthetic_velocity_jumps():
     lg = synthetic()
     r = detect_offline(JerkBound(P, bounds=(100.0, 100.0)), lg)
@@ -186,6 +311,12 @@ def test_tiny_detect_eval_writes_every_key(tmp_path, monkeypatch):
         assert set(d["by_event"]) == set(EVENTS)
         assert d["events"] == 4 * 3                 # 2 demos + 1 RS run, 4 events each
     assert js["online"]["detector"] == res["best"] and set(js["online"]["runs"]) == {"nominal"}
+    thr = js["observer_thresholds"]["clean"]
+    assert 0 < thr["ee_min"] <= thr["ee_max"] and 0 < thr["corner_min"] <= thr["corner_max"]
+    assert set(js["truth_sensitivity"]) == {f"{s * 1e6:g}um" for s in P.detector.truth_shifts}
+    for d in js["detectors"].values():
+        for b in d["beyond_tolerance"]:
+            assert b["error_s"] is None or abs(b["error_s"]) > js["tolerance_s"]
     # resumable: a rerun does no job
     monkeypatch.setattr(de, "seed_job", lambda *a: pytest.fail("reran a finished seed"))
     de.detect_eval(tmp_path, [0], params=params, workers=1, scenarios=["nominal"], progress=False)

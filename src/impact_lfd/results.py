@@ -316,8 +316,15 @@ def task(d: dict[str, Any]) -> str:
 
 
 def slim_detect(d: dict[str, Any]) -> dict[str, Any]:
-    """detect.json without the online runs' per-event detail (kept: success, failure, errors)."""
-    out = {k: v for k, v in d.items() if k != "online"}
+    """detect.json without the online runs' per-event detail (kept: success, failure, errors), and the list of
+    events beyond the tolerance for the best detector only (the others keep its length)."""
+    out = {k: v for k, v in d.items() if k not in ("online", "detectors")}
+    out["detectors"] = {}
+    for name, det in d["detectors"].items():
+        det = dict(det)
+        if name != d.get("best") and "beyond_tolerance" in det:
+            det["beyond_tolerance"] = len(det["beyond_tolerance"])
+        out["detectors"][name] = det
     o = d.get("online")
     if o:
         out["online"] = {"detector": o["detector"], "seed": o["seed"], "success": o["success"],
@@ -348,6 +355,31 @@ def detect(d: dict[str, Any]) -> str:
     text += (f"\nSeeds {r['seeds'][0]}–{r['seeds'][-1]}: {r['runs']['demos']} demonstrations and {r['runs']['rs']} "
              f"RS runs; noise std {n['pos_std_m'] * 1e3:g} mm on positions, {n['vel_std_mps'] * 1e3:g} mm/s on "
              f"velocities; a detection more than {r['match_window_s'] * 1e3:g} ms off counts as missed and false.\n")
+    tol = r.get("tolerance_s")
+    sens = r.get("truth_sensitivity")
+    if sens:
+        n_ev = sum(b["events"] for b in next(iter(r["detectors"].values()))["by_event"].values())
+        text += (f"\nThe reference events themselves: of the {n_ev}, "
+                 + ", ".join(f"{v} (s = {k.replace('um', ' µm')})" for k, v in sens.items())
+                 + f" move by more than {tol * 1e3:g} ms when the contact condition delta > 0 becomes delta > ±s "
+                   "(`DetectorParams.truth_shifts`).\n")
+    th = r.get("observer_thresholds")
+    if th:
+        parts = []
+        for k in ("clean", "noisy"):
+            b = th[k]
+            parts.append(f"end effector {b['ee_min']:.3g}–{b['ee_max']:.3g} N, corner {b['corner_min']:.3g}–"
+                         f"{b['corner_max']:.3g} N {'without' if k == 'clean' else 'with'} noise")
+        text += "\nThe observer's thresholds learned per seed from its demonstrations: " + "; ".join(parts) + ".\n"
+    best = r.get("best")
+    bt = r["detectors"].get(best, {}).get("beyond_tolerance") if best else None
+    if isinstance(bt, list):
+        rows = [[str(b["seed"]), f"`{b['run']}`", f"`{b['event']}`",
+                 "missed" if b["error_s"] is None else f"{b['error_s'] * 1e3:+.0f}",
+                 "–" if b["truth_moves_at_m"] is None else f"±{b['truth_moves_at_m'] * 1e6:g} µm"] for b in bt]
+        text += (f"\n`{best}` without noise: {len(bt)} events more than {tol * 1e3:g} ms off"
+                 + (":\n\n" + _table(["seed", "run", "event", "error [ms]",
+                                         f"reference moves > {tol * 1e3:g} ms under"], rows) if bt else ".\n"))
     o = r.get("online")
     if o:
         fails = [f"`{sc}` ({v['noisy']['failure']})" for sc, v in o["runs"].items() if not v["noisy"]["success"]]
