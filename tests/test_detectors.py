@@ -332,3 +332,10 @@ def test_cli_bad_detector_inputs(capsys):
     assert main(["demos", "--detector", "observer", "--sensor-noise", "abc", "--out", "x.npz"]) == 2
     assert "give POS,VEL" in capsys.readouterr().err
     assert main(["detect-eval", "--seeds", "5..2", "--out", "d"]) == 2
+
+
+def test_bad_damping_impulse_choice_is_a_parameter_error():
+    from impact_lfd.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="observer_damping_impulse = 'bogus'; use one of auto, position, velocity"):
+        P.detector.replace(observer_damping_impulse="bogus")
