@@ -192,6 +192,20 @@ def _add_detector(p: argparse.ArgumentParser) -> None:
                         "sees, e.g. 1e-4,1e-3 (seeded; default none)")
 
 
+def _add_cache(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cache", default=None, metavar="DIR",
+                   help="cache of the demonstrations and learned models, by content hash (default "
+                        "$IMPACT_LFD_CACHE, else ~/.cache/impact-lfd)")
+    p.add_argument("--no-cache", action="store_true", help="generate and learn afresh; read and write no cache")
+
+
+def _cache(args):
+    """``--cache DIR`` / ``--no-cache`` as :func:`impact_lfd.cache.open_cache` takes it."""
+    if args.no_cache and args.cache:
+        raise InputError("--cache DIR and --no-cache exclude each other; give one")
+    return None if args.no_cache else (args.cache or "default")
+
+
 def _with_detector(params, args):
     """``params`` with ``--sensor-noise`` applied (InputError for a bad value or the contact detector)."""
     noise = _sensor_noise(args)
@@ -285,6 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_ref_acceleration(p)
     _add_params(p)
     _add_detector(p)
+    _add_cache(p)
 
     p = sub.add_parser("ablate", help="success and cost of each departure from the thesis, over seeds")
     p.add_argument("--seeds", required=True, help="seed range A..B (inclusive), e.g. 0..19")
@@ -512,7 +527,7 @@ def cmd_reproduce(args) -> int:
 
     params = _with_detector(_with_ref_acceleration(_params(args.variant, args), args), args)
     s = reproduce(args.out, seed=args.seed, params=params, video=not args.no_video, force=args.force,
-                  progress=True, detector=args.detector)
+                  progress=True, detector=args.detector, cache=_cache(args))
     _config(Path(args.out), params)
     ok = {sc: {c: bool(m.get("success")) for c, m in d.items()} for sc, d in s.get("executions", {}).items()}
     for sc, d in ok.items():

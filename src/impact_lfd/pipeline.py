@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from impact_lfd.errors import ImpactLfdError, RenderUnavailable
+from impact_lfd.errors import ImpactLfdError, InputError, RenderUnavailable
+from impact_lfd.executors import Backend, ModelBlob, local_backend, make_pool  # noqa: F401  (make_pool: re-exported)
 
 MARKER = "summary.json"
 N_DEMOS = 5
@@ -84,21 +85,6 @@ def _summary_key(run: tuple[str, str, str]) -> str:
     return "executions" if run[2] == "mujoco" else "executions_ode"
 
 
-def make_pool(workers: int, initializer=None):
-    """A process pool of ``workers`` spawned processes (no fork: macOS and Windows have none,
-    and nothing is inherited but the environment), each with one BLAS thread.
-
-    ``initializer`` (a top-level function) replaces :func:`impact_lfd._blas.worker_init`; it
-    must call it."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    from impact_lfd._blas import worker_init
-
-    return ProcessPoolExecutor(max_workers=max(1, workers), mp_context=mp.get_context("spawn"),
-                               initializer=initializer or worker_init)
-
-
 def _validation_case_job(out_dir, params_dict, case):
     """Worker: one cross-validation case on both plants and its figure (see
     :func:`impact_lfd.validate.validate_case`); returns (results, figures, wall time)."""
@@ -110,21 +96,23 @@ def _validation_case_job(out_dir, params_dict, case):
     return res, figs, time.perf_counter() - t0
 
 
-def _execution_job(model_path, scenario, controller, plant, params_dict, errors: bool = False,
+def _execution_job(blob: ModelBlob, scenario, controller, plant, params_dict, errors: bool = False,
                    detector: str = "contact"):
     """Worker: one execution; returns (log or None, metrics, tracking error or None).
 
-    With ``errors``, also the run's (e_pos, e_vel) of
+    ``blob``: the model's bytes and hash (loaded once per worker through a temporary file,
+    :func:`impact_lfd.executors.load_blob`). With ``errors``, also the run's (e_pos, e_vel) of
     :func:`impact_lfd.plots_exec.run_tracking_error`, for the figures (computed once, here).
     ``detector``: the registered impact detector driving the mode switches (a name: jobs stay picklable).
     """
     from impact_lfd.execution import run_execution
-    from impact_lfd.learning import load_model
+    from impact_lfd.executors import load_blob, pin_blas
     from impact_lfd.params import Params
 
+    pin_blas()
     t0 = time.perf_counter()
     params = Params.from_dict(params_dict)
-    model = load_model(model_path)
+    model = load_blob(blob, disk=False)
     try:
         log, m = run_execution(model, scenario, controller, plant, params, detector=detector)
     except ImpactLfdError as e:
@@ -145,13 +133,13 @@ def _figure_job(fn, args, kwargs):
 
 def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bool = False,
               progress: bool = True, scenarios=None, validation_cases=None, workers: int = 2,
-              detector: str = "contact") -> dict[str, Any]:
+              detector: str = "contact", cache="default", backend: Backend | None = None) -> dict[str, Any]:
     """Run the whole pipeline into ``out_dir``; returns the summary (also in ``DIR/summary.json``).
 
-    The demonstrations and the learning run in this process; the cross-validation (one job
-    per case), the executions and the figures run in a pool of ``workers`` spawned processes
-    beside it (stage wall times therefore overlap). BLAS is limited to one thread here and in
-    every worker.
+    The demonstrations and the learning run in this process (or come from the cache); the
+    cross-validation (one job per case), the executions and the figures are jobs on the executor
+    of :mod:`impact_lfd.executors` that the sweep uses: ``workers`` spawned local processes
+    (stage wall times therefore overlap). BLAS is limited to one thread here and in every worker.
 
     Args:
         scenarios: subset of :data:`impact_lfd.execution.SCENARIOS` (default all; for tests).
@@ -162,27 +150,42 @@ def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bo
             execution; its sensor noise is ``params.detector.sensor_noise_pos/vel``. A kinematic detector
             starts in free motion only: the runs that start in the lifting mode (:data:`FIGURE_RUNS`) keep
             the ``contact`` detector (``summary["detector_fallback"]`` says which).
+        cache: where the demonstrations and the learned model are cached by content hash
+            (:mod:`impact_lfd.cache`): a folder, ``"default"`` (``$IMPACT_LFD_CACHE``, else
+            ``~/.cache/impact-lfd``) or None (generate and learn here, read and write no cache).
+            ``summary["cache"]`` says whether each was a hit.
+        backend: an executor of the caller's (:class:`impact_lfd.executors.Backend`, kept open) instead of
+            ``workers`` local processes; its workers must see this machine's files (``shared_fs``): the
+            figure and cross-validation jobs write into ``out_dir``.
 
     Raises:
-        InputError: ``out_dir`` holds a previous run and not ``force``, or an unknown ``detector``.
+        InputError: ``out_dir`` holds a previous run and not ``force``, an unknown ``detector``, or a
+            backend whose workers do not share this machine's files.
     """
     from impact_lfd import _blas
+    from impact_lfd.cache import open_cache
     from impact_lfd.registry import DETECTORS
 
     DETECTORS.check([detector])
+    if backend is not None and not backend.shared_fs:
+        raise InputError(f"reproduce writes its figures and cross-validation from the workers into the output "
+                         f"folder; a {backend.kind} backend whose workers do not share this machine's files "
+                         "cannot run it: use local processes (--workers)")
+    cache = open_cache(cache)
     with _blas.limited():
         return _reproduce(out_dir, seed, params, video, force, progress, scenarios, validation_cases, workers,
-                          detector)
+                          detector, cache, backend)
 
 
 def _reproduce(out_dir, seed, params, video, force, progress, scenarios, validation_cases, workers,
-               detector="contact") -> dict[str, Any]:
+               detector="contact", cache=None, backend=None) -> dict[str, Any]:
     from impact_lfd.io import check_output_dir
     from impact_lfd.params import Params
 
     out = check_output_dir(out_dir, force=force, marker=MARKER)
     clear_previous(out)
-    return _Run(out, seed, params or Params(), progress, detector).run(video, scenarios, validation_cases, workers)
+    return _Run(out, seed, params or Params(), progress, detector, cache).run(video, scenarios, validation_cases,
+                                                                             workers, backend)
 
 
 class _Stage:
@@ -215,15 +218,16 @@ class _Run:
     the executions and the figures run in the pool, so the stage wall times overlap.
     """
 
-    def __init__(self, out: Path, seed: int, params, progress: bool, detector: str = "contact"):
+    def __init__(self, out: Path, seed: int, params, progress: bool, detector: str = "contact", cache=None):
         from impact_lfd.io import package_version
 
         self.out, self.seed, self.params, self.progress = out, seed, params, progress
-        self.detector = detector
+        self.detector, self.cache = detector, cache
         self.t_all = time.perf_counter()
         self.summary: dict[str, Any] = {"complete": False, "seed": seed, "package_version": package_version(),
                                         "params": params.to_dict(), "out_dir": str(out), "stages_failed": {},
-                                        "wall_time_s": {}, "detector": detector}
+                                        "wall_time_s": {}, "detector": detector,
+                                        "cache": {"dir": str(cache.root)} if cache else {"dir": None}}
         self.logs: dict[tuple[str, str, str], Any] = {}
         self.errors: dict[tuple[str, str, str], Any] = {}
         self.demo_logs: list = []
@@ -237,12 +241,15 @@ class _Run:
     def stage(self, name: str, fatal: bool = False) -> _Stage:
         return _Stage(self, name, fatal)
 
-    def run(self, video: bool, scenarios, validation_cases, workers: int) -> dict[str, Any]:
+    def run(self, video: bool, scenarios, validation_cases, workers: int, backend: Backend | None = None
+            ) -> dict[str, Any]:
         from impact_lfd import plots_exec, plots_learning
         from impact_lfd.validate import CASES
 
         self.save()
-        pool = make_pool(workers)
+        own = backend is None
+        backend = local_backend(workers) if own else backend
+        self.backend, pool = backend, backend.executor
         try:
             cases = tuple(validation_cases or CASES)
             fut_cv = self._submit_validation(pool, cases)
@@ -270,7 +277,8 @@ class _Run:
                                                      for p in f.result()]
                 self.summary["wall_time_s"]["figures_since_submit"] = time.perf_counter() - t_fig
         finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+            if own:
+                pool.shutdown(wait=True, cancel_futures=True)
         self._videos(video)
         return self._report()
 
@@ -283,21 +291,40 @@ class _Run:
                 for case in sorted(cases, key=lambda c: c != "task")}
 
     def _demos(self) -> None:
+        from impact_lfd.cache import DEMOS_FILES, copy_entry
         from impact_lfd.demos import generate_demos, save_demos
 
         with self.stage("demos", fatal=True):
-            self.demo_logs = generate_demos(N_DEMOS, self.seed, self.params, "mujoco", progress=self.progress,
-                                            detector=self.detector)
-            save_demos(self.out / "demos.npz", self.demo_logs, self.params, self.seed, "mujoco")
+            if self.cache is None:
+                self.demo_logs = generate_demos(N_DEMOS, self.seed, self.params, "mujoco", progress=self.progress,
+                                                detector=self.detector)
+                save_demos(self.out / "demos.npz", self.demo_logs, self.params, self.seed, "mujoco")
+            else:
+                self.demo_logs, self.demos_hit = self.cache.demos(self.params, self.seed, N_DEMOS, "mujoco",
+                                                                  self.detector, progress=self.progress)
+                copy_entry(self.demos_hit, DEMOS_FILES, self.out)
+                self.summary["cache"].update(demos=self.demos_hit.status, demos_key=self.demos_hit.key)
+                _say(self.progress, f"  demonstrations: cache {self.demos_hit.status} ({self.demos_hit.path})")
             # with the Bernoulli sign of each demonstration's theta_b via points (fig. C-4's caption)
             self.summary["demos"] = [dict(lg.summary(), theta_sign=lg.meta["reference"]["theta_sign"])
                                      for lg in self.demo_logs]
 
     def _learn(self):
+        import json
+
+        from impact_lfd.cache import MODEL_FILES, copy_entry
         from impact_lfd.learning import learn_command, load_model
 
         with self.stage("learning", fatal=True):
-            self.summary["learning"] = learn_command(self.out / "demos.npz", self.out / "model.npz")
+            if self.cache is None:
+                self.summary["learning"] = learn_command(self.out / "demos.npz", self.out / "model.npz")
+            else:
+                hit = self.cache.model(self.demos_hit)
+                copy_entry(hit, MODEL_FILES, self.out)
+                self.summary["learning"] = json.loads((self.out / "model.json").read_text())
+                self.summary["cache"].update(model=hit.status, model_key=hit.key)
+                _say(self.progress, f"  model: cache {hit.status} ({hit.path})")
+            self.model_blob = ModelBlob.from_path(self.out / "model.npz")
             return load_model(self.out / "model.npz")
 
     def _submit_executions(self, pool, plan) -> dict:
@@ -308,7 +335,8 @@ class _Run:
         for key in ("executions", "executions_ode", "executions_figures"):
             self.summary[key] = {}
         self.t_ex = time.perf_counter()
-        return {pool.submit(_execution_job, self.out / "model.npz", sc, ctl, pl, self.params.to_dict(),
+        ref = self.backend.ref(self.model_blob)
+        return {pool.submit(_execution_job, ref, sc, ctl, pl, self.params.to_dict(),
                             pl == "mujoco" and sc in PEAKING_SCENARIOS, self._detector_of((sc, ctl, pl))):
                 (sc, ctl, pl) for sc, ctl, pl in sorted(plan, key=lambda r: r[2] != "ode")}
 
@@ -528,18 +556,35 @@ def render_videos_from_dir(out: Path, scenario: str | None = None, progress: boo
 # success over seeds
 
 
-def _seed_job(seed: int, params_dict: dict, scenarios) -> dict[str, Any]:
-    """Worker: demos, learning and every MuJoCo execution of one seed (nothing written)."""
+def _seed_job(seed: int, params_dict: dict, scenarios, cache=None) -> dict[str, Any]:
+    """Worker: demos, learning and every MuJoCo execution of one seed.
+
+    ``cache``: None (learn here, write nothing), or the cache of the demonstrations and the model
+    (:func:`impact_lfd.cache.open_cache`: a folder on the worker's machine, or ``"default"``, the worker's
+    own default cache); ``result["cache"]`` says whether each was a hit.
+    """
+    from impact_lfd.cache import open_cache
     from impact_lfd.demos import generate_demos, task_statistics
     from impact_lfd.execution import CONTROLLERS, SCENARIOS, run_execution
-    from impact_lfd.learning import fit_classical, learn
+    from impact_lfd.executors import pin_blas
+    from impact_lfd.learning import fit_classical, learn, load_model
     from impact_lfd.params import Params
 
+    pin_blas()
     params = Params.from_dict(params_dict)
-    logs = generate_demos(N_DEMOS, seed, params, "mujoco", progress=False)
-    out: dict[str, Any] = {"seed": seed, "demos_success": [bool(lg.success) for lg in logs], "executions": {}}
-    model = learn(logs, params, provenance={"task": task_statistics(logs)})
-    model.classical = fit_classical(logs, params)
+    c = open_cache(cache)
+    if c is None:
+        logs = generate_demos(N_DEMOS, seed, params, "mujoco", progress=False)
+        model = learn(logs, params, provenance={"task": task_statistics(logs)})
+        model.classical = fit_classical(logs, params)
+        status = None
+    else:
+        logs, demos = c.demos(params, seed, N_DEMOS, "mujoco")
+        learned = c.model(demos)
+        model = load_model(learned.path / "model.npz")
+        status = {"demos": demos.status, "model": learned.status}
+    out: dict[str, Any] = {"seed": seed, "demos_success": [bool(lg.success) for lg in logs], "executions": {},
+                           "cache": status}
     for sc in scenarios or SCENARIOS:
         for ctl in CONTROLLERS:
             try:
@@ -554,20 +599,37 @@ def _seed_job(seed: int, params_dict: dict, scenarios) -> dict[str, Any]:
     return out
 
 
-def seed_sweep(seeds, params=None, workers: int = 2, scenarios=None, progress: bool = True) -> dict[str, Any]:
+def seed_sweep(seeds, params=None, workers: int | None = 2, scenarios=None, progress: bool = True,
+               dask: str | None = None, dask_timeout: float = 10.0, backend: Backend | None = None,
+               cache="default") -> dict[str, Any]:
     """Success of every scenario and controller over ``seeds`` (each seed learns its own model).
+
+    One job per seed on the executors of :mod:`impact_lfd.executors` (as the sweep's): ``workers`` local
+    processes, the ``dask`` scheduler's workers, or the caller's ``backend`` (kept open). ``cache``: the
+    demonstrations and models by content hash (:mod:`impact_lfd.cache`; a folder, ``"default"`` or None);
+    on dask, ``"default"`` is each worker's own default cache and a folder is a folder on the workers.
 
     Returns ``{"seeds": [...], "per_seed": [...], "table": {scenario: {controller: n_success}}}``.
     """
     from tqdm import tqdm
 
+    from impact_lfd.cache import open_cache
+    from impact_lfd.executors import backend_for
     from impact_lfd.params import Params
 
     params = params or Params()
     seeds = list(seeds)
-    with make_pool(workers) as pool:
-        futs = [pool.submit(_seed_job, s, params.to_dict(), scenarios) for s in seeds]
+    own = backend is None
+    backend = backend_for(workers, dask, dask_timeout) if own else backend
+    if cache is not None and not (backend.kind == "dask" and cache == "default"):
+        c = open_cache(cache)
+        cache = None if c is None else str(c.root)
+    try:
+        futs = [backend.executor.submit(_seed_job, s, params.to_dict(), scenarios, cache) for s in seeds]
         per_seed = [f.result() for f in tqdm(futs, desc="seeds", unit="seed", disable=not progress)]
+    finally:
+        if own:
+            backend.shutdown()
     table: dict[str, dict[str, int]] = {}
     for r in per_seed:
         for sc, d in r["executions"].items():
@@ -589,6 +651,9 @@ def seed_sweep(seeds, params=None, workers: int = 2, scenarios=None, progress: b
                     ratios.setdefault(sc, {}).setdefault(b, {})[key] = {
                         "median": float(np.median(vals)), "min": float(np.min(vals)), "max": float(np.max(vals)),
                         "n": len(vals)}
+    hits = [r["cache"] for r in per_seed if r.get("cache")]
+    cached = {k: {st: sum(h[k] == st for h in hits) for st in ("hit", "miss", "corrupt")} for k in ("demos", "model")}
     return {"seeds": seeds, "n_seeds": len(seeds), "table": table, "ratios": ratios,
+            "cache": cached if hits else None, "executor": backend.kind, "workers": backend.workers,
             "demos_success": int(sum(sum(r["demos_success"]) for r in per_seed)),
             "demos_total": int(sum(len(r["demos_success"]) for r in per_seed)), "per_seed": per_seed}

@@ -4,9 +4,10 @@ Each of ``--runs N`` perturbations is sampled from the space
 (:mod:`impact_lfd.perturbations`; a Generator seeded with (seed, index)) and
 run with every requested controller on the same values. The jobs go to a
 :class:`concurrent.futures.Executor`: spawned local processes by default
-(:func:`impact_lfd.pipeline.make_pool`, one BLAS thread each), or the workers
+(:func:`impact_lfd.executors.local_backend`, one BLAS thread each), or the workers
 of a ``dask.distributed`` scheduler (``--dask ADDRESS``, the ``cluster``
-extra). A job carries the model's bytes and their SHA-256 (:class:`ModelBlob`);
+extra): the executors of :mod:`impact_lfd.executors`, which ``reproduce`` and
+the seed sweep use too. A job carries the model's bytes and their SHA-256 (:class:`ModelBlob`);
 a worker loads each model once and keeps it in a cache keyed by that hash, so
 no job relies on a path only one machine has.
 
@@ -41,19 +42,32 @@ RS run (else in the run itself).
 from __future__ import annotations
 
 import hashlib
-import os
-import socket
 import sys
 import time
 from concurrent.futures import CancelledError, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from impact_lfd.errors import ImpactLfdError, InputError
+from impact_lfd.executors import (  # noqa: F401  (re-exported: the sweep's executors are the package's)
+    DASK_SCHEMES,
+    Backend,
+    ModelBlob,
+    _shutdown,
+    backend_for,
+    cache_dir,
+    check_dask_address,
+    dask_backend,
+    default_workers,
+    load_blob,
+    local_backend,
+    pin_blas,
+    worker_init,
+    worker_name,
+)
 from impact_lfd.perturbations import (
     CALIBRATION_GRID,
     KNOBS,
@@ -75,8 +89,6 @@ TASK_CONTROLLERS = ("rs",)
 TASK_MAP_BINS = 10
 #: the peak velocity error ratio is taken over |mismatch| >= this [ms]
 RATIO_MIN_MISMATCH_MS = 20.0
-#: schemes a dask.distributed address may have
-DASK_SCHEMES = ("tcp", "tls", "inproc", "ucx", "ws", "wss")
 #: bins per knob in analysis.json and the per-knob figure
 KNOB_BINS = 6
 
@@ -91,93 +103,13 @@ class SweepStopped(ImpactLfdError):
 
 
 # --------------------------------------------------------------------------
-# the model travels as bytes, cached by content hash
-
-
-@dataclass(frozen=True)
-class ModelBlob:
-    """A model file's bytes and their SHA-256: what a job carries instead of a path."""
-
-    sha256: str
-    data: bytes
-
-    @classmethod
-    def from_path(cls, path) -> ModelBlob:
-        path = Path(path)
-        if not path.is_file():
-            raise InputError(f"model file {path} does not exist")
-        data = path.read_bytes()
-        return cls(hashlib.sha256(data).hexdigest(), data)
-
-
-def cache_dir() -> Path:
-    """``$IMPACT_LFD_CACHE``, else ``~/.cache/impact-lfd`` (content-addressed files only)."""
-    return Path(os.environ.get("IMPACT_LFD_CACHE") or Path.home() / ".cache" / "impact-lfd")
-
-
-_MODELS: dict[str, Any] = {}
-_MODELS_MAX = 4
-
-
-def load_blob(blob: ModelBlob):
-    """The learned model of ``blob``, loaded once per process (cached by hash, in memory and on disk)."""
-    from impact_lfd.learning import load_model
-
-    m = _MODELS.get(blob.sha256)
-    if m is not None:
-        return m
-    if hashlib.sha256(blob.data).hexdigest() != blob.sha256:
-        raise InputError("the model bytes do not match their hash (corrupted in transit)")
-    d = cache_dir() / "models"
-    d.mkdir(parents=True, exist_ok=True)
-    p = d / f"{blob.sha256}.npz"
-    if not p.exists():
-        tmp = d / f".{blob.sha256}.{os.getpid()}.tmp"
-        tmp.write_bytes(blob.data)
-        os.replace(tmp, p)
-    m = load_model(p)
-    if len(_MODELS) >= _MODELS_MAX:
-        _MODELS.pop(next(iter(_MODELS)))
-    _MODELS[blob.sha256] = m
-    return m
-
-
-# --------------------------------------------------------------------------
 # jobs (top-level functions: they run in spawned processes or on dask workers)
-
-_PINNED = None
-
-
-def _pin_blas() -> None:
-    """One BLAS thread in this process (dask workers run no initializer of ours)."""
-    global _PINNED
-    if _PINNED is None:
-        from impact_lfd import _blas
-
-        _blas.pin_env()
-        _PINNED = _blas.limited()
-
-
-def worker_init() -> None:
-    """Initializer of the local pool: one BLAS thread; Ctrl-C is the parent's to handle (the
-    workers finish their run and exit when the pool shuts down)."""
-    import signal
-
-    from impact_lfd._blas import worker_init as blas_init
-
-    blas_init()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _worker_name() -> str:
-    return f"{socket.gethostname()}:{os.getpid()}"
-
 
 def run_job(blob: ModelBlob, spec: dict[str, Any]) -> dict[str, Any]:
     """Worker: one run (a perturbation with one controller); returns its row. Never raises."""
     from impact_lfd.perturbations import run_perturbed
 
-    _pin_blas()
+    pin_blas()
     t0 = time.perf_counter()
     row = dict(spec)
     row.update(mismatch_ms=None, success=False, failure=None, error=None, metrics=None)
@@ -192,7 +124,7 @@ def run_job(blob: ModelBlob, spec: dict[str, Any]) -> dict[str, Any]:
         row["error"] = f"{type(e).__name__}: {e}"
         row["failure"] = row["error"]
     row["wall_s"] = time.perf_counter() - t0
-    row["worker"] = _worker_name()
+    row["worker"] = worker_name()
     return row
 
 
@@ -232,114 +164,8 @@ def calibration_job(blob: ModelBlob, shift: float) -> tuple[float, float | None]
     """Worker: one point of the timing calibration (:func:`impact_lfd.perturbations.calibration_point`)."""
     from impact_lfd.perturbations import calibration_point
 
-    _pin_blas()
+    pin_blas()
     return shift, calibration_point(load_blob(blob), shift)
-
-
-# --------------------------------------------------------------------------
-# executors
-
-
-@dataclass
-class Backend:
-    """An executor and how to hand it the model.
-
-    Attributes:
-        executor: a :class:`concurrent.futures.Executor`.
-        kind: ``"processes"`` or ``"dask"`` (or a caller's label).
-        workers: how many jobs run at once.
-        put: model blob -> what the jobs receive (the blob, or a dask future of it).
-        close: shuts everything down (cancelling what has not run).
-    """
-
-    executor: Any
-    kind: str
-    workers: int
-    put: Any = None
-    close: Any = None
-
-    def ref(self, blob: ModelBlob):
-        return self.put(blob) if self.put else blob
-
-    def shutdown(self) -> None:
-        if self.close:
-            self.close()
-
-
-def _shutdown(executor) -> None:
-    try:
-        executor.shutdown(wait=False, cancel_futures=True)
-    except TypeError:  # dask's ClientExecutor: wait=False cancels
-        executor.shutdown(wait=False)
-
-
-def default_workers() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # macOS, Windows
-        return os.cpu_count() or 1
-
-
-def local_backend(workers: int | None = None) -> Backend:
-    """``workers`` spawned processes (default: every core this process may use)."""
-    from impact_lfd.pipeline import make_pool
-
-    n = workers or default_workers()
-    pool = make_pool(n, initializer=worker_init)
-    return Backend(pool, "processes", n, close=lambda: _shutdown(pool))
-
-
-def check_dask_address(address: str) -> str:
-    """``--dask``: ``SCHEME://HOST:PORT`` with a dask.distributed scheme, or ``HOST:PORT`` (tcp)."""
-    a = (address or "").strip()
-    if "://" in a:
-        scheme, rest = a.split("://", 1)
-        if scheme not in DASK_SCHEMES:
-            raise InputError(f"--dask {address!r}: {scheme!r} is not a dask.distributed scheme; give "
-                             f"tcp://HOST:PORT (or {', '.join(s + '://' for s in DASK_SCHEMES[1:])})")
-    else:
-        scheme, rest = "tcp", a
-    if scheme != "inproc":
-        host, _, port = rest.rpartition(":")
-        if not host or not port.isdigit():
-            raise InputError(f"--dask {address!r}: give the scheduler as tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786")
-    return f"{scheme}://{rest}"
-
-
-def dask_backend(address: str, timeout: float = 10.0) -> Backend:
-    """The workers of the ``dask.distributed`` scheduler at ``address``; InputError if it cannot be used."""
-    address = check_dask_address(address)
-    try:
-        import distributed
-    except ImportError:
-        raise InputError("--dask needs dask.distributed, which is not installed: pip install -e \".[cluster]\" "
-                         "(or pip install \"dask[distributed]\")") from None
-    import logging
-
-    quiet = [logging.getLogger(n) for n in ("distributed", "distributed.comm", "distributed.client")]
-    levels = [lg.level for lg in quiet]
-    for lg in quiet:
-        lg.setLevel(logging.CRITICAL)
-    try:
-        client = distributed.Client(address, timeout=timeout, set_as_default=False)
-    except Exception as e:
-        raise InputError(f"--dask {address}: no dask scheduler answered within {timeout:g} s "
-                         f"({type(e).__name__})") from None
-    finally:
-        for lg, lv in zip(quiet, levels, strict=True):
-            lg.setLevel(lv)
-    info = client.scheduler_info()
-    workers = sum(int(w.get("nthreads", 1)) for w in info.get("workers", {}).values())
-    if workers < 1:
-        client.close()
-        raise InputError(f"--dask {address}: the scheduler has no workers")
-    ex = client.get_executor(pure=False)
-
-    def close():
-        _shutdown(ex)
-        client.close()
-
-    return Backend(ex, "dask", workers, put=lambda b: client.scatter(b, broadcast=True), close=close)
 
 
 # --------------------------------------------------------------------------
@@ -472,7 +298,7 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=None
         raise InputError(f"--runs must be an integer >= 1, got {runs!r}")
     if not isinstance(seed, int) or seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {seed!r}")
-    if workers is not None and (not isinstance(workers, int) or workers < 1):
+    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
         raise InputError(f"--workers must be an integer >= 1, got {workers!r}")
     if workers is not None and dask:
         raise InputError("--workers sets local processes; with --dask the cluster's workers run the jobs")
@@ -495,7 +321,7 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=None
     t_all = time.perf_counter()
     own = backend is None
     if own:
-        backend = dask_backend(dask, dask_timeout) if dask else local_backend(workers)
+        backend = backend_for(workers, dask, dask_timeout)
     stopped: BaseException | None = None
     n_new, t_first, t_last = 0, None, None
     try:

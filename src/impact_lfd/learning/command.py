@@ -14,14 +14,15 @@ from impact_lfd.params import Params
 # command
 
 
-def learn_command(demos_path, out_path, *, force: bool = False, overrides=None) -> dict[str, Any]:
+def learn_command(demos_path, out_path, *, force: bool = False, overrides=None,
+                  verbose: bool = True) -> dict[str, Any]:
     """Learn from a demonstrations file; write MODEL.npz and MODEL.json (diagnostics).
 
     The hyper-parameters are those of the file header's ``params`` (else the
     defaults), then ``overrides`` (a callable params -> params, e.g. the
     command line's ``--params`` / ``--set``). Prints the RMS residual of each
-    mode and signal; returns the diagnostics dict. An existing ``out_path`` is
-    refused unless ``force``.
+    mode and signal (unless not ``verbose``); returns the diagnostics dict. An
+    existing ``out_path`` is refused unless ``force``.
     """
     from impact_lfd.errors import ParameterError
     from impact_lfd.io import check_output_file, write_json
@@ -43,7 +44,15 @@ def learn_command(demos_path, out_path, *, force: bool = False, overrides=None) 
     model = learn(logs, params, source=demos_path, provenance=prov)
     model.classical = fit_classical(logs, params, source=demos_path)
     diag = diagnostics(model, logs, source=demos_path)
-    print(f"learned from {len(logs)} demonstrations in {demos_path}")
+    model.save(out_path)
+    write_json(out_path.with_suffix(".json"), diag)
+    if verbose:
+        _print_diagnostics(model, diag, len(logs), demos_path, out_path)
+    return diag
+
+
+def _print_diagnostics(model, diag, n_logs: int, demos_path, out_path) -> None:
+    print(f"learned from {n_logs} demonstrations in {demos_path}")
     for i in MODES:
         p = model.promps[i]
         print(f"mode {i}: Z = {p.Z}, domain [{p.t_bw}, {p.t_fw}] s; RMS residual on the original samples:")
@@ -52,7 +61,4 @@ def learn_command(demos_path, out_path, *, force: bool = False, overrides=None) 
                   f"(range {s['range']:.3g} {s['unit']})")
     print("boundary issue ratio (velocity error without / with extension): "
           f"{diag['boundary_issue_ratio']:.3g}")
-    model.save(out_path)
-    write_json(out_path.with_suffix(".json"), diag)
     print(f"wrote {out_path} and {out_path.with_suffix('.json')}")
-    return diag
