@@ -1,7 +1,10 @@
 """Success table of every scenario and controller over several seeds (the README's tables).
 
 Each seed generates its own 5 demonstrations, learns its own model and runs every
-MuJoCo execution; the table counts successes. Writes a JSON file.
+MuJoCo execution; the table counts successes. Writes a JSON file. One job per seed on
+the executors ``impact-lfd sweep`` uses (local spawn processes, or --dask ADDRESS); the
+demonstrations and models come from the content-hash cache when they are there
+(--cache DIR, default $IMPACT_LFD_CACHE else ~/.cache/impact-lfd; --no-cache).
 """
 
 import argparse
@@ -15,10 +18,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seeds", type=int, default=10, help="run N seeds (default 10)")
     ap.add_argument("--first", type=int, default=0, help="first seed (default 0)")
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=int, default=None, help="local worker processes (default 2)")
+    ap.add_argument("--dask", default=None, metavar="ADDRESS", help="a dask.distributed scheduler's workers instead")
+    ap.add_argument("--cache", default=None, metavar="DIR", help="demonstrations/model cache folder")
+    ap.add_argument("--no-cache", action="store_true", help="generate and learn afresh; no cache")
     ap.add_argument("--out", default="seed_sweep.json")
     args = ap.parse_args()
-    res = seed_sweep(range(args.first, args.first + args.seeds), workers=args.workers)
+    cache = None if args.no_cache else (args.cache or "default")
+    workers = args.workers if args.workers or args.dask else 2
+    res = seed_sweep(range(args.first, args.first + args.seeds), workers=workers, dask=args.dask, cache=cache)
     write_json(args.out, res)
     print(json.dumps({"table": res["table"], "demos": f"{res['demos_success']}/{res['demos_total']}"}, indent=1))
     print("RS / baseline peak velocity error, median [min, max] over the seeds where both runs have a value:")
