@@ -13,8 +13,8 @@ that ratios are side by side:
 * ``realtime_factor_mujoco``: simulated time / wall time of the MuJoCo rollout;
 * ``learn_s``: learning from the 5 demonstrations;
 * ``workers``: executions per second with 1 and 2 spawned worker processes;
-* ``reproduce_no_video_s``: ``impact-lfd reproduce --no-video`` as a
-  subprocess (skipped with ``--quick``).
+* ``reproduce_no_video_s``: ``impact-lfd reproduce --no-video --no-cache`` as a
+  subprocess, every stage run afresh (skipped with ``--quick``).
 """
 
 from __future__ import annotations
@@ -259,8 +259,8 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
         for _ in range(3):
             with tempfile.TemporaryDirectory() as tmp:
                 t0 = time.perf_counter()
-                subprocess.run([sys.executable, "-m", "impact_lfd", "reproduce", "--no-video", "--out",
-                                os.path.join(tmp, "r")], check=True, capture_output=True)
+                subprocess.run([sys.executable, "-m", "impact_lfd", "reproduce", "--no-video", "--no-cache",
+                                "--out", os.path.join(tmp, "r")], check=True, capture_output=True)
                 ts.append(time.perf_counter() - t0)
         res["reproduce_no_video_s"] = _median(ts)
         res["reproduce_no_video_runs_s"] = ts

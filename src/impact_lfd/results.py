@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import statistics
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -453,7 +454,26 @@ def scaling(d: dict[str, Any]) -> str:
         f"({s['runs_per_sweep']} runs) per sweep, on {s['cores']} cores; 2 local workers give "
         f"{s['speedup_2_over_1']:.2f}× one, the LocalCluster {s['dask_over_local_2']:.2f}× 2 local workers. "
         f"The 1-minute load average during the benchmark was {min(s['load_average_1min']):.1f}–"
-        f"{max(s['load_average_1min']):.1f} (other work on the same 2 cores).\n")
+        f"{max(s['load_average_1min']):.1f} (other work on the same 2 cores).{_scaling_profile(s)}\n")
+
+
+def _scaling_profile(s: dict[str, Any]) -> str:
+    """How the benchmark ran the LocalCluster, and where the 2-worker speed-up went (newer records only)."""
+    if "cluster_beside_local" not in s:
+        return (" The LocalCluster was up, idle, beside the local sweeps (records before the benchmark "
+                "started it for its own sweeps only).")
+    txt = (" The LocalCluster ran only during its own sweeps." if not s["cluster_beside_local"] else "")
+    split = s.get("speedup_split") or []
+    if split:
+        med = {k: statistics.median([x[k] for x in split]) for k in split[0]}
+        txt += (f" Per repeat, speed-up = 2 × (one run's mean time on 1 worker / on 2) × (busy share of 2 workers "
+                f"/ of 1): medians {med['speedup']:.2f} = 2 × {med['run_time_ratio_1_over_2']:.3f} × "
+                f"{med['busy_share_ratio_2_over_1']:.3f} (the busy share is the workers' time in runs; the rest is "
+                "start-up, the tail and dispatch).")
+    if "idle_cluster_over_local_2" in s:
+        txt += (f" With an idle 2-worker LocalCluster beside them, 2 local workers gave "
+                f"{s['idle_cluster_over_local_2']:.2f}× their runs/min without it.")
+    return txt
 
 
 def scaling_full(d: dict[str, Any]) -> str:
