@@ -4,6 +4,8 @@
 
     DIR/demos.npz, demos.json          5 demonstrations on MuJoCo (section 4-4)
     DIR/model.npz, model.json          the learned per-mode ProMPs and the classical baseline
+                                       (both copied from the content-hash cache when it holds them,
+                                       :mod:`impact_lfd.cache`; ``summary["cache"]`` says which)
     DIR/runs/<scenario>_<controller>_<plant>.npz (+ .json)   every execution log and its metrics
     DIR/validation/                    ODE vs MuJoCo cross-validation
     DIR/figures/*.png                  learning and execution figures
@@ -214,8 +216,9 @@ class _Stage:
 class _Run:
     """One ``reproduce`` into ``out``: the stages in order, the pool beside them, the summary saved after each.
 
-    The demonstrations and the learning run in this process; the cross-validation (one job per case),
-    the executions and the figures run in the pool, so the stage wall times overlap.
+    The demonstrations and the learning run in this process (or come from ``cache``); the cross-validation
+    (one job per case), the executions and the figures are jobs on the backend
+    (:mod:`impact_lfd.executors`), so the stage wall times overlap.
     """
 
     def __init__(self, out: Path, seed: int, params, progress: bool, detector: str = "contact", cache=None):
