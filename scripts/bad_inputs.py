@@ -64,6 +64,8 @@ CASES: list[tuple[str, list[str]]] = [
     ("unknown reference acceleration", ["execute", "{tmp}/none.npz", "--ref-acceleration", "jerk"]),
     ("reproduce into a file", ["reproduce", "--out", "{tmp}/file.txt"]),
     ("reproduce over a previous run", ["reproduce", "--out", "{tmp}/prev"]),
+    ("reproduce: --cache with --no-cache", ["reproduce", "--out", "{tmp}/r", "--cache", "{tmp}/c", "--no-cache"]),
+    ("reproduce: cache folder is a file", ["reproduce", "--out", "{tmp}/r", "--cache", "{tmp}/file.txt"]),
     ("empty seed range", ["ablate", "--seeds", "5..2", "--out", "{tmp}/a"]),
     ("malformed seed range", ["ablate", "--seeds", "zero..nine", "--out", "{tmp}/a"]),
     ("unknown departure", ["ablate", "--seeds", "0..1", "--departures", "gravity", "--out", "{tmp}/a"]),
