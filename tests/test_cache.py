@@ -180,3 +180,20 @@ def test_reproduce_stages_copy_the_cached_files(filled, tmp_path):
     assert b["cache"]["demos"] == b["cache"]["model"] == "hit"
     assert a["demos"] == b["demos"] and a["learning"] == b["learning"]
     assert a["learning"]["boundary_issue_ratio"] > 0
+
+
+def test_seed_sweep_jobs_go_to_the_callers_backend_and_hit_the_cache(filled):
+    from concurrent.futures import ThreadPoolExecutor
+
+    from impact_lfd.executors import Backend
+    from impact_lfd.pipeline import seed_sweep
+
+    c, _, _, _ = filled
+    ex = ThreadPoolExecutor(1)
+    with Backend(ex, "threads", 1, close=lambda: ex.shutdown(wait=True)) as b:
+        res = seed_sweep([0], backend=b, scenarios=("nominal",), progress=False, cache=c)
+        assert ex.submit(lambda: 1).result() == 1          # the caller's executor is left open
+    assert res["executor"] == "threads" and res["per_seed"][0]["cache"] == {"demos": "hit", "model": "hit"}
+    assert res["cache"]["demos"]["hit"] == 1 and res["demos_success"] == 5
+    assert set(res["table"]["nominal"]) == {"rs", "classical", "classical_interim"}
+    assert res["table"]["nominal"]["rs"] == 1
