@@ -135,7 +135,8 @@ def _figure_job(fn, args, kwargs):
 
 def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bool = False,
               progress: bool = True, scenarios=None, validation_cases=None, workers: int = 2,
-              detector: str = "contact", cache="default", backend: Backend | None = None) -> dict[str, Any]:
+              detector: str = "contact", ablation: dict[str, Any] | None = None, cache="default",
+              backend: Backend | None = None) -> dict[str, Any]:
     """Run the whole pipeline into ``out_dir``; returns the summary (also in ``DIR/summary.json``).
 
     The demonstrations and the learning run in this process (or come from the cache); the
@@ -152,6 +153,9 @@ def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bo
             execution; its sensor noise is ``params.detector.sensor_noise_pos/vel``. A kinematic detector
             starts in free motion only: the runs that start in the lifting mode (:data:`FIGURE_RUNS`) keep
             the ``contact`` detector (``summary["detector_fallback"]`` says which).
+        ablation: an ``ablation.json`` of ``impact-lfd ablate`` (:func:`impact_lfd.ablation.load_ablation`),
+            shown in the report with its figure (``figures/ablation.png``); the ablation runs many seeds, so
+            it is run separately and only its result is brought in.
         cache: where the demonstrations and the learned model are cached by content hash
             (:mod:`impact_lfd.cache`): a folder, ``"default"`` (``$IMPACT_LFD_CACHE``, else
             ``~/.cache/impact-lfd``) or None (generate and learn here, read and write no cache).
@@ -176,18 +180,18 @@ def reproduce(out_dir, seed: int = 0, params=None, video: bool = True, force: bo
     cache = open_cache(cache)
     with _blas.limited():
         return _reproduce(out_dir, seed, params, video, force, progress, scenarios, validation_cases, workers,
-                          detector, cache, backend)
+                          detector, ablation, cache, backend)
 
 
 def _reproduce(out_dir, seed, params, video, force, progress, scenarios, validation_cases, workers,
-               detector="contact", cache=None, backend=None) -> dict[str, Any]:
+               detector="contact", ablation=None, cache=None, backend=None) -> dict[str, Any]:
     from impact_lfd.io import check_output_dir
     from impact_lfd.params import Params
 
     out = check_output_dir(out_dir, force=force, marker=MARKER)
     clear_previous(out)
     return _Run(out, seed, params or Params(), progress, detector, cache).run(video, scenarios, validation_cases,
-                                                                             workers, backend)
+                                                                             workers, ablation, backend)
 
 
 class _Stage:
@@ -244,8 +248,8 @@ class _Run:
     def stage(self, name: str, fatal: bool = False) -> _Stage:
         return _Stage(self, name, fatal)
 
-    def run(self, video: bool, scenarios, validation_cases, workers: int, backend: Backend | None = None
-            ) -> dict[str, Any]:
+    def run(self, video: bool, scenarios, validation_cases, workers: int, ablation=None,
+            backend: Backend | None = None) -> dict[str, Any]:
         from impact_lfd import plots_exec, plots_learning
         from impact_lfd.validate import CASES
 
@@ -282,6 +286,8 @@ class _Run:
         finally:
             if own:
                 pool.shutdown(wait=True, cancel_futures=True)
+        if ablation is not None:
+            self._ablation(ablation)
         self._videos(video)
         return self._report()
 
@@ -409,6 +415,16 @@ class _Run:
             self.summary["cross_validation"] = assemble_validation(self.out / "validation", self.params, per_case)
             w["cross_validation_worker"] = dt_cv
             w["cross_validation_since_start"] = time.perf_counter() - self.t_cv
+
+    def _ablation(self, res: dict[str, Any]) -> None:
+        """An ablation of ``impact-lfd ablate`` into the summary and its figure beside the others."""
+        from impact_lfd.ablation import chosen_mismatch, plot_ablation
+        from impact_lfd.results import slim_ablation
+
+        with self.stage("ablation"):
+            self.summary["ablation"] = dict(slim_ablation(res), chosen_differs=chosen_mismatch(res, self.params))
+            path = plot_ablation(res, self.out / "figures" / "ablation.png")
+            self.summary["figures_ablation"] = [str(path.relative_to(self.out))]
 
     def _videos(self, video: bool) -> None:
         if not video:

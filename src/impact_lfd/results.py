@@ -40,6 +40,7 @@ FILES = {
     "promp_acceleration": "reproduce_seed0_promp.json",  # slim summary of reproduce --ref-acceleration promp
     "loop_point": "loop_point.json",         # python scripts/loop_point_contact.py --seeds 10
     "departure_agreement": "departure_agreement.json",  # python scripts/departure_agreement.py
+    "baumgarte": "baumgarte.json",           # python scripts/baumgarte_residual.py --seeds 20
     "dual_panda": "dual_panda.json",         # PYTHONPATH=src python scripts/dual_panda_results.py
     "bad_inputs": "bad_inputs.json",         # python scripts/bad_inputs.py (checked by tests/test_bad_inputs.py)
     "sweep_default": "sweep_default.json",   # impact-lfd sweep --space default (slim sweep.json + analysis.json)
@@ -290,8 +291,11 @@ def lifting_force(d: dict[str, Any]) -> str:
             for sc, runs in d["reproduce"]["executions"].items()}
     vals = {k: v for k, v in vals.items() if v is not None}
     lo = min(vals, key=vals.get)
+    from impact_lfd.params import Params
+
+    bound = Params().controller.lambda_N_min          # the run is of the defaults (ControllerParams)
     return (f"RS's smallest normal force while lifting, after the smooth-step ramp, is {vals[lo]:.1f} N "
-            f"(`{lo}`; the bound lambda_N^min is 15 N), seed 0.\n")
+            f"(`{lo}`; the bound lambda_N^min is {bound:g} N), seed 0.\n")
 
 
 def demos(d: dict[str, Any]) -> str:
@@ -611,6 +615,25 @@ def loop_point(d: dict[str, Any]) -> str:
                                  "phase (`scripts/loop_point_contact.py`).\n")
 
 
+def baumgarte(d: dict[str, Any]) -> str:
+    """What the Baumgarte term of the loops (4-19) changes in the demonstrations: the normal-force fit residual
+    and the end effectors' slip along the box side while lifting (``scripts/baumgarte_residual.py``)."""
+    b = d["baumgarte"]
+    rows = []
+    for v in b["values"]:
+        e = b["summary"][str(v)]
+        rows.append([f"{v:g}" + (" ★" if v == b["chosen"] else ""), f"{100 * e['demo_success']:.0f} %",
+                     f"{e['force_fit_residual_pct_median']:.2f} [{e['force_fit_residual_pct_max']:.2f}] %",
+                     f"{e['seeds_over_target']} of {e['seeds']}",
+                     f"{e['grip_drift_mm_median']:.2f} [{e['grip_drift_mm_max']:.2f}]"])
+    return _table(["Baumgarte kd [1/s]", "demonstrations ok", "normal-force fit residual / range, median [max]",
+                   f"seeds over {b['target_pct']:g} %", "slip along the box side while lifting, median [max] mm"],
+                  rows) + (
+        f"\nSeeds {_seeds(b)}, 5 demonstrations each, the other settings at their defaults; the residual is the "
+        "larger of lambda_N1's and lambda_N2's in mode 1, the slip the largest over a seed's demonstrations "
+        "(`scripts/baumgarte_residual.py`).\n")
+
+
 def bad_inputs(d: dict[str, Any]) -> str:
     """Every bad input tried (``scripts/bad_inputs.py``): the command, and the one line it answers (exit code 2)."""
     rows = []
@@ -688,6 +711,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "speed": speed,
     "bad-inputs": bad_inputs,
     "loop-point": loop_point,
+    "baumgarte": baumgarte,
     "ripple": ripple,
     "ref-acceleration": ref_acceleration,
     "departure-agreement": departure_agreement,
@@ -713,15 +737,66 @@ def load(results_dir) -> dict[str, Any]:
     return out
 
 
+#: an inline setting: ``<!-- value: KEY [xSCALE] [FORMAT] -->TEXT<!-- /value -->``, TEXT rendered from KEY
+_VALUE = re.compile(r"(?P<open><!-- value: (?P<key>[\w.]+(?:\[\d+\])?)(?: x(?P<scale>[-+.\de]+))?"
+                    r"(?: (?P<fmt>[^ >]+))? -->)(?P<body>.*?)(?P<close><!-- /value -->)")
+
+
+def setting(key: str) -> Any:
+    """The value a README ``value`` marker quotes: ``params.SECTION.FIELD[i]`` (the defaults of
+    :class:`~impact_lfd.params.Params`, the one place the settings live) or ``space.NAME.KNOB.low|high|value``
+    (a registered perturbation space)."""
+    m = re.fullmatch(r"(?P<path>[\w.]+?)(?:\[(?P<i>\d+)\])?", key)
+    parts = m.group("path").split(".") if m else []
+    if parts[:1] == ["params"] and len(parts) == 3:
+        from impact_lfd.params import Params
+
+        v: Any = Params().to_dict()[parts[1]][parts[2]]
+    elif parts[:1] == ["space"] and len(parts) == 4:
+        from impact_lfd.registry import SPACES
+
+        sp = SPACES.get(parts[1])
+        var = {k: (lo, hi) for k, lo, hi in sp.variables}
+        fixed = dict(sp.fixed)
+        if parts[3] in ("low", "high") and parts[2] in var:
+            v = var[parts[2]][0 if parts[3] == "low" else 1]
+        elif parts[3] == "value" and parts[2] in fixed:
+            v = fixed[parts[2]]
+        else:
+            raise KeyError(f"README value {key!r}: space {parts[1]!r} has no {parts[2]}.{parts[3]}")
+    else:
+        raise KeyError(f"README value {key!r}: use params.SECTION.FIELD[i] or space.NAME.KNOB.low|high|value")
+    if m.group("i") is not None:
+        v = v[int(m.group("i"))]
+    return v
+
+
+def render_values(readme: str) -> str:
+    """``readme`` with every inline ``value`` marker's text replaced by the setting it names."""
+    def sub(m: re.Match) -> str:
+        v = setting(m.group("key"))
+        if m.group("scale"):
+            v = v * float(m.group("scale"))
+        return m.group("open") + format(v, m.group("fmt") or "g") + m.group("close")
+
+    return _VALUE.sub(sub, readme)
+
+
+def values_marked(readme: str) -> list[str]:
+    """The setting keys the README quotes inline."""
+    return [m.group("key") for m in _VALUE.finditer(readme)]
+
+
 def render(readme: str, data: dict[str, Any]) -> str:
-    """``readme`` with every marked table replaced by its rendering of ``data``."""
+    """``readme`` with every marked table replaced by its rendering of ``data``, and every inline setting
+    (``value`` marker) by the setting it names."""
     def sub(m: re.Match) -> str:
         name = m.group("name")
         if name not in TABLES:
             raise KeyError(f"README marks an unknown table {name!r}; known: {', '.join(TABLES)}")
         return m.group(1) + TABLES[name](data) + m.group(4)
 
-    return _MARK.sub(sub, readme)
+    return render_values(_MARK.sub(sub, readme))
 
 
 def marked(readme: str) -> list[str]:
