@@ -197,3 +197,23 @@ def test_seed_sweep_jobs_go_to_the_callers_backend_and_hit_the_cache(filled):
     assert res["cache"]["demos"]["hit"] == 1 and res["demos_success"] == 5
     assert set(res["table"]["nominal"]) == {"rs", "classical", "classical_interim"}
     assert res["table"]["nominal"]["rs"] == 1
+
+
+def test_the_source_hash_covers_the_package_and_the_mjcf_assets(monkeypatch, tmp_path):
+    import shutil
+
+    import impact_lfd.cache as cache
+    import impact_lfd.model as model
+
+    monkeypatch.setattr(cache, "_SOURCE_HASH", None)
+    base = cache.source_hash()
+    assert cache.source_hash() == base                                  # computed once, stable
+    assets = tmp_path / "assets"
+    shutil.copytree(model.assets_dir(), assets)
+    monkeypatch.setattr(model, "assets_dir", lambda: assets)
+    monkeypatch.setattr(cache, "_SOURCE_HASH", None)
+    assert cache.source_hash() == base                                  # the same files: the same hash
+    xml = assets / model.MJCF_NAME
+    xml.write_text(xml.read_text().replace("<mujoco", "<mujoco ", 1))  # one byte more in the MJCF
+    monkeypatch.setattr(cache, "_SOURCE_HASH", None)
+    assert cache.source_hash() != base

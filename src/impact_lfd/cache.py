@@ -6,10 +6,11 @@ another output folder or another sweep over the same seeds loads them from the c
 **The key** of a demonstration set is the SHA-256 of (as canonical JSON): the cache's format, the
 parameters as serialized (:meth:`impact_lfd.params.Params.to_dict`, which holds the sensor noise of
 the detectors), the seed, the number of demonstrations, the plant, the impact detector, the package's
-version and :func:`source_hash` (every file of the installed ``impact_lfd`` package, so that any code
-change invalidates every entry), and the versions of the libraries whose numbers the runs depend on
-(:data:`LIBRARIES`, and Python's). A learned model's key is the hash of its demonstrations' key: the
-learning reads the same parameters from the demonstrations file and runs the same code.
+version and :func:`source_hash` (every file of the installed ``impact_lfd`` package and of its MJCF
+assets, so that any code or model change invalidates every entry), and the versions of the
+libraries whose numbers the runs depend on (:data:`LIBRARIES`, and Python's). A learned model's
+key is the hash of its demonstrations' key: the learning reads the same parameters from the
+demonstrations file and runs the same code.
 
 **The entries**, in ``ROOT/demos/KEY/`` (``demos.npz``, ``demos.json``) and ``ROOT/models/KEY/``
 (``model.npz``, ``model.json``), each with a ``manifest.json`` naming the key's inputs and the SHA-256 of
@@ -48,16 +49,19 @@ _SOURCE_HASH: str | None = None
 
 
 def source_hash() -> str:
-    """SHA-256 over the relative path and bytes of every file of the ``impact_lfd`` package (bytecode
-    caches excluded), computed once per process."""
+    """SHA-256 over the relative path and bytes of every file of the ``impact_lfd`` package and of the
+    MJCF assets folder it loads (:func:`impact_lfd.model.assets_dir`: inside the package when installed,
+    the checkout's ``assets/`` otherwise); bytecode caches excluded; computed once per process."""
     global _SOURCE_HASH
     if _SOURCE_HASH is None:
-        root = Path(__file__).resolve().parent
+        from impact_lfd.model import assets_dir
+
         h = hashlib.sha256()
-        for p in sorted(root.rglob("*")):
-            if p.is_file() and "__pycache__" not in p.parts and p.suffix not in (".pyc", ".pyo"):
-                h.update(p.relative_to(root).as_posix().encode() + b"\0")
-                h.update(hashlib.sha256(p.read_bytes()).digest())
+        for tag, root in (("package", Path(__file__).resolve().parent), ("assets", assets_dir().resolve())):
+            for p in sorted(root.rglob("*")):
+                if p.is_file() and "__pycache__" not in p.parts and p.suffix not in (".pyc", ".pyo"):
+                    h.update(f"{tag}/{p.relative_to(root).as_posix()}".encode() + b"\0")
+                    h.update(hashlib.sha256(p.read_bytes()).digest())
         _SOURCE_HASH = h.hexdigest()
     return _SOURCE_HASH
 
