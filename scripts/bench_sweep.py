@@ -28,18 +28,29 @@ import statistics
 import sys
 import tempfile
 import time
-from contextlib import nullcontext
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 
 from impact_lfd import _blas
 from impact_lfd.io import write_json
 
 
+@contextmanager
 def _cluster():
+    """A 2-worker LocalCluster for one sweep; closed quietly (a worker's last heartbeat may race the
+    scheduler's shutdown and log a harmless traceback)."""
+    import logging
+
     import distributed
 
-    return distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                    dashboard_address=None)
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                       dashboard_address=None)
+    try:
+        yield cluster
+    finally:
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        cluster.close()
+        logging.getLogger("distributed").setLevel(logging.WARNING)
 
 
 def _profile(out: Path, summary: dict) -> dict:
