@@ -197,6 +197,7 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
     say = progress or (lambda s: None)
     reps = 3 if quick else 7
     say("demonstrations and learning ...")
+    load_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     params, logs, model, _ = _model()
     learn_s = []
     for _ in range(reps):
@@ -247,6 +248,9 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
         "repeats": reps,
         "machine": _machine(),
     }
+    # the 1-minute load average at the start and after the step timing: medians taken on a loaded
+    # machine are upper bounds (ratios measured in this run stay side by side)
+    res["machine"]["loadavg_1min"] = [load_start, os.getloadavg()[0] if hasattr(os, "getloadavg") else None]
     say("worker throughput ...")
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "model.npz")

@@ -566,8 +566,11 @@ def speed(d: dict[str, Any]) -> str:
             f"{_f(r['ode'], '.2f')} s on the ODE plant; `learn` {_f(b['learn_s'], '.2f')} s; 2 worker "
             f"processes {_f(w['speedup_2_over_1'], '.2f')}× the executions per second of one; "
             f"`reproduce --no-video` {rep_s}. Solver {b['solver']}; {b['machine']['cpu']}, "
-            f"{b['machine']['cores']} cores, BLAS threads {b['machine']['threads']}.\n")
-    return out
+            f"{b['machine']['cores']} cores, BLAS threads {b['machine']['threads']}")
+    la = b["machine"].get("loadavg_1min")
+    if la and None not in la:
+        out += f"; 1-minute load average {la[0]:.1f} at the start, {la[1]:.1f} after the step timing"
+    return out + ".\n"
 
 
 def scenarios(d: dict[str, Any]) -> str:
