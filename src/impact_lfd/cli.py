@@ -357,8 +357,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 #: the tasks of ``--task`` (planar the default); the commands that run each
 TASKS = {"planar": "the thesis's planar box-and-shelf task",
-         "dual_panda": "two Franka Pandas grab a box and place it on a shelf (bench, demos, learn, execute)"}
-TASK_COMMANDS = {"dual_panda": ("bench", "demos", "learn", "execute")}
+         "dual_panda": "two Franka Pandas grab a box and place it on a shelf (bench, demos, learn, execute, "
+                       "reproduce)"}
+TASK_COMMANDS = {"dual_panda": ("bench", "demos", "learn", "execute", "reproduce")}
 
 
 def _check_task(args) -> None:
@@ -721,7 +722,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args([a for a in argv if a != "--debug"])
         with _blas.limited(), _warnings_as_lines(debug):
             _check_task(args)
-            if getattr(args, "task", "planar") == "dual_panda" and args.command in ("demos", "learn", "execute"):
+            if getattr(args, "task", "planar") == "dual_panda" and args.command in ("demos", "learn", "execute",
+                                                                             "reproduce"):
                 from impact_lfd.dual_panda.commands import run
 
                 return run(args)

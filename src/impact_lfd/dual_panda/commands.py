@@ -1,4 +1,4 @@
-"""``impact-lfd demos|learn|execute --task dual_panda``: the dual-Panda task on the command line.
+"""``impact-lfd demos|learn|execute|reproduce --task dual_panda``: the dual-Panda task on the command line.
 
 Files (written with :func:`impact_lfd.io.save_npz`, a JSON header with the provenance):
 
@@ -184,6 +184,34 @@ def _execute(args) -> int:
     return 0 if r.success else (3 if r.failure else 1)
 
 
+#: the planar ``reproduce`` options this task has no use for, and their defaults
+_PLANAR_ONLY = {"variant": "stabilized", "ablation": None, "detector": "contact", "sensor_noise": None,
+                "ref_acceleration": None, "params": None, "set": None}
+
+
+def _reproduce(args) -> int:
+    """``reproduce --task dual_panda`` (:func:`impact_lfd.dual_panda.reproduce.reproduce`)."""
+    from impact_lfd.dual_panda.reproduce import reproduce
+
+    given = [k for k, v in _PLANAR_ONLY.items() if getattr(args, k, v) != v]
+    if given:
+        raise InputError(f"--{given[0].replace('_', '-')} is a planar-task option; reproduce --task dual_panda "
+                         "takes --out, --seed, --no-video and --force")
+    s = reproduce(args.out, seed=args.seed, video=not args.no_video, force=args.force, progress=True)
+    for sc, d in (s.get("executions") or {}).items():
+        print(f"{sc:>20s}: " + ", ".join(f"{c} {'ok' if m.get('success') else 'FAIL'}" for c, m in d.items()))
+    for c, h in (s.get("headline") or {}).items():
+        print(f"{c}: {h['success']}/{h['runs']} placed")
+    print(f"wrote {Path(args.out) / 'summary.json'} and {Path(args.out) / 'report.md'} "
+          f"({s['wall_time_s']['total']:.1f} s)")
+    if s.get("stages_failed"):
+        import sys
+
+        print(f"impact-lfd: stage(s) failed: {', '.join(s['stages_failed'])}; see summary.json", file=sys.stderr)
+        return 1
+    return 0
+
+
 def run(args) -> int:
-    """Dispatch ``demos`` / ``learn`` / ``execute`` with ``--task dual_panda``."""
-    return {"demos": _demos, "learn": _learn, "execute": _execute}[args.command](args)
+    """Dispatch ``demos`` / ``learn`` / ``execute`` / ``reproduce`` with ``--task dual_panda``."""
+    return {"demos": _demos, "learn": _learn, "execute": _execute, "reproduce": _reproduce}[args.command](args)
