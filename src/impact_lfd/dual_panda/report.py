@@ -31,6 +31,14 @@ def _why(reason) -> str:
     return str(reason).split(" at t =")[0] if reason else DASH
 
 
+def _failures(failed: dict[str, str]) -> str:
+    """The failed scenarios grouped by reason: "reason (scenario, scenario); ..."."""
+    by: dict[str, list[str]] = {}
+    for sc, r in failed.items():
+        by.setdefault(_why(r), []).append(sc)
+    return "; ".join(f"{r} ({', '.join(scs)})" for r, scs in by.items()) or DASH
+
+
 def header_section(s: dict[str, Any]) -> list[str]:
     badge = "**COMPLETE**" if s.get("complete") else "**INCOMPLETE** (a stage failed or the run was cut short)"
     la = s.get("load_average") or {}
@@ -58,7 +66,7 @@ def headline_section(s: dict[str, Any]) -> list[str]:
         rows.append([f"`{c}`", f"{m['success']}/{m['runs']}", _f(m["peak_torque_rate_max_Nm_per_ms"], ".3f"),
                      _f(m["peak_torque_at_switches_max_Nm"]), _f(m["peak_velocity_error_near_impacts_median_mps"]),
                      _f(m["peak_velocity_error_near_impacts_max_mps"]),
-                     "; ".join(f"{sc}: {_why(r)}" for sc, r in m["failed"].items()) or DASH])
+                     _failures(m["failed"])])
     L.append(_table(["controller", "placed", "peak torque rate, max [N m/ms]", "peak torque at the switches, "
                      "max [N m]", "peak velocity error near events, median [m/s]", "… max [m/s]", "failures"],
                     rows) + "\n")

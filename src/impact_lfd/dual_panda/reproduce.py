@@ -214,7 +214,7 @@ class _Run:
         self.t_all = time.perf_counter()
         self.summary: dict[str, Any] = {
             "complete": False, "task": "dual_panda", "seed": seed, "package_version": package_version(),
-            "params": params_to_dict(params), "out_dir": str(out), "stages_failed": {}, "wall_time_s": {},
+            "params": _clean(params_to_dict(params)), "out_dir": str(out), "stages_failed": {}, "wall_time_s": {},
             "load_average": {"start": list(os.getloadavg()), "cores": os.cpu_count()}}
         self.demos: list = []
         self.learned = None
