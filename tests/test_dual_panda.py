@@ -340,7 +340,7 @@ def test_cli_task_errors_are_one_line(capsys):
     assert main(["bench", "--task", "nope", "--out", "x.json"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["impact-lfd: error: unknown task 'nope'; valid tasks: planar, dual_panda"]
-    assert main(["reproduce", "--task", "dual_panda"]) == 2
+    assert main(["validate", "--task", "dual_panda"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "does not run the dual_panda task yet" in err[0]
 
