@@ -133,24 +133,29 @@ def velocity_error_near_impacts(out: Path, summary: dict, params: DualPandaParam
             v = None if m is None else m.get("peak_velocity_error_near_impacts_mps")
             x = i - 0.4 + w * (j + 0.5)
             if v is None:
-                a.text(x, 0.0, "n/a", rotation=90, ha="center", va="bottom", fontsize=7)
+                a.text(x, 0.0, " no event", rotation=90, ha="center", va="bottom", fontsize=7, color=col)
                 continue
             ok = bool(m.get("success"))
             a.bar(x, v, w, color=col if ok else "white", edgecolor=col, hatch=None if ok else "///",
                   label=(c if i == 0 else None))
-    a.bar([], [], color="white", edgecolor="0.3", hatch="///", label="run failed (measured up to its end)")
+    from matplotlib.patches import Patch
+
+    handles, _ = a.get_legend_handles_labels()
+    handles.append(Patch(facecolor="white", edgecolor="0.3", hatch="///", label="run failed (up to its end)"))
     a.set_xticks(range(len(scen)), [s.replace("_", "\n") for s in scen], fontsize=7)
     a.set_ylabel("peak ||e_vel|| near events [m/s]")
-    a.legend(fontsize=7)
+    a.legend(handles=handles, fontsize=7, loc="lower left", bbox_to_anchor=(0.0, 1.01), ncol=4, frameon=False)
     p = figstyle.save(fig, out / "figures", "velocity_error_near_impacts.png")
     h = summary.get("headline") or {}
     med = ", ".join(f"`{c}` {_fmt(h.get(c, {}).get('peak_velocity_error_near_impacts_median_mps'))} m/s" for c in ctls)
     return {"path": str(p.relative_to(out)), "caption": (
         "The largest fed-back velocity error within the near-impact window of any contact event, per scenario "
         "and controller (hatched: the run failed; its error is taken over the samples it ran). RS feeds back "
-        "the extended reference of the detected mode, so the error it sees at an impact stays small; the "
+        "the extended reference of the detected mode, so the velocity jump of an impact is meant to stay out "
+        "of its error; the "
         "time-indexed baselines track a reference that is in the wrong mode around the impact and see the "
-        f"velocity jump as error. Look for the RS bars below the baselines' in each scenario. Medians: {med}.")}
+        f"velocity jump as error. Compare RS's bar with the baselines' in each scenario ('no event': the run "
+        f"never touched the box, so there is no window). Medians over the scenarios: {med}.")}
 
 
 def box_height_nominal(out: Path, summary: dict, params: DualPandaParams) -> dict[str, str] | None:
@@ -170,13 +175,16 @@ def box_height_nominal(out: Path, summary: dict, params: DualPandaParams) -> dic
     fig, ax = figstyle.new(1, 1, size=(8.0, 3.6))
     a = ax[0, 0]
     R = np.zeros(9)
+    first = None
     for c, r in cases:
         low = np.empty(len(r.t))
         for i in range(len(r.t)):
             mujoco.mju_quat2Mat(R, np.asarray(r.q[i, bq + 3:bq + 7], dtype=float))
             low[i] = float((r.q[i, bq:bq + 3] + half * signs @ R.reshape(3, 3).T)[:, 2].min())
         col, ls = CONTROLLER_STYLE[c]
-        a.plot(r.t, low, color=col, ls=ls, lw=1.2, label=c)
+        hidden = first is not None and len(low) == len(first) and figstyle.coincide(low, first)
+        a.plot(r.t, low, color=col, ls=ls, lw=1.2, label=c + (" (on top of rs)" if hidden else ""))
+        first = low if first is None else first
     a.axhline(params.scene.shelf_top, color="k", ls="--", lw=1.0, label="shelf top")
     a.axhline(params.scene.table_top, color="0.5", ls="--", lw=1.0, label="table top")
     _events(a, cases[0][1], label=True)
