@@ -165,3 +165,18 @@ def test_a_short_video_decodes_to_the_frames_rendered(small_run, tmp_path):
     assert info["frames"] == info["frames_rendered"] == len(frame_times([lg])) >= 3
     assert (info["width"], info["height"]) == (320, 180)
     assert render.read_video(tmp_path / "v.mp4").shape == (info["frames"], 180, 320, 3)
+
+
+def test_a_failed_stage_is_recorded_and_saved_and_the_run_goes_on_unless_fatal(tmp_path):
+    from impact_lfd.dual_panda.reproduce import MARKER, _Run
+
+    run = _Run(tmp_path, 0, P, progress=False)
+    with run.stage("figures"):
+        raise RuntimeError("boom")
+    # reached only because the non-fatal stage swallowed the error
+    saved = json.loads((tmp_path / MARKER).read_text())
+    assert saved["stages_failed"] == {"figures": "RuntimeError: boom"} and saved["complete"] is False
+    assert "figures" in saved["wall_time_s"]
+    with pytest.raises(RuntimeError, match="no demos"), run.stage("demos", fatal=True):
+        raise RuntimeError("no demos")
+    assert json.loads((tmp_path / MARKER).read_text())["stages_failed"]["demos"] == "RuntimeError: no demos"
