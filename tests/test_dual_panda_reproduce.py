@@ -52,17 +52,35 @@ def test_an_unknown_scenario_is_an_input_error_before_anything_runs(tmp_path):
 
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
-    """One seed, two demonstrations, the nominal scenario only, no videos, the 2-worker pool."""
+    """``impact-lfd reproduce --task dual_panda --no-video`` with one seed, two demonstrations and the nominal
+    scenario only (the CLI has no such options: they are put into the call), the 2-worker pool."""
+    import contextlib
+    import io
+
+    import impact_lfd.dual_panda.reproduce as R
     from impact_lfd import figstyle
-    from impact_lfd.dual_panda.reproduce import reproduce
+    from impact_lfd.cli import main
 
     out = tmp_path_factory.mktemp("dp_reproduce")
-    dpi, figstyle.DPI = figstyle.DPI, 40          # the content, not the resolution, is under test
-    try:
-        s = reproduce(out, seed=0, video=False, force=True, progress=False, scenarios=["nominal"], n_demos=2)
-    finally:
-        figstyle.DPI = dpi
-    return out, s
+    full = R.reproduce
+    stdout = io.StringIO()
+    with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(stdout):
+        mp.setattr(R, "reproduce", lambda *a, **k: full(*a, **k, scenarios=["nominal"], n_demos=2))
+        mp.setattr(figstyle, "DPI", 40)           # the content, not the resolution, is under test
+        rc = main(["reproduce", "--task", "dual_panda", "--out", str(out), "--seed", "0", "--no-video"])
+    s = json.loads((out / "summary.json").read_text())
+    return out, s, rc, stdout.getvalue()
+
+
+@pytest.mark.slow
+def test_the_cli_prints_each_run_and_exits_0_when_every_stage_ran(small_run):
+    out, s, rc, text = small_run
+    assert rc == 0 and s["complete"] is True
+    ok = {c: "ok" if m["success"] else "FAIL" for c, m in s["executions"]["nominal"].items()}
+    assert f"nominal: rs {ok['rs']}, classical_interim {ok['classical_interim']}, classical {ok['classical']}" in text
+    h = s["headline"]["rs"]
+    assert f"rs: {h['success']}/{h['runs']} placed" in text
+    assert f"wrote {out / 'summary.json'} and {out / 'report.md'}" in text
 
 
 @pytest.mark.slow
@@ -71,8 +89,7 @@ def test_reproduce_dual_panda_writes_the_summary_runs_and_models(small_run):
     from impact_lfd.dual_panda.learning import CONTROLLERS
     from impact_lfd.dual_panda.reproduce import EXEC_KEYS, EXTRA_RUNS, load_run
 
-    out, s = small_run
-    assert s == json.loads((out / "summary.json").read_text())        # the returned summary is the saved one
+    out, s, _, _ = small_run
     assert s["complete"] is True and s["stages_failed"] == {}, s["stages_failed"]
     assert s["task"] == "dual_panda" and s["seed"] == 0
     for k in ("demos", "model", "executions", "executions_extra", "headline", "figures", "videos", "wall_time_s",
@@ -113,7 +130,7 @@ def test_reproduce_dual_panda_report_has_its_sections_and_every_figure_exists(sm
     from impact_lfd.dual_panda.figures import FIGURES
     from impact_lfd.dual_panda.report import SECTIONS
 
-    out, s = small_run
+    out, s, _, _ = small_run
     md = (out / "report.md").read_text()
     assert md.startswith("# impact-lfd reproduction: the dual-Panda task") and "**COMPLETE**" in md
     heads = re.findall(r"^## (.+)$", md, flags=re.M)
@@ -136,7 +153,7 @@ def test_reproduce_dual_panda_report_has_its_sections_and_every_figure_exists(sm
 def test_a_failed_stage_is_in_the_report(small_run, tmp_path):
     from impact_lfd.dual_panda.report import write_report
 
-    _, s = small_run
+    _, s, _, _ = small_run
     bad = dict(s, complete=False, stages_failed={"figures": "RuntimeError: boom"}, figures=[])
     write_report(tmp_path / "report.md", bad)
     md = (tmp_path / "report.md").read_text()
@@ -155,7 +172,7 @@ def test_a_short_video_decodes_to_the_frames_rendered(small_run, tmp_path):
         render.check_gl()
     except RenderUnavailable as e:
         pytest.skip(f"no offscreen GL: {e}")
-    out, _ = small_run
+    out, _, _, _ = small_run
     lg = load_run(out / "runs" / "nominal_rs.npz")
     keep = lg.t <= 0.1                                  # a short slice: a few frames
     for n in ("t", "q", "qd", "u", "mode", "wrench", "support", "edges", "depth", "error"):
