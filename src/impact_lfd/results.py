@@ -264,8 +264,38 @@ def ablation(d: dict[str, Any]) -> str:
                          "–" if demo is None else f"{100 * demo:.0f} %", "–" if rs is None else f"{100 * rs:.1f} %",
                          "–" if ph is None else f"{1e3 * ph[0]:.0f} [{1e3 * ph[1]:.0f}]",
                          "–" if pk is None else f"{pk[0]:.0f} [{pk[1]:.0f}]"])
-    return _table(["departure", "value", f"demonstrations ok, seeds {_seeds(a)}", "RS runs ok",
-                   "first impact phase, median [max] ms", "peak input, median [max] N"], rows)
+    out = _table(["departure", "value", f"demonstrations ok, seeds {_seeds(a)}", "RS runs ok",
+                  "first impact phase, median [max] ms", "peak input, median [max] N"], rows)
+    below = [_below_default(name, e) for name, e in a["departures"].items()]
+    below = [b for b in below if b]
+    return out + ("\nOne grid step below each default: " + "; ".join(below) + ".\n" if below else "")
+
+
+def _failure_kind(f: str) -> tuple[str, str]:
+    """("seed S scenario: Kind: ..." or "seed S: Kind: ...") -> (scenario or "demonstrations", kind)."""
+    head, _, rest = f.partition(": ")
+    scen = head.split(" ", 2)[2] if head.count(" ") >= 2 else "demonstrations"
+    kind = rest.split(":", 1)[0] if ":" in rest else rest
+    if kind.startswith("grasp lost"):
+        kind = "grasp lost"
+    return scen, kind
+
+
+def _below_default(name: str, e: dict[str, Any]) -> str:
+    """The failures of the grid value just below the default, by kind and scenario."""
+    vals = e["values"]
+    if e["chosen"] not in vals or vals.index(e["chosen"]) == 0 or not isinstance(e["chosen"], (int, float)):
+        return ""
+    v = vals[vals.index(e["chosen"]) - 1]
+    fails = e["failures"].get(str(v)) or []
+    if not fails:
+        return f"`{name}` = {v:g}: no failure"
+    kinds: dict[str, set[str]] = {}
+    for f in fails:
+        sc, k = _failure_kind(f)
+        kinds.setdefault(k, set()).add(sc)
+    what = ", ".join(f"{k} in {', '.join(sorted(scs))}" for k, scs in kinds.items())
+    return f"`{name}` = {v:g}: {len(fails)} failure(s), {what}"
 
 
 #: the project's learning acceptance targets: RMS fit residual of positions [m] and angles [rad], of inputs
