@@ -120,8 +120,10 @@ def test_demonstration_missing_its_second_impact(files, tmp_path, seed0_demos, c
 def test_sigint_during_reproduce_leaves_complete_files(tmp_path):
     out = tmp_path / "rep"
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    # SIGINT at its default in the child (a test run in the background of a shell inherits it ignored)
     proc = subprocess.Popen([sys.executable, "-m", "impact_lfd", "reproduce", "--out", str(out), "--no-video"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 300
     while time.time() < deadline and not (out / "model.npz").exists():
         time.sleep(0.2)

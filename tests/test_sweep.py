@@ -154,11 +154,17 @@ def test_a_perturbation_that_raises_in_a_worker_is_a_row(model_file, tmp_path):
     assert s["controllers"]["rs"]["runs"] == 1 and s["controllers"]["rs"]["success_rate"] == 0.0
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_and_signal(argv, env, rows_path: Path, sig, rows: int = 2) -> subprocess.Popen:
     """Start the sweep in its own process group; once ``rows`` rows are written, send ``sig`` to the group
     (SIGKILL: the sweep and its workers die; SIGINT: Ctrl-C in a terminal)."""
+    # SIGINT back at its default in the child: a test run started in the background of a non-interactive
+    # shell inherits it ignored, and Python then installs no KeyboardInterrupt handler
     proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_default_sigint)
     t0 = time.monotonic()
     try:
         while time.monotonic() - t0 < 120:
