@@ -58,10 +58,9 @@ def test_tiny_grid_writes_every_key_and_resumes(tmp_path, monkeypatch):
 
 def test_the_default_run_is_made_once_and_filed_under_every_departure(tmp_path, monkeypatch):
     """Each departure at its default is the same (parameters, seed): one job, one row per departure."""
-    from concurrent.futures import Future
-
     import impact_lfd.ablation as A
     import impact_lfd.pipeline as P
+    from inline_pool import InlinePool
 
     calls = []
 
@@ -71,25 +70,10 @@ def test_the_default_run_is_made_once_and_filed_under_every_departure(tmp_path, 
                 "rs": {"nominal": {"success": True, "failure": None, "first_impact_phase_s": 0.05,
                                    "peak_input_N": 10.0 + value}}}
 
-    class Inline:                                   # an executor that runs each job at submit
-        def __init__(self, *a, **k):
-            pass
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *a):
-            return False
-
-        def submit(self, fn, *args):
-            f = Future()
-            f.set_result(fn(*args))
-            return f
-
     p = Params()
     ee, corner = p.departures.ee_joint_damping, p.departures.ground_damping
     monkeypatch.setattr(A, "_job", fake_job)
-    monkeypatch.setattr(P, "make_pool", Inline)
+    monkeypatch.setattr(P, "make_pool", InlinePool)
     monkeypatch.setitem(A.DEPARTURES, "ee_damping", A.replace_grid("ee_damping", (50.0, ee)))
     monkeypatch.setitem(A.DEPARTURES, "corner_damping", A.replace_grid("corner_damping", (0.0, corner)))
     res = ablate(tmp_path, [0, 1], ["ee_damping", "corner_damping"], scenarios=["nominal"], progress=False)

@@ -282,22 +282,7 @@ def test_tiny_detect_eval_writes_every_key(tmp_path, monkeypatch):
     from impact_lfd import detect_eval as de
 
     # one seed, one scenario, in process (the pool's job function is the same)
-    class _Pool:
-        def __init__(self, *a, **k):
-            pass
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *a):
-            return False
-
-        def submit(self, fn, *args):
-            from concurrent.futures import Future
-
-            f = Future()
-            f.set_result(fn(*args))
-            return f
+    from inline_pool import InlinePool as _Pool
 
     monkeypatch.setattr("impact_lfd.pipeline.make_pool", lambda workers: _Pool())
     params = P.replace(demo=P.demo.replace(n_demos=2))

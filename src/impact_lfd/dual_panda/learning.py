@@ -190,8 +190,12 @@ class LearnedReference:
         x, v = promp.mean(te), promp.velocity(te)
         return x + (t - te) * v, v
 
+    def _free(self, t: float):
+        """(x, v) of the plate-pose signals at t."""
+        return self._at(self.learned.free, t)
+
     def plates(self, t: float):
-        x, v = self._at(self.learned.free, t)
+        x, v = self._free(t)
         out = []
         for k in range(2):
             s = slice(6 * k, 6 * k + 6)
@@ -234,13 +238,8 @@ class TimeIndexedReference(LearnedReference):
             v = np.zeros_like(v)
         return x, v
 
-    def plates(self, t: float):
-        x, v = self._alpha(t)
-        out = []
-        for k in range(2):
-            s = slice(6 * k, 6 * k + 6)
-            out.append((x[s][:3], rot_exp(x[s][3:]) @ self._Rn[k], v[s], self._z))
-        return out
+    def _free(self, t: float):
+        return self._alpha(t)                   # the plates' signals lead alpha's (x[:_NF])
 
     def _lift(self, t: float):
         if t != self._lift_t:

@@ -182,29 +182,6 @@ def reproduce(out_dir, seed: int = 0, params: P.DualPandaParams | None = None, v
         return _Run(out, seed, params or P.DualPandaParams(), progress).run(the_plan, video, workers, n_demos)
 
 
-class _Stage:
-    """A timed stage: recorded in the summary (saved at its end); a failed non-fatal stage lets the run go on."""
-
-    def __init__(self, run: _Run, name: str, fatal: bool):
-        self.run, self.name, self.fatal = run, name, fatal
-
-    def __enter__(self):
-        _say(self.run.progress, f"stage {self.name} ...")
-        self.t0 = time.perf_counter()
-        return self
-
-    def __exit__(self, et, ev, tb):
-        r, dt = self.run, time.perf_counter() - self.t0
-        r.summary["wall_time_s"][self.name] = dt
-        if ev is not None:
-            r.summary["stages_failed"][self.name] = f"{type(ev).__name__}: {ev}"
-            _say(r.progress, f"stage {self.name} FAILED after {dt:.1f} s: {type(ev).__name__}: {ev}")
-        else:
-            _say(r.progress, f"stage {self.name} done in {dt:.1f} s")
-        r.save()
-        return ev is not None and not self.fatal and isinstance(ev, Exception)
-
-
 class _Run:
     def __init__(self, out: Path, seed: int, params: P.DualPandaParams, progress: bool):
         from impact_lfd.dual_panda.commands import params_to_dict
@@ -226,7 +203,9 @@ class _Run:
         self.summary["load_average"]["end"] = list(os.getloadavg())
         write_json(self.out / MARKER, self.summary)
 
-    def stage(self, name: str, fatal: bool = False) -> _Stage:
+    def stage(self, name: str, fatal: bool = False):
+        from impact_lfd.pipeline import _Stage  # the planar run's timed, recorded stage
+
         return _Stage(self, name, fatal)
 
     def run(self, the_plan: dict, video: bool, workers: int, n_demos: int | None) -> dict[str, Any]:
