@@ -61,13 +61,14 @@ def test_condition_bad_input():
 
 
 def test_zero_offset_leaves_the_mean_unchanged(seed0_model):
-    from impact_lfd.generalization import SIGMA_Y, condition_model
+    from impact_lfd.generalization import condition_model
+    from impact_lfd.params import ConditioningParams
 
     c = condition_model(seed0_model, 0.0, 0.0)
     for i in (0, 1):
         t = np.linspace(*seed0_model.promps[i].domain, 300)
         diff = np.abs(c.promps[i].mean(t) - seed0_model.promps[i].mean(t))
-        assert diff.max() < 3 * SIGMA_Y
+        assert diff.max() < 3 * ConditioningParams().sigma_y
 
 
 def test_offsets_move_the_via_points(seed0_model):

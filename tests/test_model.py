@@ -111,3 +111,30 @@ def test_mujoco_readout_signs_positive_delta_means_contact():
 def test_assets_dir_has_the_mjcf():
     assert (assets_dir() / "box_shelf.xml").exists()
     assert math.isfinite(Params().model.I_b)
+
+
+def test_derived_contact_numbers_match_an_integrated_impact():
+    """The README's derived restitution and damping of (2-35) (``derived.*`` markers) against a simulated impact."""
+    from scipy.integrate import solve_ivp
+
+    from impact_lfd.model import derived_contact_numbers
+
+    p = Params()
+    mp, v = p.model, p.sim.mj_damping_ref_speed
+    d = derived_contact_numbers(p)
+    m = mp.m_b / 2
+
+    def rhs(_, y):  # a corner of effective mass m_b / 2 hitting the floor: (2-35) to first order
+        return [y[1], -(mp.k_ccm * y[0] + mp.c_ccm * y[0] * y[1]) / m]
+
+    def out(_, y):
+        return y[0]
+    out.terminal, out.direction = True, -1
+    sol = solve_ivp(rhs, (0, 1.0), [0.0, v], events=out, rtol=1e-11, atol=1e-14, max_step=1e-5,
+                    first_step=1e-7)
+    e = -sol.y_events[0][0][1] / v
+    assert 0.999 < e < 1.0
+    assert d["restitution"] == pytest.approx(e, abs=1e-6)
+    # the linear damper that dissipates the same energy restitutes the same
+    zeta = d["linear_damping"] / (2 * math.sqrt(mp.k_ccm * m))
+    assert math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2)) == pytest.approx(e, abs=1e-6)

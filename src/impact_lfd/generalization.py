@@ -11,8 +11,8 @@ conditioning of the weight distribution)::
 
 with ``Sigma = Sigma_w (2-11) + Sigma_0``: the demonstrations' covariance has
 rank <= D - 1 = 4 and spreads only ~5 mm, so a smooth prior Sigma_0
-(:meth:`ProMP.smooth_prior`, std :data:`PRIOR_STD`, time scale
-:data:`PRIOR_LENGTH`) on the conditioned position signals lets a via point
+(:meth:`ProMP.smooth_prior`, std ``ConditioningParams.prior_std``, time scale
+``ConditioningParams.prior_length``) on the conditioned position signals lets a via point
 10 cm away be reached with a smooth deformation. The via points:
 
 * mode 0 (the end effectors approach the box), x_1 and x_2: unchanged, at rest,
@@ -46,17 +46,6 @@ import numpy as np
 from impact_lfd.errors import ConditioningError, InputError
 from impact_lfd.params import Params
 from impact_lfd.scenarios import Scenario, ScenarioSetup
-
-#: prior std of the conditioned position signals' weights [m] (Sigma_0 = PRIOR_STD^2 C)
-PRIOR_STD = 0.1
-#: time scale of the prior's correlation between neighbouring weights, per mode [s]
-PRIOR_LENGTH = (0.08, 0.15)
-#: std of the via-point noise Sigma_y* [m] and of the velocity via points [m/s]
-SIGMA_Y = 1e-4
-SIGMA_YD = 1e-3
-#: clearance kept between the box's right side at the start and the shelf edge [m]
-SHELF_CLEARANCE = 0.10
-
 
 def _check_offset(name: str, v) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not math.isfinite(v):
@@ -94,7 +83,7 @@ def supported_range(model, params: Params | None = None) -> dict[str, tuple[floa
       the box side it grasps, to reach its demonstrated impact speed v_c from rest
       at its demonstrated peak acceleration a (``v_c^2 / (2 a)``, ~2-3 cm; the end
       effectors never start at or across the box), and the box's right side starts
-      at least :data:`SHELF_CLEARANCE` left of the shelf edge (the lift climbs
+      at least ``ConditioningParams.shelf_clearance`` left of the shelf edge (the lift climbs
       before it moves right).
     * ``shelf_height_offset``: the shelf top stays above the top of the box at
       the start (the lift goes up), and the mode-1 reference's peak vertical
@@ -110,7 +99,7 @@ def supported_range(model, params: Params | None = None) -> dict[str, tuple[floa
     d1, d2 = _run_up(model)
     lo_dx = -(q0[0] - mp.w_b / 2 - (q0[3] + r) - d1)
     hi_dx = min((q0[5] - r) - (q0[0] + mp.w_b / 2) - d2,
-                mp.x_shelf - SHELF_CLEARANCE - (q0[0] + mp.w_b / 2))
+                mp.x_shelf - params.conditioning.shelf_clearance - (q0[0] + mp.w_b / 2))
     # dh: the shelf top above the box top at the start, and a grasp that holds the climb
     lo_dh = (mp.h_b - mp.y_shelf) + 0.02
     a_hold = 2.0 * mp.mu_w * params.controller.lambda_N_min / mp.m_b - mp.g
@@ -159,6 +148,7 @@ def _lift_accel(model, params: Params) -> tuple[np.ndarray, np.ndarray]:
 
 def _conditioned(model, dx: float, dh: float, params: Params):
     """The two conditioned ProMPs (no range check)."""
+    cp = params.conditioning
     task = _task(model)
     ev = task["events_mean"]
     p0, p1 = model.promps
@@ -174,8 +164,8 @@ def _conditioned(model, dx: float, dh: float, params: Params):
     yd0 = v0[:, ix].copy()
     yd0[0] = 0.0
     yd0[-1] = np.nan
-    c0 = p0.condition(ts0, y0, names0, SIGMA_Y, yd=yd0, sigma_yd=SIGMA_YD,
-                      prior_cov=p0.smooth_prior(PRIOR_STD, PRIOR_LENGTH[0], names0))
+    c0 = p0.condition(ts0, y0, names0, cp.sigma_y, yd=yd0, sigma_yd=cp.sigma_yd,
+                      prior_cov=p0.smooth_prior(cp.prior_std, cp.prior_length[0], names0))
     # ---- mode 1: x_b, y_b
     names1 = ("x_b", "y_b")
     tx = crossing_time(model, params)
@@ -188,8 +178,8 @@ def _conditioned(model, dx: float, dh: float, params: Params):
     yd1 = v1[:, ix].copy()
     yd1[0] = np.nan
     yd1[-1] = np.nan
-    c1 = p1.condition(ts1, y1, names1, SIGMA_Y, yd=yd1, sigma_yd=SIGMA_YD,
-                      prior_cov=p1.smooth_prior(PRIOR_STD, PRIOR_LENGTH[1], names1))
+    c1 = p1.condition(ts1, y1, names1, cp.sigma_y, yd=yd1, sigma_yd=cp.sigma_yd,
+                      prior_cov=p1.smooth_prior(cp.prior_std, cp.prior_length[1], names1))
     return c0, c1
 
 

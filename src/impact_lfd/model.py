@@ -31,7 +31,8 @@ The exponential model (2-35) has no linear damping: to first order it is
 delta. :func:`equivalent_linear_damping` gives the c_lin that dissipates the
 same energy in one impact at a given speed (4 c A / (3 pi) with A the
 penetration amplitude); for Appendix B it is about 0.01 N s/m, i.e. the
-thesis contacts are nearly elastic (restitution 0.9999, see README). The
+thesis contacts are nearly elastic (restitution 0.9999 at 0.5 m/s,
+:func:`derived_contact_numbers`). The
 departure ``Departures.ground_damping`` adds a real linear damping D to the
 box-floor and box-shelf contacts (the same in the ODE plant).
 
@@ -100,6 +101,29 @@ def equivalent_linear_damping(k: float, c: float, m_eff: float, v_impact: float,
     return 4.0 * c * A / (3.0 * math.pi)
 
 
+def hunt_crossley_restitution(k: float, c: float, v_impact: float, n: float = 1.0) -> float:
+    """Coefficient of restitution of the law k delta + c delta ddelta (2-35 to first order) at ``v_impact``.
+
+    Hunt and Crossley's relation c = 3 k (1 - e) / (2 v), to first order in c v / k: e = 1 - 2 c v / (3 k).
+    Only n = 1 is supported.
+    """
+    if n != 1.0:
+        raise ParameterError(f"hunt_crossley_restitution supports n_ccm = 1 only, got {n}")
+    return 1.0 - 2.0 * c * abs(v_impact) / (3.0 * k)
+
+
+def derived_contact_numbers(params: Params) -> dict[str, float]:
+    """Numbers the README quotes that follow from Appendix B's contact law (``derived.NAME`` markers).
+
+    * ``linear_damping``: the linear damping [N s/m] that dissipates, at the impact speed
+      ``SimParams.mj_damping_ref_speed``, what (2-35) dissipates (a box corner, effective mass m_b / 2);
+    * ``restitution``: the restitution of (2-35) at that speed (:func:`hunt_crossley_restitution`).
+    """
+    mp, v = params.model, params.sim.mj_damping_ref_speed
+    return {"linear_damping": equivalent_linear_damping(mp.k_ccm, mp.c_ccm, mp.m_b / 2, v, mp.n_ccm),
+            "restitution": hunt_crossley_restitution(mp.k_ccm, mp.c_ccm, v, mp.n_ccm)}
+
+
 def contact_tuning(params: Params, invweight: dict[str, float]) -> dict[str, PairTuning]:
     """Derive each pair's MuJoCo parameters from (k_ccm, c_ccm, mu_w).
 
@@ -111,17 +135,17 @@ def contact_tuning(params: Params, invweight: dict[str, float]) -> dict[str, Pai
         pair name -> :class:`PairTuning`.
     """
     mp, dep = params.model, params.departures
-    k = mp.k_ccm
+    k, v = mp.k_ccm, params.sim.mj_damping_ref_speed
     out = {}
     for name, A in invweight.items():
         if name in ("box_floor", "box_shelf"):
             # a flat box: each corner carries m_b g / 2 -> per-corner effective mass m_b / 2
-            c_lin = equivalent_linear_damping(k, mp.c_ccm, mp.m_b / 2, 0.5, mp.n_ccm)
+            c_lin = equivalent_linear_damping(k, mp.c_ccm, mp.m_b / 2, v, mp.n_ccm)
             k_c = k / CONTACTS_PER_CORNER
             D_c = (c_lin + dep.ground_damping) / CONTACTS_PER_CORNER
         else:
             m_eff = 1.0 / (1.0 / mp.m_b + 1.0 / mp.m_1)
-            c_lin = equivalent_linear_damping(k, mp.c_ccm, m_eff, 0.5, mp.n_ccm)
+            c_lin = equivalent_linear_damping(k, mp.c_ccm, m_eff, v, mp.n_ccm)
             k_c, D_c = k, c_lin
         out[name] = PairTuning(
             solref=(-k_c * A, -max(D_c * A, 1e-12)),

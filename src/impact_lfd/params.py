@@ -12,6 +12,7 @@ the package repeats these numbers; everything refers to a :class:`Params`.
   (figs. 4-7, 4-8).
 * :class:`DemoParams` -- quintic via points and noise (Appendix C).
 * :class:`DetectorParams` -- kinematic impact detectors and sensor noise (beyond the thesis).
+* :class:`ConditioningParams` -- generalization by ProMP conditioning (beyond the thesis).
 """
 
 from __future__ import annotations
@@ -182,6 +183,10 @@ class SimParams(_Validated):
         impratio: MuJoCo frictional-to-normal impedance ratio (elliptic cone).
         mj_friction_ref_force: normal force [N] at which MuJoCo's viscous
             friction regularisation matches the slope of (2-36) (model.friction_damping).
+        mj_damping_ref_speed: impact speed [m/s] at which the linear damping of the
+            MuJoCo contacts dissipates what the Hunt-Crossley term of (2-35) dissipates
+            in one impact (model.equivalent_linear_damping; the demonstrated impact
+            speeds are about this).
         ode_method / ode_rtol / ode_atol: scipy ``solve_ivp`` settings of the
             ODE plant (stiff implicit integrator, analogue of ``ode15s``).
         ode_max_step: largest ODE step [s], so no contact onset is skipped.
@@ -197,6 +202,7 @@ class SimParams(_Validated):
     mj_integrator: str = "implicitfast"
     impratio: float = 1e4
     mj_friction_ref_force: float = 20.0
+    mj_damping_ref_speed: float = 0.5
     ode_method: str = "Radau"
     ode_rtol: float = 1e-6
     ode_atol: float = 1e-9
@@ -204,7 +210,7 @@ class SimParams(_Validated):
     settle_time: float = 0.1
     workspace_limit: float = 5.0
 
-    _positive = ("dt", "mj_substeps", "impratio", "mj_friction_ref_force", "ode_rtol", "ode_atol",
+    _positive = ("dt", "mj_substeps", "impratio", "mj_friction_ref_force", "mj_damping_ref_speed", "ode_rtol", "ode_atol",
                  "ode_max_step", "settle_time", "workspace_limit")
 
     def validate(self) -> None:
@@ -554,6 +560,42 @@ class DetectorParams(_Validated):
 
 
 @dataclass(frozen=True)
+class ConditioningParams(_Validated):
+    """Generalization by conditioning the learned ProMPs (beyond the thesis; :mod:`impact_lfd.generalization`).
+
+    The thesis never conditions its ProMPs. These are choices of this package, not
+    the thesis's numbers; ``--set conditioning.NAME=VALUE`` changes them.
+
+    Attributes:
+        prior_std: std of the smooth prior Sigma_0 = prior_std^2 C added to the
+            conditioned position signals' weight covariance (2-11) [m]: the
+            demonstrations spread only ~5 mm and their covariance has rank <= D - 1,
+            so without it a via point 10 cm away is not reachable.
+        prior_length: time scale of the prior's correlation between neighbouring
+            basis weights, per mode (0, 1) [s].
+        sigma_y: std of the position via points' noise Sigma_y* [m].
+        sigma_yd: std of the velocity via points' noise [m/s].
+        shelf_clearance: clearance kept between the box's right side at the start
+            and the shelf edge when the box is moved [m] (the lift climbs before it
+            moves right).
+    """
+
+    prior_std: float = 0.1
+    prior_length: tuple[float, float] = (0.08, 0.15)
+    sigma_y: float = 1e-4
+    sigma_yd: float = 1e-3
+    shelf_clearance: float = 0.10
+
+    _positive = ("prior_std", "prior_length", "sigma_y", "sigma_yd")
+    _nonneg = ("shelf_clearance",)
+
+    def validate(self) -> None:
+        if len(self.prior_length) != 2:
+            raise ParameterError(f"ConditioningParams.prior_length = {self.prior_length!r}: give one time "
+                                 "scale per mode, (mode 0, mode 1) [s]")
+
+
+@dataclass(frozen=True)
 class Params(_Validated):
     """All parameters of one run."""
 
@@ -564,6 +606,7 @@ class Params(_Validated):
     promp: ProMPParams = field(default_factory=ProMPParams)
     demo: DemoParams = field(default_factory=DemoParams)
     detector: DetectorParams = field(default_factory=DetectorParams)
+    conditioning: ConditioningParams = field(default_factory=ConditioningParams)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

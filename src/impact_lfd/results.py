@@ -915,7 +915,7 @@ _VALUE = re.compile(r"(?P<open><!-- value: (?P<key>[\w.]+(?:\[\d+\])?)(?: x(?P<s
 def setting(key: str) -> Any:
     """The value a README ``value`` marker quotes: ``params.SECTION.FIELD[i]`` (the defaults of
     :class:`~impact_lfd.params.Params`, the one place the settings live) or ``space.NAME.KNOB.low|high|value``
-    (a registered perturbation space)."""
+    (a registered perturbation space) or ``derived.NAME`` (:func:`impact_lfd.model.derived_contact_numbers`)."""
     m = re.fullmatch(r"(?P<path>[\w.]+?)(?:\[(?P<i>\d+)\])?", key)
     parts = m.group("path").split(".") if m else []
     if parts[:1] == ["params"] and len(parts) == 3:
@@ -934,8 +934,17 @@ def setting(key: str) -> Any:
             v = fixed[parts[2]]
         else:
             raise KeyError(f"README value {key!r}: space {parts[1]!r} has no {parts[2]}.{parts[3]}")
+    elif parts[:1] == ["derived"] and len(parts) == 2:
+        from impact_lfd.model import derived_contact_numbers
+        from impact_lfd.params import Params
+
+        derived = derived_contact_numbers(Params())
+        if parts[1] not in derived:
+            raise KeyError(f"README value {key!r}: derived numbers are {', '.join(derived)}")
+        v = derived[parts[1]]
     else:
-        raise KeyError(f"README value {key!r}: use params.SECTION.FIELD[i] or space.NAME.KNOB.low|high|value")
+        raise KeyError(f"README value {key!r}: use params.SECTION.FIELD[i], space.NAME.KNOB.low|high|value "
+                       "or derived.NAME")
     if m.group("i") is not None:
         v = v[int(m.group("i"))]
     return v
