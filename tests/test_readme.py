@@ -62,6 +62,16 @@ def test_inline_settings_come_from_the_parameter_dataclasses():
     p = Params()
     assert results.setting("params.promp.t_fw[1]") == p.promp.t_fw[1]
     assert results.setting("params.sim.mj_substeps") == p.sim.mj_substeps
+    from impact_lfd.execution import NEAR_IMPACT_WINDOW
+    from impact_lfd.model import derived_contact_numbers
+    from impact_lfd.registry import SCENARIOS
+
+    assert results.setting("scenario.lift_offset.box_offset[2]") == SCENARIOS.get("lift_offset").box_offset[2]
+    assert results.setting("constant.execution.NEAR_IMPACT_WINDOW") == NEAR_IMPACT_WINDOW
+    assert results.setting("derived.restitution") == derived_contact_numbers(p)["restitution"]
+    for bad in ("scenario.lift_offset.nope", "derived.nope", "params.sim"):
+        with pytest.raises(KeyError):
+            results.setting(bad)
     # a quoted setting typed over by hand is rendered back
     text = "<!-- value: params.sim.mj_substeps -->7<!-- /value --> substeps, <!-- value: params.sim.dt x1000 .1f -->" \
            "2<!-- /value --> ms"

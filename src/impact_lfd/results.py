@@ -915,7 +915,9 @@ _VALUE = re.compile(r"(?P<open><!-- value: (?P<key>[\w.]+(?:\[\d+\])?)(?: x(?P<s
 def setting(key: str) -> Any:
     """The value a README ``value`` marker quotes: ``params.SECTION.FIELD[i]`` (the defaults of
     :class:`~impact_lfd.params.Params`, the one place the settings live) or ``space.NAME.KNOB.low|high|value``
-    (a registered perturbation space) or ``derived.NAME`` (:func:`impact_lfd.model.derived_contact_numbers`)."""
+    (a registered perturbation space), ``scenario.NAME.FIELD`` (a registered scenario's magnitude),
+    ``constant.MODULE.NAME`` (a module constant of the package, such as a metric's window) or ``derived.NAME``
+    (:func:`impact_lfd.model.derived_contact_numbers`)."""
     m = re.fullmatch(r"(?P<path>[\w.]+?)(?:\[(?P<i>\d+)\])?", key)
     parts = m.group("path").split(".") if m else []
     if parts[:1] == ["params"] and len(parts) == 3:
@@ -934,6 +936,19 @@ def setting(key: str) -> Any:
             v = fixed[parts[2]]
         else:
             raise KeyError(f"README value {key!r}: space {parts[1]!r} has no {parts[2]}.{parts[3]}")
+    elif parts[:1] == ["scenario"] and len(parts) == 3:
+        import dataclasses
+
+        from impact_lfd.registry import SCENARIOS
+
+        sc = SCENARIOS.get(parts[1])
+        if parts[2] not in {f.name for f in dataclasses.fields(sc)}:
+            raise KeyError(f"README value {key!r}: scenario {parts[1]!r} holds no {parts[2]!r}")
+        v = getattr(sc, parts[2])
+    elif parts[:1] == ["constant"] and len(parts) == 3:
+        import importlib
+
+        v = getattr(importlib.import_module(f"impact_lfd.{parts[1]}"), parts[2])
     elif parts[:1] == ["derived"] and len(parts) == 2:
         from impact_lfd.model import derived_contact_numbers
         from impact_lfd.params import Params
@@ -943,8 +958,8 @@ def setting(key: str) -> Any:
             raise KeyError(f"README value {key!r}: derived numbers are {', '.join(derived)}")
         v = derived[parts[1]]
     else:
-        raise KeyError(f"README value {key!r}: use params.SECTION.FIELD[i], space.NAME.KNOB.low|high|value "
-                       "or derived.NAME")
+        raise KeyError(f"README value {key!r}: use params.SECTION.FIELD[i], space.NAME.KNOB.low|high|value, "
+                       "scenario.NAME.FIELD, constant.MODULE.NAME or derived.NAME")
     if m.group("i") is not None:
         v = v[int(m.group("i"))]
     return v
