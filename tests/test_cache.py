@@ -197,6 +197,12 @@ def test_seed_sweep_jobs_go_to_the_callers_backend_and_hit_the_cache(filled):
     assert res["cache"]["demos"]["hit"] == 1 and res["demos_success"] == 5
     assert set(res["table"]["nominal"]) == {"rs", "classical", "classical_interim"}
     assert res["table"]["nominal"]["rs"] == 1
+    # the smallest lifting normal force after the ramp is the run's own, and above the bound the QP holds
+    mf = res["min_normal_force_after_ramp"]["nominal"]["rs"]
+    run = res["per_seed"][0]["executions"]["nominal"]["rs"]
+    assert mf == {"min_N": run["min_normal_force_after_ramp_N"], "seed": 0}
+    from impact_lfd.params import Params
+    assert mf["min_N"] > Params().controller.lambda_N_min
 
 
 def test_the_source_hash_covers_the_package_and_the_mjcf_assets(monkeypatch, tmp_path):

@@ -612,7 +612,8 @@ def _seed_job(seed: int, params_dict: dict, scenarios, cache=None) -> dict[str, 
                     "success": m["success"], "failure": m["failure"],
                     "peak_velocity_error": m["peak_error_near_impacts"]["velocity"],
                     "peak_velocity_error_demonstrated": m["peak_error_near_demonstrated_impacts"]["velocity"],
-                    "first_corner": m["first_corner"]}
+                    "first_corner": m["first_corner"],
+                    "min_normal_force_after_ramp_N": m["min_normal_force_N_mode1_after_ramp"]}
             except ImpactLfdError as e:
                 out["executions"].setdefault(sc, {})[ctl] = {"success": False, "failure": str(e)}
     return out
@@ -628,7 +629,9 @@ def seed_sweep(seeds, params=None, workers: int | None = 2, scenarios=None, prog
     demonstrations and models by content hash (:mod:`impact_lfd.cache`; a folder, ``"default"`` or None);
     on dask, ``"default"`` is each worker's own default cache and a folder is a folder on the workers.
 
-    Returns ``{"seeds": [...], "per_seed": [...], "table": {scenario: {controller: n_success}}}``.
+    Returns ``{"seeds": [...], "per_seed": [...], "table": {scenario: {controller: n_success}}, "ratios": ...,
+    "min_normal_force_after_ramp": {scenario: {controller: {"min_N", "seed"}}}}`` (the lifting normal force's
+    smallest value after the smooth-step ramp, over the seeds' runs that lift).
     """
     from tqdm import tqdm
 
@@ -670,9 +673,19 @@ def seed_sweep(seeds, params=None, workers: int | None = 2, scenarios=None, prog
                     ratios.setdefault(sc, {}).setdefault(b, {})[key] = {
                         "median": float(np.median(vals)), "min": float(np.min(vals)), "max": float(np.max(vals)),
                         "n": len(vals)}
+    # the smallest lifting normal force after the smooth-step ramp, per scenario and controller, over the seeds
+    min_force: dict[str, dict[str, dict[str, Any]]] = {}
+    for r in per_seed:
+        for sc, d in r["executions"].items():
+            for ctl, m in d.items():
+                f = m.get("min_normal_force_after_ramp_N")
+                cur = min_force.setdefault(sc, {}).get(ctl)
+                if f is not None and (cur is None or f < cur["min_N"]):
+                    min_force[sc][ctl] = {"min_N": float(f), "seed": r["seed"]}
     hits = [r["cache"] for r in per_seed if r.get("cache")]
     cached = {k: {st: sum(h[k] == st for h in hits) for st in ("hit", "miss", "corrupt")} for k in ("demos", "model")}
     return {"seeds": seeds, "n_seeds": len(seeds), "table": table, "ratios": ratios,
+            "min_normal_force_after_ramp": min_force,
             "cache": cached if hits else None, "executor": backend.kind, "workers": backend.workers,
             "demos_success": int(sum(sum(r["demos_success"]) for r in per_seed)),
             "demos_total": int(sum(len(r["demos_success"]) for r in per_seed)), "per_seed": per_seed}

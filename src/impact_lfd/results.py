@@ -89,7 +89,8 @@ def slim_ablation(a: dict[str, Any]) -> dict[str, Any]:
 
 
 def slim_sweep(sweep: dict[str, Any]) -> dict[str, Any]:
-    return {k: sweep[k] for k in ("seeds", "table", "ratios", "demos_success", "demos_total")}
+    return {k: sweep[k] for k in ("seeds", "table", "ratios", "demos_success", "demos_total",
+                                  "min_normal_force_after_ramp") if k in sweep}
 
 
 #: what the robustness tables read from a sweep's analysis.json
@@ -179,6 +180,26 @@ def success(d: dict[str, Any]) -> str:
         each = " each" if len(scs) > 1 else ""
         rows.append([", ".join(scs)] + [f"{x}/{na} · {y}/{nb}{each}" for x, y in key])
     return _table(["scenarios", *[f"`{c}`, seeds {_seeds(a)} · {_seeds(b)}" for c in ORDER]], rows)
+
+
+def normal_force(d: dict[str, Any]) -> str:
+    """RS's smallest lifting normal force after the smooth-step ramp, per scenario, over both seed sweeps."""
+    from impact_lfd.params import Params
+
+    a, b = d["seeds_a"], d["seeds_b"]
+    bound = Params().controller.lambda_N_min
+
+    def cell(sw, sc):
+        mf = sw.get("min_normal_force_after_ramp")
+        if mf is None:
+            return "not recorded (older sweep)"
+        x = mf.get(sc, {}).get("rs")
+        return "–" if x is None else f"{x['min_N']:.1f} (seed {x['seed']})"
+
+    rows = [[sc, cell(a, sc), cell(b, sc)] for sc in a["table"]]
+    return (_table(["scenario", f"RS min f_N after the ramp [N], seeds {_seeds(a)}",
+                    f"seeds {_seeds(b)}"], rows)
+            + f"\nThe bound lambda_N^min (ControllerParams.lambda_N_min) is {bound:g} N.")
 
 
 _VALIDATION_ROWS = (
@@ -868,7 +889,7 @@ def dual_panda_scenarios(d: dict[str, Any]) -> str:
 
 
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
-    "validation": validation, "per-event": per_event, "ratios": ratios, "success": success,
+    "validation": validation, "per-event": per_event, "ratios": ratios, "success": success, "normal-force": normal_force,
     "ratios-10-19": lambda d: ratios(d, "seeds_b", seed0=False),
     "impact-phase": impact_phase,
     "ablation": ablation,
