@@ -197,9 +197,13 @@ def normal_force(d: dict[str, Any]) -> str:
         return "–" if x is None else f"{x['min_N']:.1f} (seed {x['seed']})"
 
     rows = [[sc, cell(a, sc), cell(b, sc)] for sc in a["table"]]
+    below = [f"`{sc}`, seed {x['seed']} ({x['min_N']:.1f} N)" for sw in (a, b)
+             for sc, d in (sw.get("min_normal_force_after_ramp") or {}).items()
+             if (x := d.get("rs")) is not None and x["min_N"] < bound]
     return (_table(["scenario", f"RS min f_N after the ramp [N], seeds {_seeds(a)}",
                     f"seeds {_seeds(b)}"], rows)
-            + f"\nThe bound lambda_N^min (ControllerParams.lambda_N_min) is {bound:g} N.")
+            + f"\nThe bound lambda_N^min (ControllerParams.lambda_N_min) is {bound:g} N; RS's force goes below it in "
+            + ("; ".join(below) if below else "no run") + ".")
 
 
 _VALIDATION_ROWS = (
