@@ -165,8 +165,8 @@ def test_observer_damping_impulse_is_exact_from_positions():
 def test_observer_box_wrench_acts_at_the_end_effector_points():
     """The box resting on the shelf on both corners; end effector 1 holds it from the left with a normal push N
     and drags it down by friction T, end effector 2 pushes normally from the right, all at rest. Statics: the
-    left corner carries (m_b g + 2 T) / 2, the right one m_b g / 2 (the forces act at the points q_j of 4-6,
-    4-7; taken 1 cm inside the box, the split is off by ee_radius T / w_b = 0.4 N)."""
+    left corner carries (m_b g + 2 T) / 2, the right one m_b g / 2 (with the box level the forces act at the
+    points q_j of 4-6, 4-7; taken 1 cm inside the box, the split is off by ee_radius T / w_b = 0.4 N)."""
     mp = P.model
     N, T, e = 20.0, 4.0, 0.01
     n = 60
@@ -184,6 +184,49 @@ def test_observer_box_wrench_acts_at_the_end_effector_points():
     g = mp.m_b * mp.g
     np.testing.assert_allclose(det.push, [N, N], atol=1e-6)
     np.testing.assert_allclose(det.corner_force, [(g + 2 * T) / 2, g / 2], atol=1e-6)
+
+
+def test_observer_tilted_box_held_in_the_air_has_no_support():
+    """The box held in the air by the two end effectors, tilted by theta, at rest: statics with unequal normal
+    pushes (N1 - N2 = m_b g sin theta) and frictions (T1 + T2 = m_b g cos theta, moment balance). Nothing
+    supports the box, and the observer's corner forces are zero: the spheres (which translate, not rotate)
+    touch the tilted sides at p_j = q_j +- r (n - e_x), not at their tips q_j. Taken at q_j, the moment
+    r sin(theta) (N1 + N2) would read as a corner-force couple of about r sin(theta) (N1 + N2) / w_b (the
+    early first_shelf_contacts of ``reversed``, seeds 7 and 12)."""
+    mp = P.model
+    th, N1, y0, r = 0.035, 24.0, 0.01, mp.ee_radius
+    g = mp.m_b * mp.g
+    N2 = N1 - g * math.sin(th)
+    # moment about the centre: (w/2)(T2 - T1) - y0 N1 + y0 N2 = 0, and T1 + T2 = g cos(theta)
+    dT = 2 * y0 * (N1 - N2) / mp.w_b
+    T1, T2 = (g * math.cos(th) - dT) / 2, (g * math.cos(th) + dT) / 2
+    n_, t_ = np.array([math.cos(th), math.sin(th)]), np.array([-math.sin(th), math.cos(th)])
+    c = np.array([mp.x_shelf + 0.05, mp.y_shelf + 0.05])
+    P1 = c - mp.w_b / 2 * n_ + y0 * t_
+    P2 = c + mp.w_b / 2 * n_ + y0 * t_
+    F1, F2 = N1 * n_ + T1 * t_, -N2 * n_ + T2 * t_            # on the box, from the end effectors
+    np.testing.assert_allclose(F1 + F2, [0.0, g], atol=1e-12)
+    ex = np.array([1.0, 0.0])
+    q1, q2 = P1 - r * (n_ - ex), P2 + r * (n_ - ex)            # the spheres' tips facing the box
+    n = 40
+    t = np.arange(n) * DT
+    q = np.tile(np.concatenate([c, [th], q1, q2]), (n, 1))
+    qd = np.zeros((n, 7))
+    # at rest: u_j = -f_ext,j - m_j g with f_ext,j = -F_j
+    u = np.tile(np.concatenate([F1 + [0.0, mp.m_1 * mp.g], F2 + [0.0, mp.m_2 * mp.g]]), (n, 1))
+    det = MomentumObserver(P)
+    for k in range(n):
+        det.observe(t[k], q[k], qd[k], None, None if k == 0 else u[k - 1])
+    np.testing.assert_allclose(det.corner_force, [0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(det.push, [N1, N2], atol=1e-9)
+    # the forces taken at the tips q_j: a couple of about r sin(theta) (N1 + N2) / w_b on the corners
+    tips = MomentumObserver(P)
+    tips.contact_points = lambda qq: (qq[3:5], qq[5:7])
+    for k in range(n):
+        tips.observe(t[k], q[k], qd[k], None, None if k == 0 else u[k - 1])
+    couple = r * math.sin(th) * (N1 + N2) / mp.w_b
+    assert abs(tips.corner_force[0] + tips.corner_force[1]) < 1e-9
+    assert abs(abs(tips.corner_force[0]) - couple) < 0.05 * couple and couple > 0.15
 
 
 def test_learned_observer_thresholds_on_seed0(seed0_demos):

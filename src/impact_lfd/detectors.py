@@ -196,8 +196,8 @@ class MomentumObserver(KinematicDetector):
 
     The box: with the camera's box twist, the same residual on the box's
     momentum, m_b a_b - m_b g + r_1 + r_2 (the end effectors push on the box with
-    -r_j, at their points q_j, the contact points of eqs. 4-6, 4-7) and
-    I_b thetadd_b + sum_j (q_j - c) x r_j, estimates the wrench of the support.
+    -r_j, at their contact points p_j on the box's sides, :meth:`contact_points`)
+    and I_b thetadd_b + sum_j (p_j - c) x r_j, estimates the wrench of the support.
     Split into vertical forces at the two bottom corners (two equations, force
     and moment about the centre, friction moment taken at the corners' mean
     height), a corner over the shelf is supported when its force exceeds the
@@ -269,10 +269,31 @@ class MomentumObserver(KinematicDetector):
         f1, f2 = f_ee[0:2], f_ee[2:4]
         fx = mp.m_b * ab[0] + f1[0] + f2[0]
         fy = mp.m_b * ab[1] + mp.m_b * mp.g + f1[1] + f2[1]
-        # the end effectors act on the box at their points q_j (the contact points of 4-6, 4-7)
-        tau = mp.I_b * ab[2] + _cross(q[3:5] - c, f1) + _cross(q[5:7] - c, f2)
+        # the end effectors act on the box at their contact points on its sides
+        p1, p2 = self.contact_points(q)
+        tau = mp.I_b * ab[2] + _cross(p1 - c, f1) + _cross(p2 - c, f2)
         self.r_box += a * (np.array([fx, fy, tau]) - self.r_box)
         return self.r_ee, self.r_box
+
+    def contact_points(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Where each end effector's sphere touches its box side, (2,) each [m].
+
+        q_j is the sphere's tip facing the box along the world x axis (the
+        joint point of 4-6, 4-7: the end effectors translate on their x/y
+        slides and do not rotate), its centre c_j = q_j -+ r e_x (r =
+        ``ee_radius``). A sphere touches a face at the foot of the face's
+        normal through its centre, p_j = c_j +- r n (n the box's x axis):
+
+            p_1 = q_1 + r (n - e_x),    p_2 = q_2 - r (n - e_x).
+
+        With the box level, p_j = q_j; tilted by theta, p_j is r sin(theta)
+        above/below q_j, so that taking the force at q_j would put a moment of
+        about r theta (lambda_N1 + lambda_N2) into the box balance that is no
+        support (5 N/rad of corner force at the grasp's ~50 N).
+        """
+        th = q[2]
+        d = self.mp.ee_radius * np.array([math.cos(th) - 1.0, math.sin(th)])
+        return q[3:5] + d, q[5:7] - d
 
     def estimates(self, q, qd, u) -> tuple[np.ndarray, np.ndarray]:
         """Update the residuals with one sample; return (push (2,), corner_force (2,)) [N]."""
