@@ -350,6 +350,27 @@ def test_tiny_detect_eval_writes_every_key(tmp_path, monkeypatch):
     de.detect_eval(tmp_path, [0], params=params, workers=1, scenarios=["nominal"], progress=False)
 
 
+def test_stable_reference_scores_only_events_whose_reference_holds():
+    """summarize's extra figure: the score over the reference events that move by no more than the tolerance
+    under +-min(truth_shifts); an event 20 ms off whose reference moves at 1 um is left out of it (and counted
+    as an unstable one of the events beyond the tolerance), one 15 ms off whose reference holds is kept."""
+    from impact_lfd.detect_eval import summarize
+
+    truth = {"first_ee_contact": 0.30, "grasp_complete": 0.35, "first_shelf_contact": 1.0, "placed": 1.1}
+    det = {"first_ee_contact": 0.301, "grasp_complete": 0.35, "first_shelf_contact": 1.015, "placed": 1.12}
+    moves = {"first_ee_contact": None, "grasp_complete": 5e-6, "first_shelf_contact": None, "placed": 1e-6}
+    run = {"kind": "rs", "name": "nominal", "truth": truth, "truth_moves_m": moves,
+           "detected": {"observer": {"clean": {"events": det}, "noisy": {"events": det}}}}
+    res = summarize([{"key": "seed 0", "seed": 0, "runs": [run]}], [0], ["observer"], ["nominal"], P)
+    d = res["detectors"]["observer"]
+    assert d["max_abs_error_s"] == pytest.approx(0.02)
+    st = d["stable_reference"]
+    assert st["shift_m"] == min(P.detector.truth_shifts)
+    assert st["events"] == 3 and st["missed"] == 0
+    assert st["max_abs_error_s"] == pytest.approx(0.015)
+    assert st["beyond_tolerance"] == 2 and st["beyond_tolerance_unstable"] == 1
+
+
 def test_cli_bad_detector_inputs(capsys):
     from impact_lfd.cli import main
 

@@ -28,7 +28,11 @@ rules give on the same run's contact readout.
      "detectors": {NAME: {"events": n, "missed": n, "false": n, "mean_abs_error_s": .., "max_abs_error_s": ..,
                           "by_event": {EVENT: {same keys}}, "noisy": {same keys, "by_event"}}},
      "tolerance_s": .., "truth_sensitivity": {"1um": n events that move > tolerance under delta > +-1 um, ...},
-     (each detector also: "beyond_tolerance": [{"seed", "run", "event", "error_s", "truth_moves_at_m"}]),
+     (each detector also: "beyond_tolerance": [{"seed", "run", "event", "error_s", "truth_moves_at_m"}],
+      "stable_reference": {"shift_m", "events", "missed", "false", "mean_abs_error_s", "max_abs_error_s",
+      "beyond_tolerance", "beyond_tolerance_unstable"}: the same scores without noise over the reference
+      events that move by no more than the tolerance under +-min(truth_shifts), and how many of the events
+      beyond the tolerance have a reference that does),
      "best": NAME, "jerk_bounds": {...}, "observer_thresholds": {"clean"|"noisy": {"ee_min", "ee_max",
         "corner_min", "corner_max"}}, "online": {"detector": NAME, "seed": 0, "runs": {SCENARIO:
         {"clean": {"success": .., "failure": .., "events": {..}, "contact_events": {..}, "error_s": {..}},
@@ -222,6 +226,27 @@ def _block(rows, name: str, noise: str, window: float) -> dict[str, Any]:
     return tot
 
 
+def _stable_block(allruns, name: str, shift: float, window: float, tol: float) -> dict[str, Any]:
+    """Without noise, over the reference events that are stable: those that move by no more than ``tol``
+    when delta > 0 becomes delta > +-``shift`` (``truth_moves_m`` None or above ``shift``). An extra figure
+    beside the overall one (the issue's target stays the overall max): how far the detector is off where the
+    reference itself does not hinge on a micrometre of indentation."""
+    def stable(r, e):
+        m = r["truth_moves_m"][e]
+        return m is None or m > shift
+
+    pairs = [(r["truth"][e], r["detected"][name]["clean"]["events"][e]) for _, r in allruns for e in EVENTS
+             if r["truth"][e] is not None and stable(r, e)]
+    out = {"shift_m": shift, **_score(pairs, window)}
+    # the events more than tol off (or missed): how many of them have an unstable reference
+    off = [(r, e) for _, r in allruns for e in EVENTS if r["truth"][e] is not None
+           and (r["detected"][name]["clean"]["events"][e] is None
+                or abs(r["detected"][name]["clean"]["events"][e] - r["truth"][e]) > tol + 1e-9)]
+    out["beyond_tolerance"] = len(off)
+    out["beyond_tolerance_unstable"] = sum(not stable(r, e) for r, e in off)
+    return out
+
+
 def best_detector(detectors: dict[str, Any]) -> str:
     """Fewest missed + false events without noise, then the smallest mean error."""
     def key(n):
@@ -264,6 +289,8 @@ def summarize(rows: list[dict], seeds: list[int], names: list[str], scenarios: l
             for seed, r in allruns for e in EVENTS if r["truth"][e] is not None
             and (r["detected"][name]["clean"]["events"][e] is None
                  or abs(r["detected"][name]["clean"]["events"][e] - r["truth"][e]) > tol + 1e-9)]
+        if allruns and all("truth_moves_m" in r for _, r in allruns):
+            d["stable_reference"] = _stable_block(allruns, name, min(params.detector.truth_shifts), window, tol)
         out["detectors"][name] = d
     out["best"] = best_detector(out["detectors"]) if names else None
     for key in ("jerk_bounds", "observer_thresholds"):

@@ -440,6 +440,14 @@ def detect(d: dict[str, Any]) -> str:
         text += (f"\n`{best}` without noise: {len(bt)} events more than {tol * 1e3:g} ms off"
                  + (":\n\n" + _table(["seed", "run", "event", "error [ms]",
                                          f"reference moves > {tol * 1e3:g} ms under"], rows) if bt else ".\n"))
+    st = r["detectors"].get(best, {}).get("stable_reference") if best else None
+    if st:
+        sh = f"±{st['shift_m'] * 1e6:g} µm"
+        text += (f"\nOf those {st['beyond_tolerance']}, {st['beyond_tolerance_unstable']} have a reference that "
+                 f"itself moves by more than {tol * 1e3:g} ms under {sh}. Over the {st['events']} reference events "
+                 f"that do not (an extra figure, not the target, which is the overall max above): `{best}` "
+                 f"without noise misses {st['missed']}, mean abs error {ms(st['mean_abs_error_s'])} ms, max "
+                 f"{ms(st['max_abs_error_s'])} ms.\n")
     o = r.get("online")
     if o:
         fails = [f"`{sc}` ({v['noisy']['failure']})" for sc, v in o["runs"].items() if not v["noisy"]["success"]]
