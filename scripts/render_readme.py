@@ -27,6 +27,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--check", action="store_true", help="do not write; exit 1 if the README is out of date")
     ap.add_argument("--from-run", type=Path, help="a finished 'impact-lfd reproduce' output directory")
+    ap.add_argument("--alt-sweep", type=Path, metavar="SEEDS_0-19_SET",
+                    help="a seed sweep with changed parameters (scripts/seed_sweep.py --seeds 20 --set ...)")
     ap.add_argument("--sweeps", type=Path, nargs=2, metavar=("SEEDS_0-9", "SEEDS_10-19"),
                     help="the two seed-sweep JSON files")
     ap.add_argument("--ablation", type=Path, help="DIR/ablation.json of 'impact-lfd ablate --seeds 0..19'")
@@ -55,7 +57,7 @@ def main() -> int:
     if args.as_written:
         write_json(RESULTS / results.FILES["validate_as_written"],
                    results.slim_validation(json.loads(args.as_written.read_text())))
-    if args.from_run or args.sweeps or args.ablation or args.detect or args.robustness or args.scaling:
+    if args.from_run or args.sweeps or args.alt_sweep or args.ablation or args.detect or args.robustness or args.scaling:
         RESULTS.mkdir(parents=True, exist_ok=True)
     if args.from_run:
         s = json.loads((args.from_run / "summary.json").read_text())
@@ -65,6 +67,8 @@ def main() -> int:
     if args.sweeps:
         for key, path in zip(("seeds_a", "seeds_b"), args.sweeps, strict=True):
             write_json(RESULTS / results.FILES[key], results.slim_sweep(json.loads(path.read_text())))
+    if args.alt_sweep:
+        write_json(RESULTS / results.FILES["seeds_alt"], results.slim_sweep(json.loads(args.alt_sweep.read_text())))
     if args.ablation:
         write_json(RESULTS / results.FILES["ablation"], results.slim_ablation(json.loads(args.ablation.read_text())))
     if args.detect:

@@ -5,12 +5,19 @@ MuJoCo execution; the table counts successes. Writes a JSON file. One job per se
 the executors ``impact-lfd sweep`` uses (local spawn processes, or --dask ADDRESS); the
 demonstrations and models come from the content-hash cache when they are there
 (--cache DIR, default $IMPACT_LFD_CACHE else ~/.cache/impact-lfd; --no-cache).
+``--set SECTION.KEY=VALUE`` (repeatable) runs the sweep with changed parameters, which the output records
+(``params_changed``), for example the README's ``seed_sweep_kd25.json``:
+
+    python scripts/seed_sweep.py --first 0 --seeds 20 --set departures.loop_baumgarte_kd=25 --out kd25.json
 """
 
 import argparse
 import json
 
+from impact_lfd.config import apply_overrides
+from impact_lfd.errors import InputError, ParameterError
 from impact_lfd.io import write_json
+from impact_lfd.params import Params
 from impact_lfd.pipeline import seed_sweep
 
 
@@ -22,11 +29,20 @@ def main() -> int:
     ap.add_argument("--dask", default=None, metavar="ADDRESS", help="a dask.distributed scheduler's workers instead")
     ap.add_argument("--cache", default=None, metavar="DIR", help="demonstrations/model cache folder")
     ap.add_argument("--no-cache", action="store_true", help="generate and learn afresh; no cache")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="change a parameter (repeatable)")
     ap.add_argument("--out", default="seed_sweep.json")
     args = ap.parse_args()
+    try:
+        params = apply_overrides(Params(), args.set)
+    except (InputError, ParameterError) as e:
+        ap.exit(2, f"seed_sweep.py: {e}\n")
     cache = None if args.no_cache else (args.cache or "default")
     workers = args.workers if args.workers or args.dask else 2
-    res = seed_sweep(range(args.first, args.first + args.seeds), workers=workers, dask=args.dask, cache=cache)
+    res = seed_sweep(range(args.first, args.first + args.seeds), params=params, workers=workers, dask=args.dask,
+                     cache=cache)
+    if args.set:
+        res["params_changed"] = dict(kv.split("=", 1) for kv in args.set)
     write_json(args.out, res)
     print(json.dumps({"table": res["table"], "demos": f"{res['demos_success']}/{res['demos_total']}"}, indent=1))
     print("RS / baseline peak velocity error, median [min, max] over the seeds where both runs have a value:")

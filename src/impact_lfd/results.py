@@ -33,6 +33,7 @@ FILES = {
     "validate_as_written": "validate_as_written.json",  # impact-lfd validate --variant as_written (slim)
     "seeds_a": "seed_sweep_0-9.json",        # scripts/seed_sweep.py --first 0 --seeds 10
     "seeds_b": "seed_sweep_10-19.json",      # scripts/seed_sweep.py --first 10 --seeds 10
+    "seeds_alt": "seed_sweep_alt.json",      # scripts/seed_sweep.py --seeds 20 --set ... (params_changed)
     "ablation": "ablation.json",             # impact-lfd ablate --seeds 0..19
     "bench": "bench.json",                   # impact-lfd bench --out docs/results/bench.json (full, quiet machine)
     "detect": "detect.json",                 # slim detect.json of impact-lfd detect-eval --seeds 0..19
@@ -90,7 +91,7 @@ def slim_ablation(a: dict[str, Any]) -> dict[str, Any]:
 
 def slim_sweep(sweep: dict[str, Any]) -> dict[str, Any]:
     return {k: sweep[k] for k in ("seeds", "table", "ratios", "demos_success", "demos_total",
-                                  "min_normal_force_after_ramp") if k in sweep}
+                                  "min_normal_force_after_ramp", "params_changed") if k in sweep}
 
 
 #: what the robustness tables read from a sweep's analysis.json
@@ -196,14 +197,30 @@ def normal_force(d: dict[str, Any]) -> str:
         x = mf.get(sc, {}).get("rs")
         return "–" if x is None else f"{x['min_N']:.1f} (seed {x['seed']})"
 
-    rows = [[sc, cell(a, sc), cell(b, sc)] for sc in a["table"]]
-    below = [f"`{sc}`, seed {x['seed']} ({x['min_N']:.1f} N)" for sw in (a, b)
-             for sc, d in (sw.get("min_normal_force_after_ramp") or {}).items()
-             if (x := d.get("rs")) is not None and x["min_N"] < bound]
-    return (_table(["scenario", f"RS min f_N after the ramp [N], seeds {_seeds(a)}",
-                    f"seeds {_seeds(b)}"], rows)
-            + f"\nThe bound lambda_N^min (ControllerParams.lambda_N_min) is {bound:g} N; RS's force goes below it in "
-            + ("; ".join(below) if below else "no run") + ".")
+    alt = d.get("seeds_alt")
+    changed = ", ".join(f"{k} = {v}" for k, v in (alt or {}).get("params_changed", {}).items())
+
+    def ok(sw, sc):
+        n = sw["table"].get(sc, {}).get("rs")
+        return "–" if n is None else f"{n}/{len(sw['seeds'])}"
+
+    rows = [[sc, cell(a, sc), cell(b, sc)] + ([cell(alt, sc), ok(alt, sc)] if alt else []) for sc in a["table"]]
+
+    def below(sweeps):
+        out = [f"`{sc}`, seed {x['seed']} ({x['min_N']:.1f} N)" for sw in sweeps
+               for sc, e in (sw.get("min_normal_force_after_ramp") or {}).items()
+               if (x := e.get("rs")) is not None and x["min_N"] < bound]
+        return "; ".join(out) if out else "no run"
+
+    header = ["scenario", f"RS min f_N after the ramp [N], seeds {_seeds(a)}", f"seeds {_seeds(b)}"]
+    if alt:
+        header += [f"with {changed}, seeds {_seeds(alt)}", "RS success there"]
+    text = (_table(header, rows)
+            + f"\nThe bound lambda_N^min (ControllerParams.lambda_N_min) is {bound:g} N; at the defaults RS's force "
+            f"goes below it in {below((a, b))}.")
+    if alt:
+        text += f" With {changed}: {below((alt,))}."
+    return text
 
 
 _VALIDATION_ROWS = (
