@@ -117,12 +117,14 @@ def parse_seeds(text: str) -> list[int]:
     return list(range(a, b + 1))
 
 
-def check_departures(names: Sequence[str] | None) -> list[str]:
-    names = list(DEPARTURES) if not names else list(names)
-    bad = [n for n in names if n not in DEPARTURES]
+def check_departures(names: Sequence[str] | None, task: str = "planar") -> list[str]:
+    deps = ablation_task(task).departures
+    names = list(deps) if not names else list(names)
+    bad = [n for n in names if n not in deps]
     if bad:
-        raise InputError(f"unknown departure(s) {', '.join(map(repr, bad))}; valid departures: "
-                         f"{', '.join(DEPARTURES)}")
+        what = "" if task == "planar" else f" of the {task} task"
+        raise InputError(f"unknown departure(s) {', '.join(map(repr, bad))}; valid departures{what}: "
+                         f"{', '.join(deps)}")
     return names
 
 
@@ -160,14 +162,17 @@ def _key(row) -> tuple:
 
 
 def summarize(rows: list[dict[str, Any]], seeds: list[int], names: list[str], scenarios: list[str],
-              params: Params) -> dict[str, Any]:
+              params, task: str = "planar") -> dict[str, Any]:
     """The ``ablation.json`` of the given rows (see the module docstring)."""
+    at = ablation_task(task)
     out: dict[str, Any] = {"seeds": seeds, "scenarios": scenarios, "departures": {}}
+    if task != "planar":                     # a planar ablation.json is as before
+        out["task"] = task
     for name in names:
-        d = DEPARTURES[name]
+        d = at.departures[name]
         entry: dict[str, Any] = {"unit": d.unit, "doc": d.doc, "values": list(d.values),
                                  "chosen": d.current(params), "demo_success": {}, "rs_success": {},
-                                 "first_impact_phase_s": {}, "peak_input_N": {}, "failures": {}, "runs": {}}
+                                 **{key: {} for key in at.metrics}, "failures": {}, "runs": {}}
         for v in d.values:
             k = str(v)
             mine = [r for r in rows if r["departure"] == name and r["value"] == v and r["seed"] in seeds]
@@ -176,7 +181,7 @@ def summarize(rows: list[dict[str, Any]], seeds: list[int], names: list[str], sc
             entry["runs"][k] = {"seeds": len(mine), "demos": len(demos), "rs": len(rs)}
             entry["demo_success"][k] = (sum(demos) / len(demos)) if demos else None
             entry["rs_success"][k] = (sum(x["success"] for *_, x in rs) / len(rs)) if rs else None
-            for key in ("first_impact_phase_s", "peak_input_N"):
+            for key in at.metrics:
                 vals = [x[key] for *_, x in rs if x.get(key) is not None and math.isfinite(x[key])]
                 entry[key][k] = [float(np.median(vals)), float(np.max(vals))] if vals else None
             entry["failures"][k] = ([f"seed {r['seed']}: {r['error']}" for r in mine if "error" in r]
@@ -185,21 +190,28 @@ def summarize(rows: list[dict[str, Any]], seeds: list[int], names: list[str], sc
     return out
 
 
-def ablate(out_dir, seeds: list[int], names: Sequence[str] | None = None, params: Params | None = None,
-           workers: int = 2, scenarios: Sequence[str] | None = None, progress: bool = True) -> dict[str, Any]:
-    """Run (or resume) the ablation into ``out_dir``; returns ``ablation.json``'s content."""
+def ablate(out_dir, seeds: list[int], names: Sequence[str] | None = None, params=None,
+           workers: int = 2, scenarios: Sequence[str] | None = None, progress: bool = True,
+           task: str = "planar") -> dict[str, Any]:
+    """Run (or resume) the ablation of ``task`` (:data:`ABLATION_TASKS`) into ``out_dir``; returns
+    ``ablation.json``'s content."""
     from concurrent.futures import as_completed
 
     from tqdm import tqdm
 
-    from impact_lfd.execution import SCENARIOS
     from impact_lfd.io import write_json
     from impact_lfd.pipeline import make_pool
     from impact_lfd.rows import RowWriter, read_rows
 
-    params = params or Params()
-    names = check_departures(names)
-    scenarios = list(scenarios or SCENARIOS)
+    at = ablation_task(task)
+    DEPARTURES = at.departures  # noqa: N806  (this task's registry)
+    params = params or at.params()
+    names = check_departures(names, task)
+    scenarios = list(scenarios or at.scenarios())
+    bad = [sc for sc in scenarios if sc not in at.scenarios()]
+    if bad:
+        raise InputError(f"unknown {task} scenario(s) {', '.join(map(repr, bad))}; valid: "
+                         f"{', '.join(at.scenarios())}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows_path = out / "ablation.jsonl"
@@ -210,7 +222,7 @@ def ablate(out_dir, seeds: list[int], names: Sequence[str] | None = None, params
     # every departure at its default value is the same run (the defaults): run each distinct
     # (parameters, seed) once and file its row under every (departure, value) that asks for it
     def config(n, v, s) -> str:
-        return json.dumps([DEPARTURES[n].apply(params, v).to_dict(), s], sort_keys=True)
+        return json.dumps([at.to_dict(DEPARTURES[n].apply(params, v)), s], sort_keys=True)
 
     have = {config(r["departure"], r["value"], r["seed"]): r for r in rows if r["departure"] in DEPARTURES}
     groups: dict[str, list[tuple]] = {}
@@ -231,15 +243,60 @@ def ablate(out_dir, seeds: list[int], names: Sequence[str] | None = None, params
                 if key in have:                        # resumed: the same run is already recorded
                     file(have[key], jobs)
                 else:
-                    futs[pool.submit(_job, *jobs[0], params.to_dict(), scenarios)] = jobs
+                    futs[pool.submit(at.job, *jobs[0], at.to_dict(params), scenarios)] = jobs
             for fut in tqdm(as_completed(futs), total=len(futs), desc="ablation", unit="job",
                             disable=not progress):
                 jobs = futs[fut]
                 file(fut.result(), jobs)
-    res = summarize(rows, seeds, names, scenarios, params)
+    res = summarize(rows, seeds, names, scenarios, params, task)
     write_json(out / "ablation.json", res)
     plot_ablation(res, out / "ablation.png")
     return res
+
+
+@dataclass(frozen=True)
+class AblationTask:
+    """What :func:`ablate` needs of a task.
+
+    Attributes:
+        name: the task (``planar``, ``dual_panda``).
+        departures: its registry of :class:`Departure`.
+        job: the worker, a top-level function (departure, value, seed, params dict, scenarios) -> row with
+            ``demo_success`` (list of bool), ``rs`` ({scenario: {success, failure, METRIC...}}), maybe ``error``.
+        params: () -> the default parameters; to_dict: params -> a JSON-able dict (what a job receives).
+        scenarios: () -> the scenarios RS runs in (default all of them).
+        metrics: the per-RS-run numbers summarized as [median, max] per value.
+    """
+
+    name: str
+    departures: dict[str, Departure]
+    job: Callable[..., dict[str, Any]]
+    params: Callable[[], Any]
+    to_dict: Callable[[Any], dict]
+    scenarios: Callable[[], list[str]]
+    metrics: tuple[str, ...]
+
+
+def _planar_scenarios() -> list[str]:
+    from impact_lfd.execution import SCENARIOS
+
+    return list(SCENARIOS)
+
+
+PLANAR = AblationTask("planar", DEPARTURES, _job, Params, lambda p: p.to_dict(), _planar_scenarios,
+                      ("first_impact_phase_s", "peak_input_N"))
+#: the tasks ``ablate`` runs -> the module holding its :class:`AblationTask` as ``ABLATION_TASK``
+ABLATION_TASKS = {"planar": __name__, "dual_panda": "impact_lfd.dual_panda.ablation"}
+
+
+def ablation_task(name: str) -> AblationTask:
+    if name not in ABLATION_TASKS:
+        raise InputError(f"unknown task {name!r}; the ablation runs: {', '.join(ABLATION_TASKS)}")
+    if name == "planar":
+        return PLANAR
+    import importlib
+
+    return importlib.import_module(ABLATION_TASKS[name]).ABLATION_TASK
 
 
 def load_ablation(path) -> dict[str, Any]:
@@ -337,5 +394,5 @@ def replace_value(p: Params, name: str, value) -> Params:
     return DEPARTURES[check_departures([name])[0]].apply(p, value)
 
 
-__all__ = ["DEPARTURES", "Departure", "ablate", "check_departures", "parse_seeds", "register", "replace_grid",
+__all__ = ["DEPARTURES", "Departure", "AblationTask", "ablation_task", "ABLATION_TASKS", "ablate", "check_departures", "parse_seeds", "register", "replace_grid",
            "summarize"]

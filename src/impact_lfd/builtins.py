@@ -94,4 +94,14 @@ SCENARIOS.register("lift_offset", _sc.LiftOffset(), _sc.LiftOffset.__doc__.strip
                    tags=("figure",))
 
 for _space in (_pt.DEFAULT, _pt.TIMING, _pt.DISTURBANCE, _pt.GENERALIZATION):
-    SPACES.register(_space.name, _space, _space.doc)
+    SPACES.register(_space.name, _space, _space.doc, tags=("planar",))
+
+
+def _dual_panda_space():
+    from impact_lfd.dual_panda.perturbations import SPACE
+
+    return SPACE
+
+
+_space = _dual_panda_space()
+SPACES.register(_space.name, _space, _space.doc, tags=("dual_panda",))

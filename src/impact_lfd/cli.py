@@ -83,9 +83,11 @@ def _sweep_help() -> str:
     lines = ["Robustness maps: every perturbation of --space is run with every controller.", "",
              "Perturbation spaces:"]
     lines += [f"  {n:<12s} {SPACES.entry(n).description}" for n in SPACES.names()]
-    lines += ["  FILE.toml    [variables] knob = [low, high] (uniform), [fixed] knob = value, optional edges",
-              "", "Knobs:"]
+    lines += ["  FILE.toml    [variables] knob = [low, high] (uniform), [fixed] knob = value, optional edges, "
+              "optional task = \"dual_panda\"", "", "Knobs:"]
     lines += [f"  {k.name:<17s} [{k.unit}] {k.doc}" for k in perturbations.KNOBS.values()]
+    lines += ["", "Knobs of --task dual_panda:"]
+    lines += [f"  {k.name:<17s} [{k.unit}] {k.doc}" for k in perturbations.knobs_of("dual_panda").values()]
     return "\n".join(lines)
 
 
@@ -235,6 +237,19 @@ def _sensor_noise(args) -> tuple[float, float] | None:
     return pos, vel
 
 
+def _departures(task: str) -> list[str]:
+    from impact_lfd.ablation import ablation_task
+
+    return list(ablation_task(task).departures)
+
+
+def _dual_scenarios() -> list[str]:
+    """The scenario names ``execute --task dual_panda`` takes (:data:`impact_lfd.dual_panda.commands.CLI_SCENARIOS`)."""
+    from impact_lfd.dual_panda.commands import CLI_SCENARIOS
+
+    return list(CLI_SCENARIOS)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from impact_lfd import __version__
 
@@ -270,8 +285,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("execute", help="run one execution of a learned model")
     p.add_argument("model", help="learned model .npz written by 'impact-lfd learn'")
-    p.add_argument("--scenario", default="nominal", choices=SCENARIOS.names(),
-                   help="scenario (default nominal): " + ", ".join(SCENARIOS.names()))
+    p.add_argument("--scenario", default="nominal", metavar="SCENARIO",
+                   help="scenario (default nominal): " + ", ".join(SCENARIOS.names()) + "; with --task "
+                        "dual_panda: " + ", ".join(_dual_scenarios()))
     p.add_argument("--controller", choices=CONTROLLERS.names(), default="rs",
                    help="controller (default rs): " + ", ".join(CONTROLLERS.names()))
     _add_plant(p)
@@ -307,7 +323,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", required=True, help="seed range A..B (inclusive), e.g. 0..19")
     p.add_argument("--out", required=True, help="output directory (ablation.json; rerunning resumes)")
     p.add_argument("--departures", default=None,
-                   help="comma-separated subset of: ee_damping, corner_damping, baumgarte_kd, extension_instants")
+                   help="comma-separated subset of: " + ", ".join(_departures("planar")) + "; with --task "
+                        "dual_panda: " + ", ".join(_departures("dual_panda")) + " (default all)")
     p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
     _add_params(p)
 
@@ -352,9 +369,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated controllers (default rs,classical,classical_interim; rs for the "
                         "generalization space, whose runs are rs:conditioned and CONTROLLER:unconditioned): "
                         + ", ".join(CONTROLLERS.names()))
-    p.add_argument("--space", default="default", metavar="NAME|FILE.toml",
-                   help="perturbation space (default 'default'): " + ", ".join(SPACES.names())
-                        + ", or a TOML file")
+    p.add_argument("--space", default=None, metavar="NAME|FILE.toml",
+                   help="perturbation space (default 'default'; with --task dual_panda 'dual_panda'): "
+                        + ", ".join(SPACES.names()) + ", or a TOML file")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     _add_detector(p)
 
@@ -373,8 +390,8 @@ def build_parser() -> argparse.ArgumentParser:
 #: the tasks of ``--task`` (planar the default); the commands that run each
 TASKS = {"planar": "the thesis's planar box-and-shelf task",
          "dual_panda": "two Franka Pandas grab a box and place it on a shelf (bench, demos, learn, execute, "
-                       "reproduce)"}
-TASK_COMMANDS = {"dual_panda": ("bench", "demos", "learn", "execute", "reproduce")}
+                       "reproduce, sweep, ablate)"}
+TASK_COMMANDS = {"dual_panda": ("bench", "demos", "learn", "execute", "reproduce", "sweep", "ablate")}
 
 
 def _check_task(args) -> None:
@@ -465,6 +482,12 @@ def cmd_execute(args) -> int:
     from impact_lfd.learning import load_model
     from impact_lfd.log import save_rollouts
 
+    if args.scenario not in SCENARIOS:        # checked here, not by argparse: each task has its own names
+        if args.scenario in _dual_scenarios():
+            raise InputError(f"scenario {args.scenario!r} is the dual_panda task's (add --task dual_panda); the "
+                             f"planar task's scenarios: {', '.join(SCENARIOS.names())}")
+        raise InputError(f"argument --scenario: invalid choice: {args.scenario!r} (choose from "
+                         f"{', '.join(map(repr, SCENARIOS.names()))}) (see 'impact-lfd execute --help')")
     out = check_output_file(args.out, suffix=".npz", force=args.force)
     model = load_model(args.model)
     params = _with_ref_acceleration(_overridden(_params_of(model), args), args)
@@ -561,10 +584,17 @@ def cmd_ablate(args) -> int:
     from impact_lfd.ablation import ablate, check_departures, parse_seeds
 
     seeds = parse_seeds(args.seeds)
-    names = check_departures(args.departures.split(",") if args.departures else None)
-    params = _overridden(_params("stabilized"), args)
-    res = ablate(args.out, seeds, names, params=params, workers=args.workers)
-    _config(Path(args.out), params)
+    names = check_departures(args.departures.split(",") if args.departures else None, args.task)
+    if args.task == "dual_panda":
+        if args.params is not None or args.set is not None:
+            raise InputError("--params / --set set the planar task's parameters; ablate --task dual_panda takes "
+                             "--seeds, --out, --departures and --workers")
+        params = None
+    else:
+        params = _overridden(_params("stabilized"), args)
+    res = ablate(args.out, seeds, names, params=params, workers=args.workers, task=args.task)
+    if params is not None:
+        _config(Path(args.out), params)
     for name, d in res["departures"].items():
         line = ", ".join(f"{v}: demos {_fmt(d['demo_success'][str(v)])}, RS {_fmt(d['rs_success'][str(v)])}"
                          for v in d["values"])
@@ -619,11 +649,26 @@ def cmd_import_demos(args) -> int:
     return 0
 
 
+def _sweep_space(args):
+    """``--space`` (default: the task's) resolved, and checked to perturb ``--task``'s task."""
+    from impact_lfd.perturbations import resolve_space
+
+    task = args.task
+    space = resolve_space(args.space or ("dual_panda" if task == "dual_panda" else "default"))
+    if space.family != task:
+        mine = ", ".join(SPACES.names(task))
+        raise InputError(f"space {space.name!r} perturbs the {space.family} task, not {task}; "
+                         + (f"add --task {space.family}" if task == "planar" else
+                            f"with --task {task} use --space {mine} (or a TOML file with task = \"{task}\")"))
+    return space
+
+
 def cmd_sweep(args) -> int:
     from impact_lfd.sweep import sweep
 
     out = Path(args.out)
-    s = sweep(args.model, args.runs, args.seed, out, space=args.space, controllers=args.controllers,
+    space = _sweep_space(args)
+    s = sweep(args.model, args.runs, args.seed, out, space=space, controllers=args.controllers,
               workers=args.workers, dask=args.dask, dask_timeout=args.dask_timeout, figures=not args.no_figures,
               detector=args.detector, sensor_noise=_sensor_noise(args))
     for c, d in s["controllers"].items():

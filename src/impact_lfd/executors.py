@@ -63,13 +63,16 @@ _MODELS: dict[str, Any] = {}
 _MODELS_MAX = 4
 
 
-def load_blob(blob: ModelBlob, disk: bool = True):
+def load_blob(blob: ModelBlob, disk: bool = True, loader=None):
     """The learned model of ``blob``, loaded once per process (kept in memory by its hash).
 
     ``disk``: the file is kept in :func:`cache_dir` ``/models/HASH.npz`` (written atomically); without,
-    it goes to a private temporary file, removed once loaded (``--no-cache``).
+    it goes to a private temporary file, removed once loaded (``--no-cache``). ``loader``: path -> model
+    (default the planar :func:`impact_lfd.learning.load_model`; another task's model file has its own).
     """
-    from impact_lfd.learning import load_model
+    if loader is None:
+        from impact_lfd.learning import load_model as loader
+    load_model = loader
 
     m = _MODELS.get(blob.sha256)
     if m is not None:

@@ -21,6 +21,7 @@ A TOML file is a space too (:func:`load_space`)::
 
     name = "wide_timing"                 # optional (default: the file's stem)
     doc = "what it is"                   # optional
+    task = "planar"                      # optional: the task whose knobs it samples (planar, dual_panda)
     edges = [-80, -60, -40, -20, 0, 20, 40, 60, 80]   # optional: the bins over mismatch_ms
     [variables]                          # knob = [low, high], sampled uniformly
     mismatch_ms = [-80, 80]
@@ -113,10 +114,28 @@ CONDITIONABLE = ("rs",)
 SHIFT_KEY = "timing_shift_s"
 
 
-def check_knobs(names, where: str) -> None:
-    bad = [n for n in names if n not in KNOBS]
+#: the tasks a space may perturb -> the module that holds its knobs (as ``KNOBS``; planar: this one)
+KNOB_SETS = {"planar": __name__, "dual_panda": "impact_lfd.dual_panda.perturbations"}
+
+
+def knobs_of(family: str = "planar") -> dict[str, Knob]:
+    """The knobs of the task ``family`` (:data:`KNOB_SETS`); InputError for an unknown task."""
+    if family not in KNOB_SETS:
+        raise InputError(f"unknown task {family!r} of a perturbation space; valid tasks: {', '.join(KNOB_SETS)}")
+    if family == "planar":
+        return KNOBS
+    import importlib
+
+    return importlib.import_module(KNOB_SETS[family]).KNOBS
+
+
+def check_knobs(names, where: str, family: str = "planar") -> None:
+    knobs = knobs_of(family)
+    bad = [n for n in names if n not in knobs]
     if bad:
-        raise InputError(f"{where}: unknown knob(s) {', '.join(map(repr, bad))}; valid knobs: {', '.join(KNOBS)}")
+        task = "" if family == "planar" else f" of the {family} task"
+        raise InputError(f"{where}: unknown knob(s) {', '.join(map(repr, bad))}; valid knobs{task}: "
+                         f"{', '.join(knobs)}")
 
 
 # --------------------------------------------------------------------------
@@ -135,6 +154,8 @@ class Space:
         variables: ((knob, low, high), ...), sampled in this order.
         fixed: ((knob, value), ...).
         edges: the bins of ``sweep.json`` over mismatch_ms [ms].
+        family: the task it perturbs (:data:`KNOB_SETS`: ``planar``, ``dual_panda``); its knobs are that
+            task's.
     """
 
     name: str
@@ -142,10 +163,11 @@ class Space:
     variables: tuple[tuple[str, float, float], ...]
     fixed: tuple[tuple[str, float], ...] = ()
     edges: tuple[float, ...] = DEFAULT_EDGES
+    family: str = "planar"
 
     def __post_init__(self):
         where = f"space {self.name!r}"
-        check_knobs([v[0] for v in self.variables] + [f[0] for f in self.fixed], where)
+        check_knobs([v[0] for v in self.variables] + [f[0] for f in self.fixed], where, self.family)
         names = [v[0] for v in self.variables] + [f[0] for f in self.fixed]
         if len(set(names)) != len(names):
             raise InputError(f"{where}: a knob is given twice ({', '.join(names)})")
@@ -195,8 +217,11 @@ class Space:
         return out
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "doc": self.doc, "variables": {k: [lo, hi] for k, lo, hi in self.variables},
-                "fixed": dict(self.fixed), "edges": list(self.edges)}
+        d = {"name": self.name, "doc": self.doc, "variables": {k: [lo, hi] for k, lo, hi in self.variables},
+             "fixed": dict(self.fixed), "edges": list(self.edges)}
+        if self.family != "planar":       # a planar space's dict (sweep_config.json) is as before
+            d["task"] = self.family
+        return d
 
 
 def load_space(path) -> Space:
@@ -205,10 +230,13 @@ def load_space(path) -> Space:
 
     path = Path(path)
     d = read_toml(path, f"--space {str(path)!r}", "no such file (and not a registered space)")
-    extra = set(d) - {"name", "doc", "variables", "fixed", "edges"}
+    extra = set(d) - {"name", "doc", "variables", "fixed", "edges", "task"}
     if extra:
         raise InputError(f"--space {str(path)!r}: unknown key(s) {', '.join(sorted(extra))}; "
-                         "use name, doc, edges, [variables], [fixed]")
+                         "use name, doc, task, edges, [variables], [fixed]")
+    family = d.get("task", "planar")
+    if family not in KNOB_SETS:
+        raise InputError(f"--space {str(path)!r}: task = {family!r}; use one of {', '.join(KNOB_SETS)}")
     var, fix = d.get("variables", {}), d.get("fixed", {})
     if not isinstance(var, dict) or not isinstance(fix, dict):
         raise InputError(f"--space {str(path)!r}: [variables] and [fixed] must be tables")
@@ -226,7 +254,7 @@ def load_space(path) -> Space:
             raise InputError(f"--space {str(path)!r}: fixed {k} must be a number, got {v!r}")
         fixed.append((k, float(v)))
     return Space(str(d.get("name", path.stem)), str(d.get("doc", f"from {path.name}")), tuple(variables),
-                 tuple(fixed), tuple(float(x) for x in edges))
+                 tuple(fixed), tuple(float(x) for x in edges), family)
 
 
 def resolve_space(text) -> Space:
@@ -551,4 +579,4 @@ def shift_for_mismatch(table: dict[str, Any], mismatch_ms: float) -> float:
 
 __all__ = ["KNOBS", "Knob", "Space", "Perturbed", "DelayedStart", "build_run", "run_perturbed", "load_space",
            "resolve_space", "calibration_table", "shift_for_mismatch", "measured_mismatch_ms", "DEFAULT", "TIMING",
-           "DISTURBANCE", "GENERALIZATION", "TASK_KNOBS", "REFERENCES"]
+           "DISTURBANCE", "GENERALIZATION", "TASK_KNOBS", "REFERENCES", "KNOB_SETS", "knobs_of"]

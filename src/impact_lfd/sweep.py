@@ -44,8 +44,10 @@ from __future__ import annotations
 import hashlib
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import CancelledError, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -70,10 +72,10 @@ from impact_lfd.executors import (  # noqa: F401  (re-exported: the sweep's exec
 )
 from impact_lfd.perturbations import (
     CALIBRATION_GRID,
-    KNOBS,
     SHIFT_KEY,
     Space,
     calibration_table,
+    knobs_of,
     measured_mismatch_ms,
     resolve_space,
     shift_for_mismatch,
@@ -172,17 +174,66 @@ def calibration_job(blob: ModelBlob, shift: float) -> tuple[float, float | None]
 # inputs
 
 
-def check_controllers(controllers) -> list[str]:
-    """``--controllers``: a comma-separated list (or sequence) of registered controllers, no repeats."""
+def check_controllers(controllers, task: SweepTask | None = None) -> list[str]:
+    """``--controllers``: a comma-separated list (or sequence) of registered controllers, no repeats (the
+    planar registry's, or ``task``'s)."""
     from impact_lfd.registry import CONTROLLERS
 
+    default = task.controllers if task is not None else DEFAULT_CONTROLLERS
     names = [c.strip() for c in controllers.split(",")] if isinstance(controllers, str) else list(controllers)
     if not names or any(not c for c in names):
         raise InputError(f"--controllers {controllers!r}: give a comma-separated list, e.g. "
-                         f"{','.join(DEFAULT_CONTROLLERS)}")
+                         f"{','.join(default)}")
     if len(set(names)) != len(names):
         raise InputError(f"--controllers {controllers!r} names a controller twice")
-    return CONTROLLERS.check(names)
+    if task is None or task.name == "planar":
+        return CONTROLLERS.check(names)
+    bad = [c for c in names if c not in task.controllers]
+    if bad:
+        raise InputError(f"unknown {task.name} controller(s) {', '.join(map(repr, bad))}; valid: "
+                         f"{', '.join(task.controllers)}")
+    return names
+
+
+# --------------------------------------------------------------------------
+# what the sweep needs of a task
+
+
+@dataclass(frozen=True)
+class SweepTask:
+    """What :func:`sweep` needs of the task a space perturbs (:attr:`Space.family`).
+
+    Attributes:
+        name: the task (``planar``, ``dual_panda``).
+        job: the worker, a top-level function (model blob, spec) -> row that never raises.
+        loader: model file path -> model (None: the planar :func:`impact_lfd.learning.load_model`).
+        controllers: the controllers of a sweep unless told (and, for a task other than planar, the only
+            valid ones).
+        detectors: does the task take ``--detector`` / ``--sensor-noise`` (else the contact events only)?
+    """
+
+    name: str
+    job: Callable[..., dict[str, Any]]
+    loader: Callable[..., Any] | None
+    controllers: tuple[str, ...]
+    detectors: bool = True
+
+
+#: the planar task's
+PLANAR = SweepTask("planar", run_job, None, DEFAULT_CONTROLLERS)
+#: the tasks a sweep runs -> the module holding its :class:`SweepTask` as ``SWEEP_TASK`` (planar: this one)
+SWEEP_TASKS = {"planar": __name__, "dual_panda": "impact_lfd.dual_panda.perturbations"}
+
+
+def sweep_task(name: str) -> SweepTask:
+    """The :class:`SweepTask` of ``name`` (:data:`SWEEP_TASKS`)."""
+    if name not in SWEEP_TASKS:
+        raise InputError(f"unknown task {name!r}; the sweep runs: {', '.join(SWEEP_TASKS)}")
+    if name == "planar":
+        return PLANAR
+    import importlib
+
+    return importlib.import_module(SWEEP_TASKS[name]).SWEEP_TASK
 
 
 #: what a rerun must match, and the value a config written before the key existed had
@@ -303,14 +354,17 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=None
     if workers is not None and dask:
         raise InputError("--workers sets local processes; with --dask the cluster's workers run the jobs")
     space = resolve_space(space)
+    task = sweep_task(space.family)
     if controllers is None:
-        controllers = TASK_CONTROLLERS if space.task else DEFAULT_CONTROLLERS
-    controllers = space.labels(check_controllers(controllers))
+        controllers = TASK_CONTROLLERS if space.task else task.controllers
+    controllers = space.labels(check_controllers(controllers, task))
+    if not task.detectors and (detector != "contact" or sensor_noise is not None):
+        raise InputError(f"the {task.name} task runs on its contact events only; drop --detector and --sensor-noise")
     detector, sensor_noise = check_detector(detector, sensor_noise)
     if dask:
         check_dask_address(dask)
     blob = ModelBlob.from_path(model)
-    load_blob(blob)  # a readable model file, before anything starts
+    load_blob(blob, loader=task.loader)  # a readable model file of the space's task, before anything starts
     out = check_output_dir(out)
     _check_config(out, {"model_sha256": blob.sha256, "seed": seed, "space": space.to_dict(), "detector": detector,
                         "sensor_noise": sensor_noise})
@@ -341,7 +395,7 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=None
                 spec = {"index": i, "controller": c, "seed": seed, "space": space.name, "perturbation": perts[i],
                         "requested_mismatch_ms": perts[i].get("mismatch_ms"), "detector": detector,
                         "sensor_noise": sensor_noise}
-                futs[backend.executor.submit(run_job, ref, spec)] = spec
+                futs[backend.executor.submit(task.job, ref, spec)] = spec
             with RowWriter(rows_path) as w:
                 for fut in tqdm(as_completed(futs), total=len(futs), desc="sweep", unit="run",
                                 disable=not progress):
@@ -538,7 +592,7 @@ def analyze(rows: list[dict[str, Any]], runs: int, space: Space, controllers,
             continue
         edges = np.linspace(lo, hi, KNOB_BINS + 1).tolist()
         vals = {_key(r): float(r["perturbation"][k]) for r in rows}
-        per = {"unit": KNOBS[k].unit, "edges": edges}
+        per = {"unit": knobs_of(space.family)[k].unit, "edges": edges}
         for c in controllers:
             b = _binned(list(by[c].values()), vals, edges)
             per[c] = {key: b[key] for key in ("runs", "success_rate", "ci95")}
@@ -619,5 +673,5 @@ def task_map(rows: list[dict[str, Any]], space: Space, labels) -> dict[str, Any]
     return out
 
 
-__all__ = ["ModelBlob", "Backend", "sweep", "summarize", "analyze", "wilson", "local_backend", "dask_backend",
+__all__ = ["ModelBlob", "Backend", "SweepTask", "sweep_task", "SWEEP_TASKS", "sweep", "summarize", "analyze", "wilson", "local_backend", "dask_backend",
            "check_dask_address", "check_controllers", "timing_calibration", "plan", "run_job", "SweepStopped"]

@@ -11,8 +11,9 @@ Files (written with :func:`impact_lfd.io.save_npz`, a JSON header with the prove
 * an execution (``kind = "dual_panda_execution"``): t, q, qd, u, mode, wrench, support, edges, depth, error;
   its metrics in a ``.json`` beside it.
 
-``execute --scenario`` takes the planar task's names where this task has the same scenario; the planar
-``reversed`` (the box corners land in the reversed order) is this task's ``corners_reversed``.
+``execute --scenario`` takes every scenario of this task by its name (``plates_reversed``,
+``corners_reversed``, ...), and the planar ``reversed`` (the box corners land in the reversed order) as
+this task's ``corners_reversed``.
 """
 
 from __future__ import annotations
@@ -31,10 +32,13 @@ __all__ = ["run", "params_to_dict", "params_from_dict", "save_demos", "load_demo
 
 _DEMOS, _MODEL, _EXEC = "dual_panda_demos", "dual_panda_model", "dual_panda_execution"
 _ARRAYS = ("t", "q", "qd", "u", "mode", "wrench", "support", "edges", "depth")
-#: the planar scenario names this task runs from the command line -> this task's scenario
+#: the scenario names this task runs from the command line -> this task's scenario: every scenario of
+#: :data:`impact_lfd.dual_panda.scenarios.SCENARIOS` by its name, and the planar ``reversed`` (the box
+#: corners land in the reversed order) as ``corners_reversed``
 CLI_SCENARIOS = {"nominal": "nominal", "offset": "offset", "disturbed": "disturbed",
                  "impact_timing_early": "impact_timing_early", "impact_timing_late": "impact_timing_late",
-                 "reversed": "corners_reversed"}
+                 "reversed": "corners_reversed", "plates_reversed": "plates_reversed",
+                 "corners_reversed": "corners_reversed"}
 
 
 def params_to_dict(p: P.DualPandaParams) -> dict:
@@ -161,7 +165,7 @@ def _execute(args) -> int:
     from impact_lfd.io import check_output_file, save_npz, write_json
 
     if args.scenario not in CLI_SCENARIOS:
-        raise InputError(f"scenario {args.scenario!r} does not exist in the dual_panda task; use one of "
+        raise InputError(f"scenario {args.scenario!r} does not exist in the dual_panda task; valid scenarios: "
                          f"{', '.join(CLI_SCENARIOS)}")
     out = check_output_file(args.out, suffix=".npz", force=args.force)
     learned, params = load_model(args.model)

@@ -17,7 +17,7 @@ from impact_lfd.errors import ParameterError
 from impact_lfd.params import _Validated
 
 __all__ = ["SceneParams", "ContactParams", "PandaSimParams", "PandaControllerParams", "ScriptParams",
-           "PandaLearnParams", "DualPandaParams", "ARMS"]
+           "PandaLearnParams", "DualPandaParams", "PandaSweepParams", "ARMS"]
 
 #: the two arms' name prefixes in the MuJoCo model, in the order of every per-arm array
 ARMS = ("l", "r")
@@ -205,3 +205,19 @@ class DualPandaParams(_Validated):
                              and sp.place_x + sc.box_size / 2 < sc.shelf_x + 2 * sc.shelf_half[0]):
             raise ParameterError(f"ScriptParams.place_x = {sp.place_x} m puts the box (side {sc.box_size} m) "
                                  f"partly off the shelf (x {sc.shelf_x} to {sc.shelf_x + 2 * sc.shelf_half[0]} m)")
+
+
+@dataclass(frozen=True)
+class PandaSweepParams(_Validated):
+    """The ranges of the ``dual_panda`` perturbation space that no scenario of this task sets.
+
+    The other ranges are the scenarios' magnitudes (:mod:`impact_lfd.dual_panda.perturbations`): the
+    plate offsets of ``offset``, the timing shifts of ``impact_timing_early`` / ``impact_timing_late``, the
+    push of ``disturbed`` and the pitching torque of ``corners_reversed``, each +- (not a field of
+    :class:`DualPandaParams`: a learned model's parameters do not hold it).
+    """
+
+    box_dx_mm: float = 10.0             # initial box x offset on the table, +- [mm] (the planar default space's)
+    friction_pct: float = 20.0          # friction change of every contact pair, +- [%] (the planar default's)
+
+    _positive = ("box_dx_mm", "friction_pct")
