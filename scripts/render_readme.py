@@ -9,6 +9,12 @@
     python scripts/render_readme.py --robustness DEFAULT_DIR TIMING_DIR --scaling BENCH.json
         # slim two 'impact-lfd sweep' outputs (--space default, --space timing) and
         # scripts/bench_sweep.py's output into docs/results/, then re-render
+    python scripts/render_readme.py --dual-panda-sweep SWEEP_DIR --dual-panda-ablation ABL_DIR/ablation.json
+        # slim the dual-Panda sweep and ablation into docs/results/, then re-render; they were made by
+        #   impact-lfd demos --task dual_panda --n 5 --seed 0 --out DP/demos.npz
+        #   impact-lfd learn --task dual_panda DP/demos.npz --out DP/model.npz
+        #   impact-lfd sweep --task dual_panda DP/model.npz --runs 50 --workers 1 --out SWEEP_DIR
+        #   impact-lfd ablate --task dual_panda --seeds 0..1 --workers 1 --out ABL_DIR
 """
 
 import argparse
@@ -39,7 +45,22 @@ def main() -> int:
     ap.add_argument("--robustness", type=Path, nargs=2, metavar=("DEFAULT_DIR", "TIMING_DIR"),
                     help="the output directories of 'impact-lfd sweep --space default' and '--space timing'")
     ap.add_argument("--scaling", type=Path, help="the output of scripts/bench_sweep.py")
+    ap.add_argument("--dual-panda-sweep", type=Path, metavar="DIR",
+                    help="the output directory of 'impact-lfd sweep --task dual_panda'")
+    ap.add_argument("--dual-panda-ablation", type=Path, metavar="FILE",
+                    help="DIR/ablation.json of 'impact-lfd ablate --task dual_panda'")
     args = ap.parse_args()
+    if args.dual_panda_sweep:
+        from impact_lfd.rows import read_rows
+
+        d = args.dual_panda_sweep
+        write_json(RESULTS / results.FILES["dual_panda_sweep"],
+                   results.slim_dual_panda_sweep(json.loads((d / "sweep.json").read_text()),
+                                                 json.loads((d / "analysis.json").read_text()),
+                                                 read_rows(d / "runs.jsonl")))
+    if args.dual_panda_ablation:
+        write_json(RESULTS / results.FILES["dual_panda_ablation"],
+                   results.slim_ablation(json.loads(args.dual_panda_ablation.read_text())))
     if args.main_job:
         import os
 

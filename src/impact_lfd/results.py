@@ -47,6 +47,9 @@ FILES = {
     "sweep_timing": "sweep_timing.json",     # impact-lfd sweep --space timing
     "sweep_scaling": "sweep_scaling.json",   # scripts/bench_sweep.py
     "generalization": "generalization.json",  # scripts/generalization_map.py --model SEED0_MODEL --n 11
+    # impact-lfd sweep --task dual_panda SEED0_MODEL --runs 50 --workers 1 (slim_dual_panda_sweep)
+    "dual_panda_sweep": "dual_panda_sweep.json",
+    "dual_panda_ablation": "dual_panda_ablation.json",  # impact-lfd ablate --task dual_panda --seeds 0..1 (slim)
 }
 _MARK = re.compile(r"(<!-- table: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end table: (?P=name) -->)", re.S)
 
@@ -84,7 +87,7 @@ def slim_validation(validate: dict[str, Any]) -> dict[str, Any]:
 
 
 def slim_ablation(a: dict[str, Any]) -> dict[str, Any]:
-    return {"seeds": a["seeds"], "scenarios": a["scenarios"],
+    return {"seeds": a["seeds"], "scenarios": a["scenarios"], **({"task": a["task"]} if "task" in a else {}),
             "departures": {n: {k: v for k, v in e.items() if k != "runs"} for n, e in a["departures"].items()}}
 
 
@@ -104,6 +107,33 @@ def slim_robustness(sweep: dict[str, Any], analysis: dict[str, Any]) -> dict[str
         a["calibration"] = {"error": a["calibration"]["error"], "controller": a["calibration"]["controller"],
                             "monotone": a["calibration"]["monotone"]}
     return {"sweep": sweep, "analysis": a}
+
+
+def _failure_of(row: dict[str, Any]) -> str:
+    """A failed sweep run's reason, shortened to its kind (the text before a number or a parenthesis)."""
+    f = str(row.get("error") or row.get("failure") or "unknown")
+    f = re.split(r" \(| at t ?=|: t =|\d", f, maxsplit=1)[0].strip(" :;,")
+    return f or "unknown"
+
+
+def slim_dual_panda_sweep(sweep: dict[str, Any], analysis: dict[str, Any], rows: list[dict[str, Any]]) -> dict:
+    """A dual-Panda sweep's ``sweep.json``, the parts of its ``analysis.json`` the README uses, the measured
+    mismatch's range and the failed runs' reasons by kind per controller (from ``runs.jsonl``)."""
+    out = slim_robustness(sweep, analysis)
+    mine = [r for r in rows if r["index"] < sweep["runs"] and r["controller"] in sweep["controllers"]]
+    fails: dict[str, dict[str, int]] = {c: {} for c in sweep["controllers"]}
+    for r in mine:
+        if not r["success"]:
+            k = _failure_of(r)
+            fails[r["controller"]][k] = fails[r["controller"]].get(k, 0) + 1
+    mis = [r["mismatch_ms"] for r in mine if r["controller"] == "rs" and r.get("mismatch_ms") is not None]
+    pv = {c: sorted(x for r in mine if r["controller"] == c
+                    for x in [((r.get("metrics") or {}).get("peak_error_near_impacts") or {}).get("velocity")]
+                    if x is not None) for c in sweep["controllers"]}
+    out["failures"] = fails
+    out["rs_mismatch_ms"] = [min(mis), max(mis)] if mis else None
+    out["peak_vel_error_median"] = {c: (statistics.median(v) if v else None) for c, v in pv.items()}
+    return out
 
 
 # --------------------------------------------------------------------------
@@ -867,6 +897,61 @@ def dual_panda_scenarios(d: dict[str, Any]) -> str:
                   rows) + f"\n{desc}.\n"
 
 
+def dual_panda_robustness(d: dict[str, Any]) -> str:
+    """The dual-Panda sweep per controller: success with its Wilson interval, the failures by kind, the median
+    peak velocity error near the events; then what was run."""
+    g = d["dual_panda_sweep"]
+    sw, an = g["sweep"], g["analysis"]
+    rows = []
+    for c in [c for c in ORDER if c in sw["controllers"]]:
+        s = sw["controllers"][c]
+        k = round(s["success_rate"] * s["runs"]) if s["success_rate"] is not None else 0
+        fails = "; ".join(f"{kind} ({n})" for kind, n in sorted(g["failures"][c].items(), key=lambda x: -x[1]))
+        rows.append([f"`{c}`", f"{k}/{s['runs']}", _pct(s["success_rate"]), _ci(s["ci95"]),
+                     _f(g["peak_vel_error_median"][c]), str(an["errors"][c]), fails or "–"])
+    out = _table(["controller", "placed", "success", "Wilson 95 %", "median peak velocity error near events [m/s]",
+                  "runs that raised", "failures (runs)"], rows)
+    inv = an.get("invocations") or []
+    wall = sum(i["wall_s"] for i in inv if i.get("wall_s") is not None)
+    m = g["rs_mismatch_ms"]
+    knobs = ", ".join(f"{k} {lo:+g}…{hi:+g} {an['by_knob'][k]['unit']}" for k, (lo, hi) in
+                      an["space"]["variables"].items())
+    return out + (f"\n{sw['runs']} perturbations of the space `{sw['space']}` (seed {an['seed']}, all knobs at once: "
+                  f"{knobs}), each run with every controller, on the seed-0 model (sha256 "
+                  f"`{an['model_sha256'][:12]}`); RS's first plate contact "
+                  + ("–" if m is None else f"{m[0]:+.0f} to {m[1]:+.0f} ms")
+                  + f" from the demonstrations' mean. {sum(i['new_rows'] for i in inv)} runs in {wall / 60:.1f} "
+                  f"min on {sw['workers']} {sw['executor']} worker(s) ({_f(sw['runs_per_min'], '.1f')} runs/min).\n")
+
+
+def dual_panda_ablation(d: dict[str, Any]) -> str:
+    """Each dual-Panda departure's grid: success over the seeds and the cost in impact phase, torque rate and
+    slip while held; the failures by kind."""
+    a = d["dual_panda_ablation"]
+    rows = []
+    for name, e in a["departures"].items():
+        for v in e["values"]:
+            k = str(v)
+            demo, rs = e["demo_success"].get(k), e["rs_success"].get(k)
+            unit = f" [{e['unit']}]" if e["unit"] else ""
+
+            def mm(key, scale=1.0, fmt=".2f"):
+                x = e[key].get(k)
+                return "–" if x is None else f"{format(scale * x[0], fmt)} [{format(scale * x[1], fmt)}]"
+
+            kinds: dict[str, int] = {}
+            for f in e["failures"].get(k) or []:
+                sc, kind = _failure_kind(f)
+                kinds[f"{kind} in {sc}"] = kinds.get(f"{kind} in {sc}", 0) + 1
+            rows.append([f"{name}{unit}", f"{v}{' ★' if v == e['chosen'] else ''}",
+                         "–" if demo is None else f"{100 * demo:.0f} %", "–" if rs is None else f"{100 * rs:.0f} %",
+                         mm("first_impact_phase_s", 1e3, ".0f"), mm("peak_torque_rate_Nm_per_ms"), mm("slip_mm"),
+                         "; ".join(f"{kd} ({n})" for kd, n in kinds.items()) or "–"])
+    return _table(["departure", "value", f"demonstrations ok, seeds {_seeds(a)}",
+                   f"RS runs ok ({len(a['scenarios'])} scenarios)", "impact phase, median [max] ms",
+                   "peak torque rate, median [max] N m/ms", "slip while held, median [max] mm", "failures"], rows)
+
+
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "validation": validation, "per-event": per_event, "ratios": ratios, "success": success,
     "ratios-10-19": lambda d: ratios(d, "seeds_b", seed0=False),
@@ -896,6 +981,8 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "scaling": scaling,
     "scaling-full": scaling_full,
     "generalization": generalization,
+    "dual-panda-robustness": dual_panda_robustness,
+    "dual-panda-ablation": dual_panda_ablation,
 }
 
 
