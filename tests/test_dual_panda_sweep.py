@@ -161,9 +161,11 @@ def test_tiny_sweep_writes_every_key_and_resumes(model, tmp_path):
     for r in rows:
         assert r["error"] is None, r["error"]
         assert set(r["perturbation"]) == {k for k, *_ in SPACES.get("dual_panda").variables}
-        assert r["mismatch_ms"] is not None and abs(r["mismatch_ms"]) < 100
-        assert r["metrics"]["peak_error_near_impacts"]["velocity"] > 0
         assert r["metrics"]["scenario"] == "perturbed" and r["wall_s"] > 0
+        assert "velocity" in r["metrics"]["peak_error_near_impacts"]
+    rs = next(r for r in rows if r["controller"] == "rs")       # perturbation 0: a late timing, +25 ms
+    assert rs["perturbation"]["timing_ms"] > 20 and rs["success"] and 10 < rs["mismatch_ms"] < 60
+    assert rs["metrics"]["peak_error_near_impacts"]["velocity"] > 0
     a = json.loads((tmp_path / "analysis.json").read_text())
     assert set(a["by_knob"]) == set(rows[0]["perturbation"]) and a["by_knob"]["timing_ms"]["unit"] == "ms"
     assert a["space"]["task"] == "dual_panda" and "rs" in a["all_success"] and "classical_interim" in \

@@ -654,7 +654,7 @@ def _sweep_space(args):
     from impact_lfd.perturbations import resolve_space
 
     task = args.task
-    space = resolve_space(args.space or ("dual_panda" if task == "dual_panda" else "default"))
+    space = resolve_space(args.space or ("dual_panda" if task == "dual_panda" else "default"), task)
     if space.family != task:
         mine = ", ".join(SPACES.names(task))
         raise InputError(f"space {space.name!r} perturbs the {space.family} task, not {task}; "

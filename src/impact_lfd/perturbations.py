@@ -257,8 +257,9 @@ def load_space(path) -> Space:
                  tuple(fixed), tuple(float(x) for x in edges), family)
 
 
-def resolve_space(text) -> Space:
-    """``--space``: a registered name, or a path to a TOML file."""
+def resolve_space(text, family: str | None = None) -> Space:
+    """``--space``: a registered name, or a path to a TOML file (an unknown name's error lists the spaces of
+    the task ``family``, default every space)."""
     from impact_lfd.registry import SPACES
 
     if isinstance(text, Space):
@@ -268,7 +269,7 @@ def resolve_space(text) -> Space:
         return SPACES.get(text)
     if text.endswith(".toml") or Path(text).exists():
         return load_space(text)
-    raise InputError(f"unknown perturbation space {text!r}; valid spaces: {', '.join(SPACES.names())}, "
+    raise InputError(f"unknown perturbation space {text!r}; valid spaces: {', '.join(SPACES.names(family))}, "
                      "or a .toml file")
 
 

@@ -921,7 +921,7 @@ def dual_panda_robustness(d: dict[str, Any]) -> str:
                   f"`{an['model_sha256'][:12]}`); RS's first plate contact "
                   + ("–" if m is None else f"{m[0]:+.0f} to {m[1]:+.0f} ms")
                   + f" from the demonstrations' mean. {sum(i['new_rows'] for i in inv)} runs in {wall / 60:.1f} "
-                  f"min on {sw['workers']} {sw['executor']} worker(s) ({_f(sw['runs_per_min'], '.1f')} runs/min).\n")
+                  f"min on {sw['workers']} worker(s) ({sw['executor']}; {_f(sw['runs_per_min'], '.1f')} runs/min).\n")
 
 
 def dual_panda_ablation(d: dict[str, Any]) -> str:

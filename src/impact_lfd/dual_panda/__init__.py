@@ -17,4 +17,8 @@ package's control core:
   executions (``rs``, ``classical_interim``, ``classical``);
 * :mod:`~impact_lfd.dual_panda.scenarios` -- the scenarios of this task;
 * :mod:`~impact_lfd.dual_panda.commands` -- ``demos`` / ``learn`` / ``execute --task dual_panda``.
+* :mod:`~impact_lfd.dual_panda.perturbations` -- the knobs and the space ``dual_panda`` of ``sweep --task
+  dual_panda`` (the planar sweep's machinery, :class:`impact_lfd.sweep.SweepTask`);
+* :mod:`~impact_lfd.dual_panda.ablation` -- the departures of ``ablate --task dual_panda`` (the planar
+  ablation's machinery, :class:`impact_lfd.ablation.AblationTask`).
 """
