@@ -363,9 +363,9 @@ def test_demos_learn_execute_task_dual_panda(tmp_path, capsys):
     assert main(["execute", "--task", "dual_panda", str(model), "--scenario", "lift_offset", "--out",
                  str(tmp_path / "x.npz")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["impact-lfd: error: scenario 'lift_offset' does not exist in the dual_panda task; valid "
-                   "scenarios: nominal, offset, disturbed, impact_timing_early, impact_timing_late, reversed, "
-                   "plates_reversed, corners_reversed"]
+    assert err == ["impact-lfd: error: argument --scenario: invalid choice: 'lift_offset' (choose from 'nominal', "
+                   "'offset', 'disturbed', 'impact_timing_early', 'impact_timing_late', 'reversed', "
+                   "'plates_reversed', 'corners_reversed') (see 'impact-lfd execute --help')"]
 
 
 def test_bench_task_dual_panda_reports_the_lifting_step(tmp_path, capsys):

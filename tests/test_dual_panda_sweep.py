@@ -100,10 +100,13 @@ def test_departures_set_their_parameter():
     (["ablate", "--task", "dual_panda", "--seeds", "0", "--out", "x", "--set", "controller.kp=1"],
      "--params / --set set the planar task's parameters"),
     (["execute", "--task", "dual_panda", "m.npz", "--scenario", "earthquake", "--out", "x.npz"],
-     "scenario 'earthquake' does not exist in the dual_panda task; valid scenarios: nominal, offset, disturbed, "
-     "impact_timing_early, impact_timing_late, reversed, plates_reversed, corners_reversed"),
+     "argument --scenario: invalid choice: 'earthquake' (choose from 'nominal', 'offset', 'disturbed', "
+     "'impact_timing_early', 'impact_timing_late', 'reversed', 'plates_reversed', 'corners_reversed')"),
     (["execute", "m.npz", "--scenario", "plates_reversed", "--out", "x.npz"],
-     "scenario 'plates_reversed' is the dual_panda task's (add --task dual_panda)"),
+     "argument --scenario: invalid choice: 'plates_reversed' (choose from 'nominal', 'offset', 'disturbed', "
+     "'reversed',"),
+    (["execute", "m.npz", "--scenario=lift_offset", "--task=dual_panda", "--out", "x.npz"],
+     "invalid choice: 'lift_offset' (choose from 'nominal', 'offset', 'disturbed', 'impact_timing_early'"),
 ])
 def test_bad_input_is_one_line(argv, needle, capsys, tmp_path):
     argv = [str(tmp_path / a) if a in ("x", "x.npz", "m.npz") else a for a in argv]

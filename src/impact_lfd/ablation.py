@@ -12,6 +12,11 @@ that seed's demonstrations, learns the model and runs RS in every scenario that
         "peak_input_N": {VALUE: [median, max]},             # max |u| per RS run
         "failures": {VALUE: ["seed S scenario: reason", ...]}}}}
 
+``ablate(..., task="dual_panda")`` (``impact-lfd ablate --task dual_panda``) runs the same machinery on
+that task's departures (:mod:`impact_lfd.dual_panda.ablation`; an :class:`AblationTask` says what a task
+brings: departures, job, parameters, scenarios and the per-run numbers, which replace
+``first_impact_phase_s`` / ``peak_input_N`` above); its ``ablation.json`` adds ``"task"``.
+
 Rows are written to ``DIR/ablation.jsonl`` as the jobs finish (flushed and fsynced,
 :mod:`impact_lfd.rows`), and a rerun of the same command skips the (departure,
 value, seed) jobs already there, so nothing is lost when a run stops halfway.
@@ -283,7 +288,12 @@ def _planar_scenarios() -> list[str]:
     return list(SCENARIOS)
 
 
-PLANAR = AblationTask("planar", DEPARTURES, _job, Params, lambda p: p.to_dict(), _planar_scenarios,
+def _planar_job(*args) -> dict[str, Any]:
+    """The planar worker, :func:`_job` looked up when the job runs (a test may replace it)."""
+    return _job(*args)
+
+
+PLANAR = AblationTask("planar", DEPARTURES, _planar_job, Params, lambda p: p.to_dict(), _planar_scenarios,
                       ("first_impact_phase_s", "peak_input_N"))
 #: the tasks ``ablate`` runs -> the module holding its :class:`AblationTask` as ``ABLATION_TASK``
 ABLATION_TASKS = {"planar": __name__, "dual_panda": "impact_lfd.dual_panda.ablation"}

@@ -250,7 +250,23 @@ def _dual_scenarios() -> list[str]:
     return list(CLI_SCENARIOS)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _task_scenarios(task: str) -> list[str]:
+    """``execute --scenario``'s choices: the planar scenarios, or with ``--task dual_panda`` that task's."""
+    return _dual_scenarios() if task == "dual_panda" else SCENARIOS.names()
+
+
+def _task_of(argv: Sequence[str]) -> str:
+    """The ``--task`` of a command line (planar when not given): the choices of some options depend on it."""
+    for i, a in enumerate(argv):
+        if a == "--task" and i + 1 < len(argv):
+            return argv[i + 1]
+        if a.startswith("--task="):
+            return a.split("=", 1)[1]
+    return "planar"
+
+
+def build_parser(task: str = "planar") -> argparse.ArgumentParser:
+    """The parser; ``task`` (the line's ``--task``, :func:`_task_of`) sets the choices of ``execute --scenario``."""
     from impact_lfd import __version__
 
     ap = _Parser(prog="impact-lfd", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -285,7 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("execute", help="run one execution of a learned model")
     p.add_argument("model", help="learned model .npz written by 'impact-lfd learn'")
-    p.add_argument("--scenario", default="nominal", metavar="SCENARIO",
+    p.add_argument("--scenario", default="nominal", choices=_task_scenarios(task),
                    help="scenario (default nominal): " + ", ".join(SCENARIOS.names()) + "; with --task "
                         "dual_panda: " + ", ".join(_dual_scenarios()))
     p.add_argument("--controller", choices=CONTROLLERS.names(), default="rs",
@@ -482,12 +498,6 @@ def cmd_execute(args) -> int:
     from impact_lfd.learning import load_model
     from impact_lfd.log import save_rollouts
 
-    if args.scenario not in SCENARIOS:        # checked here, not by argparse: each task has its own names
-        if args.scenario in _dual_scenarios():
-            raise InputError(f"scenario {args.scenario!r} is the dual_panda task's (add --task dual_panda); the "
-                             f"planar task's scenarios: {', '.join(SCENARIOS.names())}")
-        raise InputError(f"argument --scenario: invalid choice: {args.scenario!r} (choose from "
-                         f"{', '.join(map(repr, SCENARIOS.names()))}) (see 'impact-lfd execute --help')")
     out = check_output_file(args.out, suffix=".npz", force=args.force)
     model = load_model(args.model)
     params = _with_ref_acceleration(_overridden(_params_of(model), args), args)
@@ -775,8 +785,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     # one BLAS thread per process: the environment before numpy is first imported (the console
     # entry imports nothing that imports numpy before this), threadpoolctl where it already is
     _blas.pin_env()
-    parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(_task_of(argv))
     debug = "--debug" in argv                  # accepted anywhere on the line
     try:
         args = parser.parse_args([a for a in argv if a != "--debug"])

@@ -15,7 +15,9 @@ their ranges and may fix others; the registered spaces
   the box x offset and the shelf height offset, +-100 mm each; each
   perturbation runs with the references conditioned on the instance
   (label ``rs:conditioned``) and with the unconditioned mean
-  (``CONTROLLER:unconditioned``, every controller).
+  (``CONTROLLER:unconditioned``, every controller);
+* ``dual_panda`` -- the ``dual_panda`` task's knobs (:mod:`impact_lfd.dual_panda.perturbations`; a space's
+  ``family`` names its task, :data:`KNOB_SETS`).
 
 A TOML file is a space too (:func:`load_space`)::
 

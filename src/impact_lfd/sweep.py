@@ -21,6 +21,11 @@ Outputs in ``DIR``::
     calibration.json     the timing calibration (spaces with mismatch_ms)
     figures/*.png        success and peak velocity error against the mismatch; success against each knob
 
+The space says which task it perturbs (:attr:`~impact_lfd.perturbations.Space.family`); what the sweep
+needs of that task -- the worker, the model loader, the default controllers -- is a :class:`SweepTask`
+(:func:`sweep_task`): the planar one here, the ``dual_panda`` one in
+:mod:`impact_lfd.dual_panda.perturbations` (its rows are the same, with this task's metrics).
+
 A rerun of the same command skips the runs already in ``runs.jsonl`` (a larger
 ``--runs`` or more controllers add runs). A run that raises is a row with its
 ``error``; a worker process that dies stops the sweep with every finished row
