@@ -404,5 +404,5 @@ def replace_value(p: Params, name: str, value) -> Params:
     return DEPARTURES[check_departures([name])[0]].apply(p, value)
 
 
-__all__ = ["DEPARTURES", "Departure", "AblationTask", "ablation_task", "ABLATION_TASKS", "ablate", "check_departures", "parse_seeds", "register", "replace_grid",
-           "summarize"]
+__all__ = ["DEPARTURES", "Departure", "AblationTask", "ablation_task", "ABLATION_TASKS", "ablate",
+           "check_departures", "parse_seeds", "register", "replace_grid", "summarize"]

@@ -935,7 +935,7 @@ def dual_panda_ablation(d: dict[str, Any]) -> str:
             demo, rs = e["demo_success"].get(k), e["rs_success"].get(k)
             unit = f" [{e['unit']}]" if e["unit"] else ""
 
-            def mm(key, scale=1.0, fmt=".2f"):
+            def mm(key, scale=1.0, fmt=".2f", e=e, k=k):
                 x = e[key].get(k)
                 return "–" if x is None else f"{format(scale * x[0], fmt)} [{format(scale * x[1], fmt)}]"
 

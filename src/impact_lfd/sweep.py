@@ -678,5 +678,6 @@ def task_map(rows: list[dict[str, Any]], space: Space, labels) -> dict[str, Any]
     return out
 
 
-__all__ = ["ModelBlob", "Backend", "SweepTask", "sweep_task", "SWEEP_TASKS", "sweep", "summarize", "analyze", "wilson", "local_backend", "dask_backend",
+__all__ = ["ModelBlob", "Backend", "SweepTask", "sweep_task", "SWEEP_TASKS",
+           "sweep", "summarize", "analyze", "wilson", "local_backend", "dask_backend",
            "check_dask_address", "check_controllers", "timing_calibration", "plan", "run_job", "SweepStopped"]

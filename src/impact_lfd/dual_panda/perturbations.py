@@ -36,7 +36,6 @@ import numpy as np
 
 from impact_lfd.dual_panda import scenarios as S
 from impact_lfd.dual_panda.params import PandaSweepParams
-from impact_lfd.errors import InputError
 from impact_lfd.perturbations import Knob, Space
 from impact_lfd.state import State
 
@@ -62,7 +61,8 @@ KNOBS: dict[str, Knob] = {k.name: k for k in (
 CONTROLLERS = ("rs", "classical_interim", "classical")
 
 
-def _space(sp: PandaSweepParams = PandaSweepParams()) -> Space:
+def _space(sp: PandaSweepParams | None = None) -> Space:
+    sp = sp or PandaSweepParams()
     off = 1e3 * max(abs(x) for p in S.Offset().offset for x in p)
     push, pitch = S.Disturbed().push, S.CornersReversed().torque
     return Space(
