@@ -83,9 +83,11 @@ def _sweep_help() -> str:
     lines = ["Robustness maps: every perturbation of --space is run with every controller.", "",
              "Perturbation spaces:"]
     lines += [f"  {n:<12s} {SPACES.entry(n).description}" for n in SPACES.names()]
-    lines += ["  FILE.toml    [variables] knob = [low, high] (uniform), [fixed] knob = value, optional edges",
-              "", "Knobs:"]
+    lines += ["  FILE.toml    [variables] knob = [low, high] (uniform), [fixed] knob = value, optional edges, "
+              "optional task = \"dual_panda\"", "", "Knobs:"]
     lines += [f"  {k.name:<17s} [{k.unit}] {k.doc}" for k in perturbations.KNOBS.values()]
+    lines += ["", "Knobs of --task dual_panda:"]
+    lines += [f"  {k.name:<17s} [{k.unit}] {k.doc}" for k in perturbations.knobs_of("dual_panda").values()]
     return "\n".join(lines)
 
 
@@ -235,7 +237,36 @@ def _sensor_noise(args) -> tuple[float, float] | None:
     return pos, vel
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _departures(task: str) -> list[str]:
+    from impact_lfd.ablation import ablation_task
+
+    return list(ablation_task(task).departures)
+
+
+def _dual_scenarios() -> list[str]:
+    """The scenario names ``execute --task dual_panda`` takes (:data:`impact_lfd.dual_panda.commands.CLI_SCENARIOS`)."""
+    from impact_lfd.dual_panda.commands import CLI_SCENARIOS
+
+    return list(CLI_SCENARIOS)
+
+
+def _task_scenarios(task: str) -> list[str]:
+    """``execute --scenario``'s choices: the planar scenarios, or with ``--task dual_panda`` that task's."""
+    return _dual_scenarios() if task == "dual_panda" else SCENARIOS.names()
+
+
+def _task_of(argv: Sequence[str]) -> str:
+    """The ``--task`` of a command line (planar when not given): the choices of some options depend on it."""
+    for i, a in enumerate(argv):
+        if a == "--task" and i + 1 < len(argv):
+            return argv[i + 1]
+        if a.startswith("--task="):
+            return a.split("=", 1)[1]
+    return "planar"
+
+
+def build_parser(task: str = "planar") -> argparse.ArgumentParser:
+    """The parser; ``task`` (the line's ``--task``, :func:`_task_of`) sets the choices of ``execute --scenario``."""
     from impact_lfd import __version__
 
     ap = _Parser(prog="impact-lfd", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -270,8 +301,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("execute", help="run one execution of a learned model")
     p.add_argument("model", help="learned model .npz written by 'impact-lfd learn'")
-    p.add_argument("--scenario", default="nominal", choices=SCENARIOS.names(),
-                   help="scenario (default nominal): " + ", ".join(SCENARIOS.names()))
+    p.add_argument("--scenario", default="nominal", choices=_task_scenarios(task),
+                   help="scenario (default nominal): " + ", ".join(SCENARIOS.names()) + "; with --task "
+                        "dual_panda: " + ", ".join(_dual_scenarios()))
     p.add_argument("--controller", choices=CONTROLLERS.names(), default="rs",
                    help="controller (default rs): " + ", ".join(CONTROLLERS.names()))
     _add_plant(p)
@@ -307,7 +339,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", required=True, help="seed range A..B (inclusive), e.g. 0..19")
     p.add_argument("--out", required=True, help="output directory (ablation.json; rerunning resumes)")
     p.add_argument("--departures", default=None,
-                   help="comma-separated subset of: ee_damping, corner_damping, baumgarte_kd, extension_instants")
+                   help="comma-separated subset of: " + ", ".join(_departures("planar")) + "; with --task "
+                        "dual_panda: " + ", ".join(_departures("dual_panda")) + " (default all)")
     p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
     _add_params(p)
 
@@ -352,9 +385,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated controllers (default rs,classical,classical_interim; rs for the "
                         "generalization space, whose runs are rs:conditioned and CONTROLLER:unconditioned): "
                         + ", ".join(CONTROLLERS.names()))
-    p.add_argument("--space", default="default", metavar="NAME|FILE.toml",
-                   help="perturbation space (default 'default'): " + ", ".join(SPACES.names())
-                        + ", or a TOML file")
+    p.add_argument("--space", default=None, metavar="NAME|FILE.toml",
+                   help="perturbation space (default 'default'; with --task dual_panda 'dual_panda'): "
+                        + ", ".join(SPACES.names()) + ", or a TOML file")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     _add_detector(p)
 
@@ -373,8 +406,8 @@ def build_parser() -> argparse.ArgumentParser:
 #: the tasks of ``--task`` (planar the default); the commands that run each
 TASKS = {"planar": "the thesis's planar box-and-shelf task",
          "dual_panda": "two Franka Pandas grab a box and place it on a shelf (bench, demos, learn, execute, "
-                       "reproduce)"}
-TASK_COMMANDS = {"dual_panda": ("bench", "demos", "learn", "execute", "reproduce")}
+                       "reproduce, sweep, ablate)"}
+TASK_COMMANDS = {"dual_panda": ("bench", "demos", "learn", "execute", "reproduce", "sweep", "ablate")}
 
 
 def _check_task(args) -> None:
@@ -561,10 +594,17 @@ def cmd_ablate(args) -> int:
     from impact_lfd.ablation import ablate, check_departures, parse_seeds
 
     seeds = parse_seeds(args.seeds)
-    names = check_departures(args.departures.split(",") if args.departures else None)
-    params = _overridden(_params("stabilized"), args)
-    res = ablate(args.out, seeds, names, params=params, workers=args.workers)
-    _config(Path(args.out), params)
+    names = check_departures(args.departures.split(",") if args.departures else None, args.task)
+    if args.task == "dual_panda":
+        if args.params is not None or args.set is not None:
+            raise InputError("--params / --set set the planar task's parameters; ablate --task dual_panda takes "
+                             "--seeds, --out, --departures and --workers")
+        params = None
+    else:
+        params = _overridden(_params("stabilized"), args)
+    res = ablate(args.out, seeds, names, params=params, workers=args.workers, task=args.task)
+    if params is not None:
+        _config(Path(args.out), params)
     for name, d in res["departures"].items():
         line = ", ".join(f"{v}: demos {_fmt(d['demo_success'][str(v)])}, RS {_fmt(d['rs_success'][str(v)])}"
                          for v in d["values"])
@@ -619,11 +659,26 @@ def cmd_import_demos(args) -> int:
     return 0
 
 
+def _sweep_space(args):
+    """``--space`` (default: the task's) resolved, and checked to perturb ``--task``'s task."""
+    from impact_lfd.perturbations import resolve_space
+
+    task = args.task
+    space = resolve_space(args.space or ("dual_panda" if task == "dual_panda" else "default"), task)
+    if space.family != task:
+        mine = ", ".join(SPACES.names(task))
+        raise InputError(f"space {space.name!r} perturbs the {space.family} task, not {task}; "
+                         + (f"add --task {space.family}" if task == "planar" else
+                            f"with --task {task} use --space {mine} (or a TOML file with task = \"{task}\")"))
+    return space
+
+
 def cmd_sweep(args) -> int:
     from impact_lfd.sweep import sweep
 
     out = Path(args.out)
-    s = sweep(args.model, args.runs, args.seed, out, space=args.space, controllers=args.controllers,
+    space = _sweep_space(args)
+    s = sweep(args.model, args.runs, args.seed, out, space=space, controllers=args.controllers,
               workers=args.workers, dask=args.dask, dask_timeout=args.dask_timeout, figures=not args.no_figures,
               detector=args.detector, sensor_noise=_sensor_noise(args))
     for c, d in s["controllers"].items():
@@ -730,8 +785,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     # one BLAS thread per process: the environment before numpy is first imported (the console
     # entry imports nothing that imports numpy before this), threadpoolctl where it already is
     _blas.pin_env()
-    parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(_task_of(argv))
     debug = "--debug" in argv                  # accepted anywhere on the line
     try:
         args = parser.parse_args([a for a in argv if a != "--debug"])
