@@ -27,6 +27,8 @@ mode   name         enters when                                                 
 0      free         start                                                       --
 1      impact       a plate touches the box (``f_N > contact_force_min``)       ``first_plate_contact``
 2      lift         both plates with ``f_N >= lambda_min`` for ``grasp_settle``  ``grasp_complete``
+                    (and ``f_N <= grasp_force_max``: the impact transient is
+                    over)
 3      shelf        the shelf's normal force on the box > ``contact_force_min``  ``first_shelf_contact``
 4      placed       both bottom edges loaded (each > ``contact_force_min``) and  ``placed``
                     the shelf force >= ``place_force_frac`` m_b g, for
@@ -213,7 +215,9 @@ class PandaModeTracker:
         c, sc = self.params.controller, self.params.scene
         if self.mode == FREE and contacts.touching(c.contact_force_min).any():
             self.mode, self.t_impact = IMPACT, t
-        if self.mode == IMPACT and self._window(t, bool(contacts.touching(c.lambda_min).all()), c.grasp_settle):
+        if self.mode == IMPACT and self._window(t, bool(contacts.touching(c.lambda_min).all()
+                                                        and (contacts.lambda_N <= c.grasp_force_max).all()),
+                                                c.grasp_settle):
             self.mode, self.t_grasp, self._since = LIFT, t, math.nan
         if self.mode == LIFT and contacts.support[1] > c.contact_force_min:
             self.mode, self.t_shelf = SHELF, t

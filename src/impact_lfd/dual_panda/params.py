@@ -115,6 +115,11 @@ class PandaControllerParams(_Validated):
     torsion: float = 0.01               # |m_z| <= torsion * f_N [m]
     loop_kd: float = 20.0               # velocity correction of the kinematic loops [1/s]
     grasp_settle: float = 0.02          # both plates in contact and f_N >= lambda_min for this long [s]
+    #: ... and both f_N <= this [N] (the impact transient is over). A choice, 2 lambda_ref: with only the
+    #: lambda_min rule the impact phase of seed 3 ``disturbed`` (plate l hits 36 ms before r) ended 20 ms after
+    #: r's impact while r still rebounded at 117 N; the lifting QP then squeezed a separating contact and
+    #: plate l let go for 4 ms (issue 16)
+    grasp_force_max: float = 60.0
     contact_force_min: float = 1.0      # a plate is "in contact" above this normal force [N]
     torque_rate: float = 1000.0         # |d tau / dt| limit [N m / s] (1 N m per ms, the Panda's)
     torque_rate_on: bool = True
@@ -127,7 +132,7 @@ class PandaControllerParams(_Validated):
     t_release: float = 0.3              # over this time (quintic) [s]
 
     _positive = ("kp", "kd", "w_pose", "w_force", "w_reg", "lambda_min", "delta_st", "mu_assumed", "cop_margin",
-                 "torque_rate", "grasp_settle", "place_settle", "place_force_frac", "release_gap", "t_release")
+                 "torque_rate", "grasp_settle", "grasp_force_max", "place_settle", "place_force_frac", "release_gap", "t_release")
     _nonneg = ("w_posture", "kp_posture", "kd_posture", "squeeze", "lambda_ref", "torsion", "loop_kd",
                "contact_force_min")
 
@@ -156,7 +161,10 @@ class ScriptParams(_Validated):
     place: bool = True                  # False: the lift-only task of the first slice (lift, then hold)
     place_x: float = 0.72               # x of the box centre when placed [m] (wholly on the shelf: 2 cm margin)
     clearance: float = 0.03             # box bottom above the shelf top at the end of the transport [m]
-    t_transport: float = 0.7            # duration of the transport segment [s]
+    #: duration of the transport segment [s]. A choice: 1.4 s (peak box speed 0.45 m/s), not 0.7 s (0.9 m/s):
+    #: above about 0.5 m/s the held box vibrates between the plates at 150-250 Hz and the plates walk ~3 mm
+    #: down its faces (issue 16: slip 3.4 mm at 0.7 s, 2.6 at 1.0 s, 1.9 at 1.4 s in the scripted task)
+    t_transport: float = 1.4
     t_lower: float = 0.3                # duration of the lowering segment [s]
     v_place: float = 0.1                # downward speed of the lowering reference at its end [m/s]
     place_inset: float = 0.01           # the lowering reference ends this far below the shelf top [m]
