@@ -42,6 +42,7 @@ FILES = {
     "departure_agreement": "departure_agreement.json",  # python scripts/departure_agreement.py
     "baumgarte": "baumgarte.json",           # python scripts/baumgarte_residual.py --seeds 20
     "dual_panda": "dual_panda.json",         # PYTHONPATH=src python scripts/dual_panda_results.py
+    "dual_panda_slip": "dual_panda_slip.json",  # PYTHONPATH=src python scripts/dual_panda_slip.py
     "bad_inputs": "bad_inputs.json",         # python scripts/bad_inputs.py (checked by tests/test_bad_inputs.py)
     "sweep_default": "sweep_default.json",   # impact-lfd sweep --space default (slim sweep.json + analysis.json)
     "sweep_timing": "sweep_timing.json",     # impact-lfd sweep --space timing
@@ -867,6 +868,35 @@ def dual_panda_scenarios(d: dict[str, Any]) -> str:
                   rows) + f"\n{desc}.\n"
 
 
+def dual_panda_slip(d: dict[str, Any]) -> str:
+    """The dual-Panda slip while held, split by phase and direction, and against the transport duration and
+    the contacts' time constant (``scripts/dual_panda_slip.py``)."""
+    g = d["dual_panda_slip"]
+
+    def pair(v, fmt=".2f"):
+        return " / ".join(format(x, fmt) for x in v)
+
+    rows = []
+    for name, r in (("default", g["default"]), ("0.7 s transport", g["transport_0.7s"])):
+        ph = r["phases"]
+        rows.append([name, f"{r['slip_mm']:.2f}"]
+                    + [f"{pair(ph[k]['drift_x_mm'])}; {pair(ph[k]['drift_y_mm'])}"
+                       for k in ("lift", "transport", "lowering")]
+                    + [pair(ph["transport"]["turn_about_normal_deg"]), pair(r["friction"]["ft_over_fN_max"]),
+                       pair(r["friction"]["transport_fN_second_difference_std_N"], ".3f")])
+    out = _table(["scripted run", "slip [mm]", "lift drift x; y [mm] (l / r)", "transport drift x; y [mm]",
+                  "lowering drift x; y [mm]", "transport: turn about the normal [deg]",
+                  f"max f_t / min f_N (mu {g['default']['friction']['mu']:g})",
+                  "transport: f_N second-difference std [N]"], rows)
+    tr = ", ".join(f"{r['t_transport_s']:g} s {r['slip_mm']:.2f}" for r in g["transport"])
+    tc = ", ".join(f"{1e3 * r['solref_timeconst_s']:g} ms {r['slip_mm']:.2f}"
+                   + ("" if r["success"] else f" ({str(r['reason']).split(' at t =')[0]})")
+                   for r in g["contact_timeconst"])
+    return out + (f"\nSlip [mm] against the transport duration: {tr}; against the solref time constant of every "
+                  f"contact pair (default {1e3 * g['solref_default'][0]:g} ms; a simulator setting, measured, not "
+                  f"used): {tc}.\n")
+
+
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "validation": validation, "per-event": per_event, "ratios": ratios, "success": success,
     "ratios-10-19": lambda d: ratios(d, "seeds_b", seed0=False),
@@ -887,6 +917,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "dual-panda": dual_panda,
     "dual-panda-baselines": dual_panda_baselines,
     "dual-panda-scenarios": dual_panda_scenarios,
+    "dual-panda-slip": dual_panda_slip,
     "what-you-get": what_you_get,
     "scenarios": scenarios,
     "detect": detect,
