@@ -83,7 +83,8 @@ def decompose(run, params: DualPandaParams) -> dict:
     hf = np.diff(fN[tr], 2, axis=0)
     return {"slip_mm": _r(run.metrics["slip_mm"]), "normal_drift_mm": _r(run.metrics["normal_drift_mm"]),
             "phases": phases,
-            "friction": {"mu": params.contact.mu, "ft_over_fN_max": _r(ft.max(axis=0) / np.maximum(fN.min(axis=0), 1e-9)),
+            "friction": {"mu": params.contact.mu,
+                         "ft_over_fN_max": _r(ft.max(axis=0) / np.maximum(fN.min(axis=0), 1e-9)),
                          "ft_max_N": _r(ft.max(axis=0), 2), "fN_min_N": _r(fN.min(axis=0), 2),
                          "transport_fN_second_difference_std_N": _r(hf.std(axis=0))}}
 

@@ -8,7 +8,7 @@ import pytest
 
 from impact_lfd.control.modeqp import QPWorkspace, build_qp
 from impact_lfd.control.solvers import check_solution, make_solver
-from impact_lfd.dual_panda.control import LIFT, PLACED, SHELF, PandaModeTracker, free_motion_qp, lifting_qp
+from impact_lfd.dual_panda.control import IMPACT, LIFT, PLACED, SHELF, PandaModeTracker, free_motion_qp, lifting_qp
 from impact_lfd.dual_panda.model import build_model, motor_names
 from impact_lfd.dual_panda.params import ARMS, DualPandaParams, SceneParams
 from impact_lfd.dual_panda.plant import PandaContacts
@@ -246,6 +246,30 @@ def test_the_placed_rule_fires_on_a_recorded_rest_and_not_on_one_edge(placed):
     assert replay(np.array([1.0, 0.0]))[0] == SHELF                    # only the near half carries: tilted
     assert replay(np.array([0.0, 1.0]))[0] == SHELF
     assert replay(np.ones(2), force_scale=0.4)[0] == SHELF            # too little of the weight on the shelf
+
+
+def test_the_grasp_completes_only_once_the_impact_forces_have_settled():
+    c = P.controller
+    dt = P.sim.dt
+
+    def pressed(f):
+        w = np.zeros((2, 6))
+        w[:, 2] = f
+        return PandaContacts(wrench=w, n_plate=np.ones(2, dtype=int), support=np.zeros(3),
+                             shelf_edges=np.zeros(2))
+
+    tr = PandaModeTracker(P)
+    t, steps = 0.0, int(round(2 * c.grasp_settle / dt))
+    for _ in range(steps):                                  # a rebound above grasp_force_max: still the impact
+        tr.update(t, pressed([c.lambda_ref, 2 * c.grasp_force_max]))
+        t += dt
+    assert tr.mode == IMPACT
+    t_settled = t
+    while tr.mode == IMPACT and t < t_settled + 1.0:
+        tr.update(t, pressed([c.lambda_ref, c.lambda_ref]))
+        t += dt
+    assert tr.mode == LIFT
+    assert tr.t_grasp == pytest.approx(t_settled + c.grasp_settle, abs=1e-9)
 
 
 def test_without_the_limit_the_switches_jump_more():

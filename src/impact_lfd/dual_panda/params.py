@@ -132,7 +132,8 @@ class PandaControllerParams(_Validated):
     t_release: float = 0.3              # over this time (quintic) [s]
 
     _positive = ("kp", "kd", "w_pose", "w_force", "w_reg", "lambda_min", "delta_st", "mu_assumed", "cop_margin",
-                 "torque_rate", "grasp_settle", "grasp_force_max", "place_settle", "place_force_frac", "release_gap", "t_release")
+                 "torque_rate", "grasp_settle", "grasp_force_max", "place_settle", "place_force_frac", "release_gap",
+                 "t_release")
     _nonneg = ("w_posture", "kp_posture", "kd_posture", "squeeze", "lambda_ref", "torsion", "loop_kd",
                "contact_force_min")
 
