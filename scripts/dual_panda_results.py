@@ -81,7 +81,13 @@ def main(argv=None) -> None:
     ap.add_argument("--seeds", default="0-9")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--bench-only", action="store_true",
+                    help="re-measure only the 'bench' block of the existing record (on a quiet machine), with "
+                         "its own load average; the other numbers stay")
     a = ap.parse_args(argv)
+    if a.bench_only:
+        return _bench_only(Path(a.out) if a.out else
+                           Path(__file__).resolve().parents[1] / "docs" / "results" / "dual_panda.json")
     seeds = [0, 1] if a.quick else _seeds(a.seeds)
     p = DualPandaParams()
     off = p.replace(controller=p.controller.replace(torque_rate_on=False))
@@ -155,6 +161,17 @@ def main(argv=None) -> None:
         return
     path.write_text(text)
     print(f"wrote {path}")
+
+
+def _bench_only(path: Path) -> None:
+    out = json.loads(path.read_text())
+    load = [os.getloadavg()[0]]
+    out["bench"] = {k: v for k, v in bench_dual_panda(DualPandaParams()).items() if k != "metrics"}
+    load.append(os.getloadavg()[0])
+    out["bench"]["load_average_1min"] = load
+    path.write_text(json.dumps(out, indent=1) + "\n")
+    print(f"wrote the bench of {path}: lifting step {out['bench']['lift_step_ms_median']:.3f} ms median, "
+          f"load {load[0]:.1f} -> {load[1]:.1f}")
 
 
 if __name__ == "__main__":

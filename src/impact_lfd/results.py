@@ -881,7 +881,11 @@ def dual_panda(d: dict[str, Any]) -> str:
                   f"{sd['rs_peak_torque_rate_max_Nm_per_ms']:.3f} N m/ms. "
                   f"`bench --task dual_panda`: lifting control step {b['lift_step_ms_median']:.3f} ms median "
                   f"({b['solver']}); replayed lifting states, medians [µs]: {parts}; lifting QP solve [µs]: "
-                  f"{solves} (MuJoCo {g['mujoco']}).{_dual_panda_notes(g)}\n")
+                  f"{solves} (MuJoCo {g['mujoco']})"
+                  + (f", at a load average of {b['load_average_1min'][0]:.1f}–{b['load_average_1min'][1]:.1f} "
+                     "(re-measured on its own: `scripts/dual_panda_results.py --bench-only`)"
+                     if b.get("load_average_1min") else "")
+                  + f".{_dual_panda_notes(g)}\n")
 
 
 def _dual_panda_notes(g: dict[str, Any]) -> str:
@@ -896,8 +900,8 @@ def _dual_panda_notes(g: dict[str, Any]) -> str:
                 f"(failures: {fails}).")
     la = g.get("load_average")
     if la:
-        out += (f" Timings on {la['cores']} shared cores under load (load average {la['start'][0]:.1f} at the "
-                f"start, {la['end'][0]:.1f} at the end).")
+        out += (f" The runs' own timings (the table's lifting step) are on {la['cores']} shared cores under load "
+                f"(load average {la['start'][0]:.1f} at the start, {la['end'][0]:.1f} at the end).")
     return out
 
 
