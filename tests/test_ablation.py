@@ -42,8 +42,10 @@ def test_tiny_grid_writes_every_key_and_resumes(tmp_path, monkeypatch):
     res = ablate(tmp_path, [0], ["baumgarte_kd"], workers=1, scenarios=["nominal"], progress=False)
     d = res["departures"]["baumgarte_kd"]
     for key in ("unit", "values", "demo_success", "rs_success", "first_impact_phase_s", "peak_input_N", "chosen",
-                "failures"):
+                "failures", "min_normal_force_after_ramp_N"):
         assert key in d, key
+    fmed, fmin = d["min_normal_force_after_ramp_N"]["75.0"]     # [median, min]: a floor
+    assert Params().controller.lambda_N_min < fmin <= fmed
     assert d["values"] == [75.0] and d["chosen"] == Params().departures.loop_baumgarte_kd
     assert d["demo_success"]["75.0"] == 1.0 and d["rs_success"]["75.0"] == 1.0
     med, mx = d["first_impact_phase_s"]["75.0"]
@@ -68,7 +70,8 @@ def test_the_default_run_is_made_once_and_filed_under_every_departure(tmp_path, 
         calls.append((name, value, seed))
         return {"departure": name, "value": value, "seed": seed, "demo_success": [True],
                 "rs": {"nominal": {"success": True, "failure": None, "first_impact_phase_s": 0.05,
-                                   "peak_input_N": 10.0 + value}}}
+                                   "peak_input_N": 10.0 + value,
+                                   "min_normal_force_after_ramp_N": 20.0 - seed}}}
 
     p = Params()
     ee, corner = p.departures.ee_joint_damping, p.departures.ground_damping
@@ -83,6 +86,7 @@ def test_the_default_run_is_made_once_and_filed_under_every_departure(tmp_path, 
     shared = [r for r in rows if "same_run_as" in r]
     assert len(shared) == 2 and all(r["rs"]["nominal"]["peak_input_N"] == 10.0 + ee for r in shared)
     assert res["departures"]["corner_damping"]["peak_input_N"][str(corner)] == [10.0 + ee, 10.0 + ee]
+    assert res["departures"]["corner_damping"]["min_normal_force_after_ramp_N"][str(corner)] == [19.5, 19.0]
     # resumed with a row lost: the same run already on file serves it, no job runs
     (tmp_path / "ablation.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows
                                                      if not (r["departure"] == "corner_damping"

@@ -158,7 +158,8 @@ def _job(name: str, value, seed: int, params_dict: dict, scenarios: Sequence[str
         phase = (ev["grasp_complete"] - ev["first_ee_contact"]
                  if ev.get("grasp_complete") is not None and ev.get("first_ee_contact") is not None else None)
         row["rs"][sc] = {"success": m["success"], "failure": m["failure"], "first_impact_phase_s": phase,
-                         "peak_input_N": float(np.abs(log.u).max())}
+                         "peak_input_N": float(np.abs(log.u).max()),
+                         "min_normal_force_after_ramp_N": m["min_normal_force_N_mode1_after_ramp"]}
     return row
 
 
@@ -177,7 +178,8 @@ def summarize(rows: list[dict[str, Any]], seeds: list[int], names: list[str], sc
         d = at.departures[name]
         entry: dict[str, Any] = {"unit": d.unit, "doc": d.doc, "values": list(d.values),
                                  "chosen": d.current(params), "demo_success": {}, "rs_success": {},
-                                 **{key: {} for key in at.metrics}, "failures": {}, "runs": {}}
+                                 **{key: {} for key in (*at.metrics, *at.floor_metrics)}, "failures": {},
+                                 "runs": {}}
         for v in d.values:
             k = str(v)
             mine = [r for r in rows if r["departure"] == name and r["value"] == v and r["seed"] in seeds]
@@ -189,6 +191,9 @@ def summarize(rows: list[dict[str, Any]], seeds: list[int], names: list[str], sc
             for key in at.metrics:
                 vals = [x[key] for *_, x in rs if x.get(key) is not None and math.isfinite(x[key])]
                 entry[key][k] = [float(np.median(vals)), float(np.max(vals))] if vals else None
+            for key in at.floor_metrics:
+                vals = [x[key] for *_, x in rs if x.get(key) is not None and math.isfinite(x[key])]
+                entry[key][k] = [float(np.median(vals)), float(np.min(vals))] if vals else None
             entry["failures"][k] = ([f"seed {r['seed']}: {r['error']}" for r in mine if "error" in r]
                                     + [f"seed {s} {sc}: {x['failure']}" for s, sc, x in rs if not x["success"]])
         out["departures"][name] = entry
@@ -271,6 +276,8 @@ class AblationTask:
         params: () -> the default parameters; to_dict: params -> a JSON-able dict (what a job receives).
         scenarios: () -> the scenarios RS runs in (default all of them).
         metrics: the per-RS-run numbers summarized as [median, max] per value.
+        floor_metrics: the per-RS-run numbers summarized as [median, min] per value (a floor that matters,
+            such as the lifting normal force against lambda_N^min).
     """
 
     name: str
@@ -280,6 +287,7 @@ class AblationTask:
     to_dict: Callable[[Any], dict]
     scenarios: Callable[[], list[str]]
     metrics: tuple[str, ...]
+    floor_metrics: tuple[str, ...] = ()
 
 
 def _planar_scenarios() -> list[str]:
@@ -294,7 +302,7 @@ def _planar_job(*args) -> dict[str, Any]:
 
 
 PLANAR = AblationTask("planar", DEPARTURES, _planar_job, Params, lambda p: p.to_dict(), _planar_scenarios,
-                      ("first_impact_phase_s", "peak_input_N"))
+                      ("first_impact_phase_s", "peak_input_N"), ("min_normal_force_after_ramp_N",))
 #: the tasks ``ablate`` runs -> the module holding its :class:`AblationTask` as ``ABLATION_TASK``
 ABLATION_TASKS = {"planar": __name__, "dual_panda": "impact_lfd.dual_panda.ablation"}
 

@@ -333,12 +333,16 @@ def ablation(d: dict[str, Any]) -> str:
             from impact_lfd.ablation import value_label
 
             unit = f" [{e['unit']}]" if e["unit"] else ""
+            fn = e.get("min_normal_force_after_ramp_N")
+            fn_k = None if fn is None else fn.get(k)
             rows.append([f"{name}{unit}", f"{value_label(name, v)}{star}",
                          "–" if demo is None else f"{100 * demo:.0f} %", "–" if rs is None else f"{100 * rs:.1f} %",
                          "–" if ph is None else f"{1e3 * ph[0]:.0f} [{1e3 * ph[1]:.0f}]",
-                         "–" if pk is None else f"{pk[0]:.0f} [{pk[1]:.0f}]"])
+                         "–" if pk is None else f"{pk[0]:.0f} [{pk[1]:.0f}]",
+                         "not recorded" if fn is None else ("–" if fn_k is None else f"{fn_k[0]:.1f} [{fn_k[1]:.1f}]")])
     out = _table(["departure", "value", f"demonstrations ok, seeds {_seeds(a)}", "RS runs ok",
-                  "first impact phase, median [max] ms", "peak input, median [max] N"], rows)
+                  "first impact phase, median [max] ms", "peak input, median [max] N",
+                  "RS min f_N after the ramp, median [min] N"], rows)
     below = [_below_default(name, e) for name, e in a["departures"].items()]
     below = [b for b in below if b]
     return out + ("\nOne grid step below each default: " + "; ".join(below) + ".\n" if below else "")
