@@ -14,6 +14,10 @@ Runs:
 * ``bench``: ``bench --task dual_panda --quick``.
 
 ``--quick`` (seeds 0-1, for a smoke test) does not write the committed file unless ``--out`` is given.
+``--set GROUP.KEY=VALUE`` measures changed parameters, for example the README's impratio comparison:
+
+    PYTHONPATH=src python scripts/dual_panda_results.py --set contact.impratio=1 \
+        --out docs/results/dual_panda_impratio1.json
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from impact_lfd.config import apply_overrides
 from impact_lfd.dual_panda.bench import bench_dual_panda
 from impact_lfd.dual_panda.learning import CONTROLLERS, demonstrate, learn, run_controller, run_scenario
 from impact_lfd.dual_panda.params import DualPandaParams
@@ -81,6 +86,9 @@ def main(argv=None) -> None:
     ap.add_argument("--seeds", default="0-9")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--set", action="append", default=[], metavar="GROUP.KEY=VALUE",
+                    help="change a DualPandaParams parameter (repeatable), e.g. --set contact.impratio=1; the "
+                         "record says which (params_changed)")
     ap.add_argument("--bench-only", action="store_true",
                     help="re-measure only the 'bench' block of the existing record (on a quiet machine), with "
                          "its own load average; the other numbers stay")
@@ -89,7 +97,7 @@ def main(argv=None) -> None:
         return _bench_only(Path(a.out) if a.out else
                            Path(__file__).resolve().parents[1] / "docs" / "results" / "dual_panda.json")
     seeds = [0, 1] if a.quick else _seeds(a.seeds)
-    p = DualPandaParams()
+    p = apply_overrides(DualPandaParams(), a.set)
     off = p.replace(controller=p.controller.replace(torque_rate_on=False))
     t_start = time.perf_counter()
     load_start = os.getloadavg()
@@ -150,6 +158,7 @@ def main(argv=None) -> None:
            "n_demos": per_seed[0]["demos"], "demos_lifted": per_seed[0]["demos_succeeded"],
            "seeds": summary, "per_seed": per_seed, "baselines": base_summary, "scenarios_seed0": scen0,
            "bench": {k: v for k, v in bench_dual_panda(p, quick=True).items() if k != "metrics"},
+           "params_changed": dict(kv.split("=", 1) for kv in a.set),
            "wall_s": time.perf_counter() - t_start,
            "load_average": {"start": list(load_start), "end": list(os.getloadavg()), "cores": os.cpu_count()},
            "machine": platform.machine(), "mujoco": mujoco.__version__}

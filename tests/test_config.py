@@ -90,3 +90,24 @@ def test_file_headers_record_their_provenance(tmp_path):
     save_npz(tmp_path / "x.npz", {"a": np.zeros(2)}, kind="k", schema_version=1)
     prov = read_header(tmp_path / "x.npz")["provenance"]
     assert {"impact_lfd", "mujoco", "numpy", "qpsolvers", "piqp", "git_commit", "command"} <= set(prov)
+
+
+def test_overrides_and_files_take_a_tasks_own_parameter_groups(tmp_path, capsys):
+    """``--set`` / ``--params`` work on the dual-Panda task's DualPandaParams as on Params."""
+    from impact_lfd.dual_panda.params import DualPandaParams
+
+    p = apply_overrides(DualPandaParams(), ["contact.impratio=1", "script.t_transport=1.0"])
+    assert p.contact.impratio == 1.0 and p.script.t_transport == 1.0 and p.scene == DualPandaParams().scene
+    f = tmp_path / "dp.toml"
+    f.write_text(to_toml(p))
+    assert load_params_file(f, DualPandaParams()) == p
+    with pytest.raises(InputError, match=r"unknown parameter group 'model'.*groups: scene, contact, sim"):
+        apply_overrides(DualPandaParams(), ["model.m_b=2"])
+    with pytest.raises(InputError, match="must be > 0"):
+        apply_overrides(DualPandaParams(), ["contact.impratio=-1"])
+    # on the command line: one line, exit 2, before anything runs
+    assert main(["demos", "--task", "dual_panda", "--set", "contact.impratoi=1", "--out",
+                 str(tmp_path / "d.npz")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown parameter contact.impratoi; did you mean 'impratio'?" in err[0]
+    assert not (tmp_path / "d.npz").exists()

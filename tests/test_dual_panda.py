@@ -377,9 +377,10 @@ def test_demos_learn_execute_task_dual_panda(tmp_path, capsys):
     demos, model, run = tmp_path / "d.npz", tmp_path / "m.npz", tmp_path / "r.npz"
     assert main(["demos", "--task", "dual_panda", "--n", "2", "--seed", "1", "--out", str(demos)]) == 0
     assert "2/2 succeeded" in capsys.readouterr().out
-    assert main(["learn", "--task", "dual_panda", str(demos), "--out", str(model)]) == 0
+    assert main(["learn", "--task", "dual_panda", str(demos), "--out", str(model), "--set", "learn.Z_free=22"]) == 0
     learned, params = load_model(model)
-    assert params == P and learned.classical is not None and len(learned.t_impact) == 2
+    assert params == P.replace(learn=P.learn.replace(Z_free=22))           # --set reaches the model's parameters
+    assert learned.free.Z == 22 and learned.classical is not None and len(learned.t_impact) == 2
     assert main(["execute", "--task", "dual_panda", str(model), "--scenario", "nominal", "--out", str(run)]) == 0
     out = capsys.readouterr().out
     assert "nominal / rs: ok" in out and run.with_suffix(".json").exists()

@@ -14,7 +14,7 @@ P = DualPandaParams()
 
 @pytest.mark.parametrize("argv, message", [
     (["--ablation", "a.json"], "--ablation is a planar-task option; reproduce --task dual_panda takes --out, "
-                               "--seed, --no-video and --force"),
+                               "--seed, --params, --set, --no-video and --force"),
     (["--detector", "jerk"], "--detector is a planar-task option"),
 ])
 def test_reproduce_task_dual_panda_planar_options_are_one_line_exit_2(tmp_path, capsys, argv, message):

@@ -97,8 +97,8 @@ def test_departures_set_their_parameter():
     (["ablate", "--task", "dual_panda", "--seeds", "0..1", "--out", "x", "--departures", "squeeze,ee_damping"],
      "unknown departure(s) 'ee_damping'; valid departures of the dual_panda task: cone_impratio, squeeze, "
      "torque_rate"),
-    (["ablate", "--task", "dual_panda", "--seeds", "0", "--out", "x", "--set", "controller.kp=1"],
-     "--params / --set set the planar task's parameters"),
+    (["ablate", "--task", "dual_panda", "--seeds", "0", "--out", "x", "--set", "controller.kpp=1"],
+     "--set controller.kpp=1: unknown parameter controller.kpp; did you mean 'kp'?"),
     (["execute", "--task", "dual_panda", "m.npz", "--scenario", "earthquake", "--out", "x.npz"],
      "argument --scenario: invalid choice: 'earthquake' (choose from 'nominal', 'offset', 'disturbed', "
      "'impact_timing_early', 'impact_timing_late', 'reversed', 'plates_reversed', 'corners_reversed')"),

@@ -596,10 +596,9 @@ def cmd_ablate(args) -> int:
     seeds = parse_seeds(args.seeds)
     names = check_departures(args.departures.split(",") if args.departures else None, args.task)
     if args.task == "dual_panda":
-        if args.params is not None or args.set is not None:
-            raise InputError("--params / --set set the planar task's parameters; ablate --task dual_panda takes "
-                             "--seeds, --out, --departures and --workers")
-        params = None
+        from impact_lfd.dual_panda.params import DualPandaParams
+
+        params = _overridden(DualPandaParams(), args)
     else:
         params = _overridden(_params("stabilized"), args)
     res = ablate(args.out, seeds, names, params=params, workers=args.workers, task=args.task)

@@ -50,8 +50,9 @@ CONFIG_NAME = "config.toml"
 _SKIPPED = ("provenance",)
 
 
-def _groups() -> dict[str, type]:
-    return {f.name: type(f.default_factory()) for f in dataclasses.fields(Params)}  # type: ignore[misc]
+def _groups(root: type = Params) -> dict[str, type]:
+    """The parameter groups of ``root`` (:class:`Params`, or a task's, such as ``DualPandaParams``)."""
+    return {f.name: type(f.default_factory()) for f in dataclasses.fields(root)}  # type: ignore[misc]
 
 
 def _suggest(word: str, choices: Iterable[str]) -> str:
@@ -105,8 +106,8 @@ def _coerce(where: str, tp: Any, v: Any, default: Any = None) -> Any:
     return v
 
 
-def _check_group(name: str, values: dict[str, Any], source: str) -> dict[str, Any]:
-    groups = _groups()
+def _check_group(name: str, values: dict[str, Any], source: str, root: type = Params) -> dict[str, Any]:
+    groups = _groups(root)
     if name not in groups:
         raise InputError(f"{source}: unknown parameter group {name!r}{_suggest(name, groups)} "
                          f"(groups: {', '.join(groups)})")
@@ -143,15 +144,17 @@ def _merge(params: Params, changes: dict[str, dict[str, Any]], source: str) -> P
         raise InputError(f"{source}: {e}") from None
 
 
-def load_params_file(path: str | os.PathLike, base: Params | None = None) -> Params:
-    """``base`` (default :class:`Params`) updated with the TOML file ``path`` (see the module docstring)."""
+def load_params_file(path: str | os.PathLike, base=None):
+    """``base`` (default :class:`Params`; or a task's parameters) updated with the TOML file ``path``
+    (see the module docstring)."""
     from impact_lfd.io import read_toml
 
+    base = base if base is not None else Params()
     path = Path(path)
     data = read_toml(path, f"--params {path}")
-    changes = {name: _check_group(name, vals, f"--params {path}")
+    changes = {name: _check_group(name, vals, f"--params {path}", type(base))
                for name, vals in data.items() if name not in _SKIPPED}
-    return _merge(base or Params(), changes, f"--params {path}")
+    return _merge(base, changes, f"--params {path}")
 
 
 def _parse_value(text: str) -> Any:
@@ -161,20 +164,21 @@ def _parse_value(text: str) -> Any:
         return text                                  # a bare word: a string
 
 
-def apply_overrides(params: Params, sets: Sequence[str] | None) -> Params:
-    """``params`` with each ``section.key=value`` of ``sets`` applied in order."""
+def apply_overrides(params, sets: Sequence[str] | None):
+    """``params`` (a :class:`Params`, or a task's parameters) with each ``section.key=value`` of ``sets``
+    applied in order."""
     for item in sets or ():
         source = f"--set {item}" if item.isprintable() else f"--set {item!r}"
         key, sep, text = item.partition("=")
         name, dot, field = key.strip().partition(".")
         if not sep or not dot or not field:
             raise InputError(f"{source}: write section.key=value, e.g. --set controller.kp=400")
-        checked = _check_group(name, {field: _parse_value(text.strip())}, source)
+        checked = _check_group(name, {field: _parse_value(text.strip())}, source, type(params))
         params = _merge(params, {name: checked}, source)
     return params
 
 
-def resolve_params(base: Params, params_file: str | None = None, sets: Sequence[str] | None = None) -> Params:
+def resolve_params(base, params_file: str | None = None, sets: Sequence[str] | None = None):
     """The effective parameters of a command: ``base``, then the file, then the overrides."""
     p = load_params_file(params_file, base) if params_file else base
     return apply_overrides(p, sets)
@@ -198,10 +202,11 @@ def _toml_value(v: Any) -> str:
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 
-def to_toml(params: Params, extra: dict[str, dict[str, Any]] | None = None) -> str:
+def to_toml(params, extra: dict[str, dict[str, Any]] | None = None) -> str:
     """``params`` (and optional extra tables first) as TOML that :func:`load_params_file` reads back."""
     lines: list[str] = []
-    for name, table in {**(extra or {}), **params.to_dict()}.items():
+    tables = params.to_dict() if hasattr(params, "to_dict") else dataclasses.asdict(params)
+    for name, table in {**(extra or {}), **tables}.items():
         lines.append(f"[{name}]")
         lines += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
         lines.append("")

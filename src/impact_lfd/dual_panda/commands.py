@@ -126,7 +126,7 @@ def _demos(args) -> int:
     if getattr(args, "plant", "mujoco") not in (None, "mujoco"):
         raise InputError(f"--task dual_panda runs on the MuJoCo plant only; drop --plant {args.plant}")
     out = check_output_file(args.out, suffix=".npz", force=args.force)
-    params = P.DualPandaParams()
+    params = _resolved(P.DualPandaParams(), args)
     if args.solver is not None:
         params = params.replace(controller=params.controller.replace(qp_solver=args.solver))
     rng = np.random.default_rng(args.seed)
@@ -150,6 +150,7 @@ def _learn(args) -> int:
 
     out = check_output_file(args.out, suffix=".npz", force=args.force)
     runs, params = load_demos(args.demos)
+    params = _resolved(params, args)
     bad = [k for k, r in enumerate(runs) if not r.success]
     if bad:
         raise LearningError(f"{args.demos}: demonstration(s) {bad} failed; learn from successful ones only")
@@ -169,6 +170,7 @@ def _execute(args) -> int:
                          f"{', '.join(CLI_SCENARIOS)}")
     out = check_output_file(args.out, suffix=".npz", force=args.force)
     learned, params = load_model(args.model)
+    params = _resolved(params, args)
     t0 = time.perf_counter()
     r = run_scenario(params, learned, CLI_SCENARIOS[args.scenario], args.controller, args.solver)
     arrays = {n: getattr(r, {"edges": "shelf_edges"}.get(n, n)) for n in _ARRAYS}
@@ -190,7 +192,15 @@ def _execute(args) -> int:
 
 #: the planar ``reproduce`` options this task has no use for, and their defaults
 _PLANAR_ONLY = {"variant": "stabilized", "ablation": None, "detector": "contact", "sensor_noise": None,
-                "ref_acceleration": None, "params": None, "set": None}
+                "ref_acceleration": None}
+
+
+def _resolved(params: P.DualPandaParams, args) -> P.DualPandaParams:
+    """``params`` with the line's ``--params FILE.toml`` and ``--set group.key=value`` (the groups of
+    :class:`~impact_lfd.dual_panda.params.DualPandaParams`: scene, contact, sim, controller, script, learn)."""
+    from impact_lfd.config import resolve_params
+
+    return resolve_params(params, getattr(args, "params", None), getattr(args, "set", None))
 
 
 def _reproduce(args) -> int:
@@ -200,8 +210,9 @@ def _reproduce(args) -> int:
     given = [k for k, v in _PLANAR_ONLY.items() if getattr(args, k, v) != v]
     if given:
         raise InputError(f"--{given[0].replace('_', '-')} is a planar-task option; reproduce --task dual_panda "
-                         "takes --out, --seed, --no-video and --force")
-    s = reproduce(args.out, seed=args.seed, video=not args.no_video, force=args.force, progress=True)
+                         "takes --out, --seed, --params, --set, --no-video and --force")
+    s = reproduce(args.out, seed=args.seed, params=_resolved(P.DualPandaParams(), args), video=not args.no_video,
+                  force=args.force, progress=True)
     for sc, d in (s.get("executions") or {}).items():
         print(f"{sc:>20s}: " + ", ".join(f"{c} {'ok' if m.get('success') else 'FAIL'}" for c, m in d.items()))
     for c, h in (s.get("headline") or {}).items():
