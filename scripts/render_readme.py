@@ -78,7 +78,8 @@ def main() -> int:
     if args.as_written:
         write_json(RESULTS / results.FILES["validate_as_written"],
                    results.slim_validation(json.loads(args.as_written.read_text())))
-    if args.from_run or args.sweeps or args.alt_sweep or args.ablation or args.detect or args.robustness or args.scaling:
+    if (args.from_run or args.sweeps or args.alt_sweep or args.ablation or args.detect or args.robustness
+            or args.scaling):
         RESULTS.mkdir(parents=True, exist_ok=True)
     if args.from_run:
         s = json.loads((args.from_run / "summary.json").read_text())

@@ -60,7 +60,8 @@ def test_valid_looking_archives_load_or_raise_data_file_error(tmp_path, header, 
         pass
 
 
-_SECTIONS = st.sampled_from(["model", "departures", "sim", "controller", "promp", "demo", "detector", "conditioning", "x", ""])
+_SECTIONS = st.sampled_from(["model", "departures", "sim", "controller", "promp", "demo", "detector", "conditioning",
+                             "x", ""])
 _KEYS = st.sampled_from(["kp", "kd", "dt", "Z", "h", "t_fw", "loop_point", "m_b", "mu_w", "ee_q0", "nope", ""])
 _VALUES = st.one_of(st.text(max_size=12), st.floats(allow_nan=True).map(repr), st.integers(-5, 5).map(str),
                     st.lists(st.floats(-3, 3), max_size=5).map(json.dumps))

@@ -47,6 +47,7 @@ from impact_lfd.errors import ConditioningError, InputError
 from impact_lfd.params import Params
 from impact_lfd.scenarios import Scenario, ScenarioSetup
 
+
 def _check_offset(name: str, v) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not math.isfinite(v):
         raise InputError(f"{name} = {v!r} must be a finite number [m]")

@@ -210,7 +210,8 @@ class SimParams(_Validated):
     settle_time: float = 0.1
     workspace_limit: float = 5.0
 
-    _positive = ("dt", "mj_substeps", "impratio", "mj_friction_ref_force", "mj_damping_ref_speed", "ode_rtol", "ode_atol",
+    _positive = ("dt", "mj_substeps", "impratio", "mj_friction_ref_force", "mj_damping_ref_speed", "ode_rtol",
+                 "ode_atol",
                  "ode_max_step", "settle_time", "workspace_limit")
 
     def validate(self) -> None:

@@ -1041,7 +1041,8 @@ def dual_panda_slip(d: dict[str, Any]) -> str:
 
 
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
-    "validation": validation, "per-event": per_event, "ratios": ratios, "success": success, "normal-force": normal_force,
+    "validation": validation, "per-event": per_event, "ratios": ratios, "success": success,
+    "normal-force": normal_force,
     "ratios-10-19": lambda d: ratios(d, "seeds_b", seed0=False),
     "impact-phase": impact_phase,
     "ablation": ablation,
