@@ -43,6 +43,7 @@ FILES = {
     "departure_agreement": "departure_agreement.json",  # python scripts/departure_agreement.py
     "baumgarte": "baumgarte.json",           # python scripts/baumgarte_residual.py --seeds 20
     "dual_panda": "dual_panda.json",         # PYTHONPATH=src python scripts/dual_panda_results.py
+    "dual_panda_impratio1": "dual_panda_impratio1.json",  # dual_panda_results.py --set contact.impratio=1
     "dual_panda_slip": "dual_panda_slip.json",  # PYTHONPATH=src python scripts/dual_panda_slip.py
     "bad_inputs": "bad_inputs.json",         # python scripts/bad_inputs.py (checked by tests/test_bad_inputs.py)
     "sweep_default": "sweep_default.json",   # impact-lfd sweep --space default (slim sweep.json + analysis.json)
@@ -1011,6 +1012,33 @@ def dual_panda_ablation(d: dict[str, Any]) -> str:
                    "peak torque rate, median [max] N m/ms", "slip while held, median [max] mm", "failures"], rows)
 
 
+def dual_panda_impratio(d: dict[str, Any]) -> str:
+    """The dual-Panda record at the default contact settings beside one made with changed parameters
+    (``scripts/dual_panda_results.py --set ...``): success, slip while held and what it costs."""
+    from impact_lfd.dual_panda.params import DualPandaParams
+
+    rows = []
+    for g, label in ((d["dual_panda"], f"default (impratio {DualPandaParams().contact.impratio:g})"),
+                     (d["dual_panda_impratio1"], None)):
+        if label is None:
+            label = ", ".join(f"{k} = {v}" for k, v in g.get("params_changed", {}).items())
+        sd = g["seeds"]
+        rs = [r["rs"][sc] for r in g["per_seed"] for sc in r["rs"]]
+        slip = [x["slip_mm"] for x in rs if x.get("slip_mm") is not None]
+        pv = [x["peak_velocity_error_near_impacts_mps"] for x in rs
+              if x.get("peak_velocity_error_near_impacts_mps") is not None]
+        fn = [x["min_normal_force_after_ramp_N"] for x in rs if x.get("min_normal_force_after_ramp_N") is not None]
+        n = len(sd["seeds"]) * len(sd["rs_success"])
+        rows.append([label, f"{sd['demos_succeeded']}/{sd['demos']}", f"{sum(sd['rs_success'].values())}/{n}",
+                     f"{statistics.median(slip):.2f} [{max(slip):.2f}]", _f(g["runs"]["scripted"]["slip_mm"], ".2f"),
+                     _f(g["runs"]["scripted lift only"]["slip_mm"], ".2f"), f"{statistics.median(pv):.3f}",
+                     f"{min(fn):.1f}"])
+    sd = d["dual_panda"]["seeds"]["seeds"]
+    return _table(["contact", f"demonstrations, seeds {sd[0]}–{sd[-1]}", "RS runs ok",
+                   "RS slip while held, median [max] mm", "scripted slip [mm]", "scripted lift only, slip [mm]",
+                   "RS peak velocity error near events, median [m/s]", "RS min f_N after ramp [N]"], rows)
+
+
 def dual_panda_slip(d: dict[str, Any]) -> str:
     """The dual-Panda slip while held, split by phase and direction, and against the transport duration and
     the contacts' time constant (``scripts/dual_panda_slip.py``)."""
@@ -1062,6 +1090,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "dual-panda-baselines": dual_panda_baselines,
     "dual-panda-scenarios": dual_panda_scenarios,
     "dual-panda-slip": dual_panda_slip,
+    "dual-panda-impratio": dual_panda_impratio,
     "what-you-get": what_you_get,
     "scenarios": scenarios,
     "detect": detect,
