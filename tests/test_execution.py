@@ -72,7 +72,7 @@ def test_the_baumgarte_term_brings_the_normal_force_fit_within_its_target(demos)
     from impact_lfd.learning import learn
 
     p = Params()
-    assert p.departures.loop_baumgarte_kd == 0.0
+    assert p.departures.loop_baumgarte_kd < 75.0
     p75 = p.replace(departures=p.departures.replace(loop_baumgarte_kd=75.0))
     logs = generate_demos(5, 0, p75, "mujoco", progress=False)
     diag = diagnostics(learn(logs, p75, provenance={"task": task_statistics(logs, p75)}), logs)

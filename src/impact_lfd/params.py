@@ -158,18 +158,22 @@ class Departures(_Validated):
     @classmethod
     def stabilized(cls) -> Departures:
         """The smallest departures that give 100 % success over seeds 0-19 (demonstrations and RS in every
-        scenario), with the thesis's extension instants: ``impact-lfd ablate`` and the README's table.
+        scenario) and keep the lifting normal force above lambda_N^min after the ramp, with the thesis's
+        extension instants: ``impact-lfd ablate`` and the README's table.
 
         End-effector damping below 100 N s/m lengthens the first impact phase past the thesis's mode-0
         domain (t_fw = 0.5 s); without corner damping the second impact phase runs past its mode-1
-        domain (2.0 s) in 2 of 120 RS runs. The Baumgarte term of the loops is not needed for success, so
-        it is 0, as written; ``loop_baumgarte_kd`` stays selectable (``--set departures.loop_baumgarte_kd=75``
-        lowers the demonstrations' normal-force fit residual and leaves the end effectors' slip along the box
-        side unchanged: ``scripts/baumgarte_residual.py``, ``docs/results/baumgarte.json``). The kinematic
+        domain (2.0 s) in 2 of 120 RS runs. The Baumgarte term of the loops is not needed for success, but
+        without it the grip force rings below lambda_N^min just after the ramp (fig. 4-13 keeps it above):
+        25 1/s is the smallest value on the ablation's grid that keeps every run above the bound
+        (the ablation table's normal-force column); 0, as written, stays selectable (``--set
+        departures.loop_baumgarte_kd=0``). It also lowers the demonstrations' normal-force fit residual
+        and leaves the end effectors' slip along the box side unchanged (``scripts/baumgarte_residual.py``,
+        ``docs/results/baumgarte.json``). The kinematic
         loops use the end effector's location on the box at the grasp, as written (4-19); the current point
         passes as well and is no departure.
         """
-        return cls(name="stabilized", ee_joint_damping=100.0, ground_damping=10.0, loop_baumgarte_kd=0.0)
+        return cls(name="stabilized", ee_joint_damping=100.0, ground_damping=10.0, loop_baumgarte_kd=25.0)
 
 
 @dataclass(frozen=True)
