@@ -756,11 +756,19 @@ def ref_acceleration(d: dict[str, Any]) -> str:
         return out
 
     rows = []
+    lower, higher = [], []
     for sc in runs["zero"]:
         if sc in runs["promp"]:
             rows.append([f"`{sc}`", *cell(runs["zero"], sc), *cell(runs["promp"], sc)])
-    return _table(["scenario", "zero: RS, peak [m/s]", "zero: RS / classical", "zero: RS / interim",
-                   "promp: RS, peak [m/s]", "promp: RS / classical", "promp: RS / interim"], rows)
+            z, p = peak(runs["zero"][sc].get("rs")), peak(runs["promp"][sc].get("rs"))
+            if z is not None and p is not None:
+                (lower if p < z else higher).append(f"`{sc}`")
+    failed = [f"`{sc}`" for sc in runs["promp"] if not (runs["promp"][sc].get("classical") or {}).get("success")]
+    return (_table(["scenario", "zero: RS, peak [m/s]", "zero: RS / classical", "zero: RS / interim",
+                    "promp: RS, peak [m/s]", "promp: RS / classical", "promp: RS / interim"], rows)
+            + f"\nWith the ProMP's acceleration RS's own peak is lower in {', '.join(lower) or 'no scenario'}"
+            + (f" and not lower in {', '.join(higher)}" if higher else "")
+            + f"; the textbook `classical` fails in {len(failed)} of {len(runs['promp'])} scenarios.\n")
 
 
 def ripple(d: dict[str, Any]) -> str:
