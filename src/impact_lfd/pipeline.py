@@ -43,9 +43,9 @@ def _say(progress: bool, msg: str) -> None:
         print(f"reproduce: {msg}", file=sys.stderr, flush=True)
 
 
-def clear_previous(out: Path) -> None:
-    """Remove the files a previous run wrote in ``out`` (nothing else)."""
-    for name in RUN_OUTPUTS:
+def clear_previous(out: Path, names=RUN_OUTPUTS) -> None:
+    """Remove the files a previous run wrote in ``out`` (``names``: that task's outputs; nothing else)."""
+    for name in names:
         p = out / name
         if p.is_dir() and not p.is_symlink():
             shutil.rmtree(p)

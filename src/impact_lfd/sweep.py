@@ -112,27 +112,36 @@ class SweepStopped(ImpactLfdError):
 # --------------------------------------------------------------------------
 # jobs (top-level functions: they run in spawned processes or on dask workers)
 
-def run_job(blob: ModelBlob, spec: dict[str, Any]) -> dict[str, Any]:
-    """Worker: one run (a perturbation with one controller); returns its row. Never raises."""
-    from impact_lfd.perturbations import run_perturbed
-
+def run_row(spec: dict[str, Any], run) -> dict[str, Any]:
+    """A sweep's row for ``spec``: ``run()`` returns its {mismatch_ms, success, failure, metrics}. Never raises:
+    a run that raises is a row with its error. Any task's job (:class:`SweepTask`) builds its row here."""
     pin_blas()
     t0 = time.perf_counter()
     row = dict(spec)
     row.update(mismatch_ms=None, success=False, failure=None, error=None, metrics=None)
     try:
-        model = load_blob(blob)
-        params = run_params(model, spec.get("sensor_noise"))
-        _, m = run_perturbed(model, spec["perturbation"], spec["controller"], params,
-                             detector=spec.get("detector", "contact"))
-        row.update(mismatch_ms=measured_mismatch_ms(m, model.provenance["task"]), success=bool(m["success"]),
-                   failure=m["failure"], metrics=m)
+        row.update(run())
     except Exception as e:  # a run that raises is a row with its error; the sweep goes on
         row["error"] = f"{type(e).__name__}: {e}"
         row["failure"] = row["error"]
     row["wall_s"] = time.perf_counter() - t0
     row["worker"] = worker_name()
     return row
+
+
+def run_job(blob: ModelBlob, spec: dict[str, Any]) -> dict[str, Any]:
+    """Worker: one run (a perturbation with one controller); returns its row. Never raises."""
+    from impact_lfd.perturbations import run_perturbed
+
+    def run():
+        model = load_blob(blob)
+        params = run_params(model, spec.get("sensor_noise"))
+        _, m = run_perturbed(model, spec["perturbation"], spec["controller"], params,
+                             detector=spec.get("detector", "contact"))
+        return dict(mismatch_ms=measured_mismatch_ms(m, model.provenance["task"]), success=bool(m["success"]),
+                    failure=m["failure"], metrics=m)
+
+    return run_row(spec, run)
 
 
 def run_params(model, sensor_noise=None):

@@ -28,7 +28,6 @@ same physics as ``execute --task dual_panda``. The sweep's row (:func:`run_job`)
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
@@ -203,13 +202,10 @@ def run_job(blob, spec: dict[str, Any]) -> dict[str, Any]:
     The row is the planar sweep's (:func:`impact_lfd.sweep.run_job`); its ``metrics`` hold the run's
     metrics with the planar ``peak_error_near_impacts`` {position, velocity} beside them.
     """
-    from impact_lfd.executors import load_blob, pin_blas, worker_name
+    from impact_lfd.executors import load_blob
+    from impact_lfd.sweep import run_row
 
-    pin_blas()
-    t0 = time.perf_counter()
-    row = dict(spec)
-    row.update(mismatch_ms=None, success=False, failure=None, error=None, metrics=None)
-    try:
+    def run():
         learned, params = load_blob(blob, loader=load_model_only)
         r = run_perturbed(learned, params, spec["perturbation"], spec["controller"])
         m = {k: _finite(v) for k, v in r.metrics.items()}
@@ -218,14 +214,10 @@ def run_job(blob, spec: dict[str, Any]) -> dict[str, Any]:
                                         "velocity": m.get("peak_velocity_error_near_impacts_mps")}
         m.update(success=bool(r.success), failure=r.reason)
         t, t0c = m["events"].get("first_plate_contact"), (learned.events_mean or {}).get("first_plate_contact")
-        row.update(mismatch_ms=None if t is None or t0c is None else 1e3 * (t - t0c), success=bool(r.success),
-                   failure=r.reason, metrics=m)
-    except Exception as e:  # a run that raises is a row with its error; the sweep goes on
-        row["error"] = f"{type(e).__name__}: {e}"
-        row["failure"] = row["error"]
-    row["wall_s"] = time.perf_counter() - t0
-    row["worker"] = worker_name()
-    return row
+        return dict(mismatch_ms=None if t is None or t0c is None else 1e3 * (t - t0c), success=bool(r.success),
+                    failure=r.reason, metrics=m)
+
+    return run_row(spec, run)
 
 
 

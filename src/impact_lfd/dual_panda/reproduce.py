@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -169,15 +168,11 @@ def reproduce(out_dir, seed: int = 0, params: P.DualPandaParams | None = None, v
     """
     from impact_lfd import _blas
     from impact_lfd.io import check_output_dir
+    from impact_lfd.pipeline import clear_previous
 
     the_plan = plan(scenarios)
     out = check_output_dir(out_dir, force=force, marker=MARKER)
-    for name in RUN_OUTPUTS:
-        p = out / name
-        if p.is_dir() and not p.is_symlink():
-            shutil.rmtree(p)
-        elif p.exists() or p.is_symlink():
-            p.unlink()
+    clear_previous(out, RUN_OUTPUTS)
     with _blas.limited():
         return _Run(out, seed, params or P.DualPandaParams(), progress).run(the_plan, video, workers, n_demos)
 
