@@ -93,3 +93,40 @@ def test_no_inline_setting_inside_a_code_span():
 def test_an_unknown_inline_setting_is_an_error(key):
     with pytest.raises(KeyError):
         results.render_values(f"<!-- value: {key} -->1<!-- /value -->")
+
+
+def test_dual_panda_settings_and_nested_constants_are_rendered():
+    """``dparams.GROUP.FIELD`` quotes DualPandaParams; ``constant.PKG.MODULE.NAME`` a subpackage's constant."""
+    from impact_lfd.dual_panda import scripted
+    from impact_lfd.dual_panda.params import DualPandaParams
+
+    p = DualPandaParams()
+    assert results.setting("dparams.scene.torque_limit[4]") == p.scene.torque_limit[4]
+    assert results.setting("dparams.controller.torque_rate") == p.controller.torque_rate
+    assert results.setting("constant.dual_panda.scripted.REST_WINDOW") == scripted.REST_WINDOW
+    keys = results.values_marked((ROOT / "README.md").read_text())
+    assert "dparams.scene.plate_mass" in keys and "constant.dual_panda.scripted.SUCCESS_HEIGHT_TOL" in keys
+    for bad in ("dparams.scene.nope", "dparams.nope.x"):
+        with pytest.raises(KeyError):
+            results.setting(bad)
+
+
+def test_prose_claims_hold_in_the_committed_results():
+    """Two claims the README's prose makes about generated results, checked against the JSON they come from
+    (so that a regeneration that breaks them fails here rather than leaving the prose stale)."""
+    import json
+    import re
+
+    readme = (ROOT / "README.md").read_text()
+    res = ROOT / "docs" / "results"
+    # the dual-Panda slip grows with the contacts' time constant from 5 to 20 ms, and is larger again at 3 ms
+    assert "grows with the contacts' time constant from 5 to 20 ms" in readme
+    slip = {round(r["solref_timeconst_s"] * 1e3): r["slip_mm"]
+            for r in json.loads((res / "dual_panda_slip.json").read_text())["contact_timeconst"]}
+    assert slip[5] < slip[10] < slip[20] and slip[3] > slip[5]
+    # the observer_trace example the prose names is one of the events the table lists beyond tolerance
+    m = re.search(r"observer_trace\.py --seed (\d+) --run\s+\"([^\"]+)\" --event (\w+)", readme)
+    assert m, "the README names an observer_trace.py example"
+    off = json.loads((res / "detect.json").read_text())["detectors"]["observer"]["beyond_tolerance"]
+    assert {"seed": int(m.group(1)), "run": m.group(2), "event": m.group(3)} in \
+        [{k: e[k] for k in ("seed", "run", "event")} for e in off]

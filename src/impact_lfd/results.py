@@ -1128,9 +1128,11 @@ _VALUE = re.compile(r"(?P<open><!-- value: (?P<key>[\w.]+(?:\[\d+\])?)(?: x(?P<s
 
 def setting(key: str) -> Any:
     """The value a README ``value`` marker quotes: ``params.SECTION.FIELD[i]`` (the defaults of
-    :class:`~impact_lfd.params.Params`, the one place the settings live) or ``space.NAME.KNOB.low|high|value``
+    :class:`~impact_lfd.params.Params`, the one place the settings live), ``dparams.GROUP.FIELD[i]`` (the
+    defaults of :class:`~impact_lfd.dual_panda.params.DualPandaParams`) or ``space.NAME.KNOB.low|high|value``
     (a registered perturbation space), ``scenario.NAME.FIELD`` (a registered scenario's magnitude),
-    ``constant.MODULE.NAME`` (a module constant of the package, such as a metric's window) or ``derived.NAME``
+    ``constant.MODULE[.SUBMODULE].NAME`` (a module constant of the package, such as a metric's window) or
+    ``derived.NAME``
     (:func:`impact_lfd.model.derived_contact_numbers`)."""
     m = re.fullmatch(r"(?P<path>[\w.]+?)(?:\[(?P<i>\d+)\])?", key)
     parts = m.group("path").split(".") if m else []
@@ -1138,6 +1140,15 @@ def setting(key: str) -> Any:
         from impact_lfd.params import Params
 
         v: Any = Params().to_dict()[parts[1]][parts[2]]
+    elif parts[:1] == ["dparams"] and len(parts) == 3:
+        import dataclasses
+
+        from impact_lfd.dual_panda.params import DualPandaParams
+
+        group = getattr(DualPandaParams(), parts[1], None)
+        if group is None or parts[2] not in {f.name for f in dataclasses.fields(group)}:
+            raise KeyError(f"README value {key!r}: DualPandaParams has no {parts[1]}.{parts[2]}")
+        v = getattr(group, parts[2])
     elif parts[:1] == ["space"] and len(parts) == 4:
         from impact_lfd.registry import SPACES
 
@@ -1159,10 +1170,10 @@ def setting(key: str) -> Any:
         if parts[2] not in {f.name for f in dataclasses.fields(sc)}:
             raise KeyError(f"README value {key!r}: scenario {parts[1]!r} holds no {parts[2]!r}")
         v = getattr(sc, parts[2])
-    elif parts[:1] == ["constant"] and len(parts) == 3:
+    elif parts[:1] == ["constant"] and len(parts) >= 3:
         import importlib
 
-        v = getattr(importlib.import_module(f"impact_lfd.{parts[1]}"), parts[2])
+        v = getattr(importlib.import_module("impact_lfd." + ".".join(parts[1:-1])), parts[-1])
     elif parts[:1] == ["derived"] and len(parts) == 2:
         from impact_lfd.model import derived_contact_numbers
         from impact_lfd.params import Params
@@ -1172,8 +1183,8 @@ def setting(key: str) -> Any:
             raise KeyError(f"README value {key!r}: derived numbers are {', '.join(derived)}")
         v = derived[parts[1]]
     else:
-        raise KeyError(f"README value {key!r}: use params.SECTION.FIELD[i], space.NAME.KNOB.low|high|value, "
-                       "scenario.NAME.FIELD, constant.MODULE.NAME or derived.NAME")
+        raise KeyError(f"README value {key!r}: use params.SECTION.FIELD[i], dparams.GROUP.FIELD[i], "
+                       "space.NAME.KNOB.low|high|value, scenario.NAME.FIELD, constant.MODULE.NAME or derived.NAME")
     if m.group("i") is not None:
         v = v[int(m.group("i"))]
     return v
