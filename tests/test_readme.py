@@ -130,3 +130,13 @@ def test_prose_claims_hold_in_the_committed_results():
     off = json.loads((res / "detect.json").read_text())["detectors"]["observer"]["beyond_tolerance"]
     assert {"seed": int(m.group(1)), "run": m.group(2), "event": m.group(3)} in \
         [{k: e[k] for k in ("seed", "run", "event")} for e in off]
+
+
+def test_bench_prose_matches_the_committed_bench():
+    """The README says the lifting step is above 2x its floor and an RS execution below 10x real time."""
+    import json
+
+    readme = (ROOT / "README.md").read_text()
+    bench = json.loads((ROOT / "docs" / "results" / "bench.json").read_text())
+    assert "A lifting step is still well above 2× its floor, and an RS execution below 10× real" in readme
+    assert bench["step_over_floor"]["lifting"] > 2.0 and bench["realtime_factor_mujoco"] < 10.0
