@@ -3,6 +3,7 @@
     python scripts/observer_trace.py --seed 13 --run "demo 4" --event grasp_complete
     python scripts/observer_trace.py --seed 4 --run "demo 2" --event placed
     python scripts/observer_trace.py --seed 7 --run reversed --event first_shelf_contact
+    python scripts/observer_trace.py --seed 11 --run "demo 4" --event placed --disagreements
 
 ``--run``: ``demo K`` (the seed's K-th demonstration) or an RS scenario (the model learned from the seed's
 demonstrations), as detect-eval names its runs. The observer's thresholds are learned from the seed's
@@ -33,6 +34,8 @@ def main(argv=None) -> None:
     ap.add_argument("--seed", type=int, required=True)
     ap.add_argument("--run", required=True, help="'demo K' or an RS scenario")
     ap.add_argument("--event", required=True, choices=EVENTS)
+    ap.add_argument("--disagreements", action="store_true",
+                    help="print only the samples where the observer and the reference read the contacts differently")
     args = ap.parse_args(argv)
     params = Params()
     demos = generate_demos(params.demo.n_demos, args.seed, params, "mujoco", progress=False)
@@ -45,10 +48,16 @@ def main(argv=None) -> None:
     ee = args.event in ("first_ee_contact", "grasp_complete")
     j0, th = (0, thr[0]) if ee else (2, thr[1])
     det = MomentumObserver(params, thresholds=thr)
+    # a second observer only estimates, so that the printed estimates go on past the detector's last event
+    # (the detector itself stops estimating once it has seen `placed`)
+    estimator = MomentumObserver(params, thresholds=thr)
     est = np.zeros((len(lg), 2))
     for k in range(len(lg)):
-        det.observe(float(lg.t[k]), lg.q[k], lg.qd[k], None, None if k == 0 else lg.u[k - 1])
-        est[k] = det.push if ee else det.corner_force
+        u = None if k == 0 else lg.u[k - 1]
+        det.observe(float(lg.t[k]), lg.q[k], lg.qd[k], None, u)
+        push, corner = estimator.estimates(np.asarray(lg.q[k], float), np.asarray(lg.qd[k], float),
+                                           None if u is None else np.asarray(u, float))
+        est[k] = push if ee else corner
     ref, got = lg.events[args.event], det.events[args.event]
     print(f"seed {args.seed}, {args.run}, {args.event}: reference {ref:.3f} s, observer {got:.3f} s "
           f"({(got - ref) * 1e3:+.0f} ms); threshold {th:.4g} N")
@@ -60,6 +69,8 @@ def main(argv=None) -> None:
             d, f = lg.delta[k, j0:j0 + 2], lg.lambda_N[k, j0:j0 + 2]
             on = "".join("x" if e > th else "." for e in est[k])
             lab = "".join("x" if x > 0 else "." for x in d)
+            if args.disagreements and on == lab:
+                continue
             print(f"{lg.t[k]:7.3f} {d[0] * 1e6:+9.2f} {d[1] * 1e6:+9.2f} {f[0]:8.3f} {f[1]:8.3f} "
                   f"{est[k, 0]:10.4f} {est[k, 1]:10.4f}       {on}       {lab}")
 

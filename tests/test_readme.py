@@ -125,11 +125,16 @@ def test_prose_claims_hold_in_the_committed_results():
             for r in json.loads((res / "dual_panda_slip.json").read_text())["contact_timeconst"]}
     assert slip[5] < slip[10] < slip[20] and slip[3] > slip[5]
     # the observer_trace example the prose names is one of the events the table lists beyond tolerance
-    m = re.search(r"observer_trace\.py --seed (\d+) --run\s+\"([^\"]+)\" --event (\w+)", readme)
-    assert m, "the README names an observer_trace.py example"
+    examples = re.findall(r"observer_trace\.py --seed (\d+) --run\s+\"([^\"]+)\" --event (\w+)", readme)
+    assert len(examples) >= 2, "the README names its observer_trace.py examples"
     off = json.loads((res / "detect.json").read_text())["detectors"]["observer"]["beyond_tolerance"]
-    assert {"seed": int(m.group(1)), "run": m.group(2), "event": m.group(3)} in \
-        [{k: e[k] for k in ("seed", "run", "event")} for e in off]
+    listed = [(e["seed"], e["run"], e["event"]) for e in off]
+    for seed, run, event in examples:
+        assert (int(seed), run, event) in listed, (seed, run, event)
+    # the missed `placed` events the prose explains: hundreds of ms early, a reference that moves at 2 um
+    far = [e for e in off if abs(e["error_s"]) > 0.1]
+    assert far and all(e["event"] == "placed" and e["error_s"] < 0 and e["truth_moves_at_m"] == 2e-6 for e in far)
+    assert "(its shift at 2 µm in the table)" in readme
 
 
 def test_bench_prose_matches_the_committed_bench():
