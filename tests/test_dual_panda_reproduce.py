@@ -13,12 +13,21 @@ P = DualPandaParams()
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--ablation", "a.json"], "--ablation is a planar-task option; reproduce --task dual_panda takes --out, "
-                               "--seed, --params, --set, --no-video and --force"),
+    (["--variant", "as_written"], "--variant is a planar-task option; reproduce --task dual_panda takes --out, "
+                                   "--seed, --params, --set, --ablation, --sweep, --no-video and --force"),
+    (["--ablation", "nowhere.json"], "--ablation 'nowhere.json': no such file"),
+    (["--ablation", "docs/results/ablation.json"], "--ablation: not an ablation of the dual_panda task "
+                                                   "(departures ee_damping"),
+    (["--sweep", "nowhere"], "--sweep 'nowhere': no sweep.json there"),
     (["--detector", "jerk"], "--detector is a planar-task option"),
 ])
-def test_reproduce_task_dual_panda_planar_options_are_one_line_exit_2(tmp_path, capsys, argv, message):
+def test_reproduce_task_dual_panda_planar_options_are_one_line_exit_2(tmp_path, capsys, argv, message,
+                                                                     monkeypatch):
+    from pathlib import Path
+
     from impact_lfd.cli import main
+
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])
 
     assert main(["reproduce", "--task", "dual_panda", "--out", str(tmp_path / "o"), *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -197,3 +206,57 @@ def test_a_failed_stage_is_recorded_and_saved_and_the_run_goes_on_unless_fatal(t
     with pytest.raises(RuntimeError, match="no demos"), run.stage("demos", fatal=True):
         raise RuntimeError("no demos")
     assert json.loads((tmp_path / MARKER).read_text())["stages_failed"]["demos"] == "RuntimeError: no demos"
+
+
+def test_planar_reproduce_refuses_sweep_in_one_line(tmp_path, capsys):
+    from impact_lfd.cli import main
+
+    assert main(["reproduce", "--out", str(tmp_path / "o"), "--sweep", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--sweep is an option of reproduce --task dual_panda" in err[0]
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_a_brought_in_ablation_and_sweep_are_in_the_summary_and_the_report(small_run, tmp_path):
+    """``reproduce --task dual_panda --ablation FILE --sweep DIR`` (issue 16 item 4): a one-run sweep on the
+    small run's model and the committed ablation, put into a copy of the small run's summary by the same
+    stages, and the report's sections, tables and figures."""
+    import shutil
+    from pathlib import Path
+
+    import impact_lfd.dual_panda.reproduce as R
+    from impact_lfd.ablation import load_ablation
+    from impact_lfd.cli import main
+    from impact_lfd.dual_panda.report import BROUGHT_IN, SECTIONS, write_report
+    from impact_lfd.sweep import load_sweep_dir
+
+    out, s, _, _ = small_run
+    sw_dir = tmp_path / "sweep"
+    assert main(["sweep", str(out / "model.npz"), "--task", "dual_panda", "--runs", "1", "--controllers", "rs",
+                 "--workers", "1", "--out", str(sw_dir)]) in (0, 1)
+    run_dir = tmp_path / "run"
+    shutil.copytree(out, run_dir)
+    root = Path(__file__).resolve().parents[1]
+    r = R._Run(run_dir, 0, P, progress=False)
+    r.summary = dict(s, figures=[])
+    r._ablation(load_ablation(root / "docs" / "results" / "dual_panda_ablation.json"))
+    r._sweep(load_sweep_dir(sw_dir, family="dual_panda"))
+    assert not r.summary["stages_failed"]
+    a, g = r.summary["ablation"], r.summary["sweep"]
+    assert a["chosen_differs"] == {} and set(a["departures"]) == {"cone_impratio", "squeeze", "torque_rate"}
+    assert g["same_model"] is True and g["sweep"]["runs"] == 1 and set(g["sweep"]["controllers"]) == {"rs"}
+    write_report(run_dir / "report.md", r.summary)
+    md = (run_dir / "report.md").read_text()
+    heads = re.findall(r"^## (.+)$", md, flags=re.M)
+    i = heads.index("Executions per scenario")
+    assert heads[i + 1:i + 3] == list(BROUGHT_IN) and [h for h in heads if h not in BROUGHT_IN] == list(SECTIONS)
+    assert "| cone_impratio [cone,impratio] | elliptic,100 ★ |" in md and "on this run's model." in md
+    assert "| `rs` | " in md.split("## Robustness sweep")[1]
+    for f in r.summary["figures_ablation"] + r.summary["figures_sweep"]:
+        assert (run_dir / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"]({f})" in md
+    assert r.summary["figures_sweep"], "the sweep drew figures"
+    # another model: the report says so
+    r.summary["sweep"] = dict(g, same_model=False)
+    write_report(run_dir / "report.md", r.summary)
+    assert "on **another model** than this run's" in (run_dir / "report.md").read_text()

@@ -345,12 +345,15 @@ def load_ablation(path) -> dict[str, Any]:
     return a
 
 
-def chosen_mismatch(res: dict[str, Any], params: Params) -> dict[str, Any]:
-    """Departures whose ``chosen`` value in an ablation differs from ``params``'s: {name: [ablation's, run's]}."""
+def chosen_mismatch(res: dict[str, Any], params: Params, departures: dict[str, Departure] | None = None
+                    ) -> dict[str, Any]:
+    """Departures whose ``chosen`` value in an ablation differs from ``params``'s: {name: [ablation's, run's]}
+    (``departures``: the task's grid definitions, default the planar :data:`DEPARTURES`)."""
+    departures = DEPARTURES if departures is None else departures
     out = {}
     for name, e in res["departures"].items():
-        if name in DEPARTURES:
-            mine = DEPARTURES[name].current(params)
+        if name in departures:
+            mine = departures[name].current(params)
             if mine != e["chosen"]:
                 out[name] = [e["chosen"], mine]
     return out

@@ -329,6 +329,9 @@ def build_parser(task: str = "planar") -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="overwrite a previous run in --out")
     p.add_argument("--ablation", default=None, metavar="FILE",
                    help="an ablation.json of 'impact-lfd ablate' (or its directory) to show in the report")
+    p.add_argument("--sweep", default=None, metavar="DIR",
+                   help="with --task dual_panda: the --out directory of a finished 'impact-lfd sweep --task "
+                        "dual_panda' to show in the report")
     _add_variant(p)
     _add_ref_acceleration(p)
     _add_params(p)
@@ -561,6 +564,10 @@ def _fmt(x, scale: float = 1.0) -> str:
 def cmd_reproduce(args) -> int:
     from impact_lfd.pipeline import baseline_failed, peak_velocity_ratios, reproduce
 
+    if args.sweep is not None:
+        raise InputError("--sweep is an option of reproduce --task dual_panda; a planar sweep's figures are in "
+                         "its --out, and `python scripts/render_readme.py --robustness DEFAULT_DIR TIMING_DIR` "
+                         "renders its tables")
     params = _with_detector(_with_ref_acceleration(_params(args.variant, args), args), args)
     ablation = None
     if args.ablation is not None:

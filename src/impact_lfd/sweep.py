@@ -687,6 +687,45 @@ def task_map(rows: list[dict[str, Any]], space: Space, labels) -> dict[str, Any]
     return out
 
 
-__all__ = ["ModelBlob", "Backend", "SweepTask", "sweep_task", "SWEEP_TASKS",
+def load_sweep_dir(path, family: str | None = None) -> dict[str, Any]:
+    """A finished sweep's output directory, read for a report: ``{"sweep", "analysis", "rows", "family",
+    "figures"}`` (``figures``: its PNGs). One clear error otherwise.
+
+    Args:
+        family: the task the sweep's space must perturb (``planar``, ``dual_panda``), or any.
+
+    Raises:
+        InputError: not a sweep's directory (no ``sweep.json`` or ``analysis.json``, not JSON), or a space
+            of another task.
+    """
+    import json
+
+    from impact_lfd.registry import SPACES
+    from impact_lfd.rows import read_rows
+
+    d = Path(path)
+    hint = "pass the --out directory of a finished `impact-lfd sweep` (it holds sweep.json and analysis.json)"
+    got = {}
+    for name in (SUMMARY, ANALYSIS):
+        try:
+            got[name] = json.loads((d / name).read_text())
+        except FileNotFoundError:
+            raise InputError(f"--sweep {str(path)!r}: no {name} there; {hint}") from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise InputError(f"--sweep {str(path)!r}: {name} is not readable JSON ({type(e).__name__}); {hint}") \
+                from None
+    sw = got[SUMMARY]
+    if not isinstance(sw, dict) or not {"space", "runs", "controllers"} <= set(sw):
+        raise InputError(f"--sweep {str(path)!r}: {SUMMARY} lacks space/runs/controllers; {hint}")
+    fam = SPACES.get(sw["space"]).family if sw["space"] in SPACES.names() else None
+    if family is not None and fam != family:
+        raise InputError(f"--sweep {str(path)!r}: its space {sw['space']!r} perturbs the {fam or 'unknown'} task, "
+                         f"not {family}; run `impact-lfd sweep --task {family} ...` and pass its --out")
+    figs = sorted((d / "figures").glob("*.png")) if (d / "figures").is_dir() else []
+    return {"sweep": sw, "analysis": got[ANALYSIS], "rows": read_rows(d / ROWS, repair=False), "family": fam,
+            "figures": figs}
+
+
+__all__ = ["ModelBlob", "Backend", "SweepTask", "sweep_task", "SWEEP_TASKS", "load_sweep_dir",
            "sweep", "summarize", "analyze", "wilson", "local_backend", "dask_backend",
            "check_dask_address", "check_controllers", "timing_calibration", "plan", "run_job", "SweepStopped"]

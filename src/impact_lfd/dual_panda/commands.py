@@ -191,8 +191,7 @@ def _execute(args) -> int:
 
 
 #: the planar ``reproduce`` options this task has no use for, and their defaults
-_PLANAR_ONLY = {"variant": "stabilized", "ablation": None, "detector": "contact", "sensor_noise": None,
-                "ref_acceleration": None}
+_PLANAR_ONLY = {"variant": "stabilized", "detector": "contact", "sensor_noise": None, "ref_acceleration": None}
 
 
 def _resolved(params: P.DualPandaParams, args) -> P.DualPandaParams:
@@ -210,9 +209,18 @@ def _reproduce(args) -> int:
     given = [k for k, v in _PLANAR_ONLY.items() if getattr(args, k, v) != v]
     if given:
         raise InputError(f"--{given[0].replace('_', '-')} is a planar-task option; reproduce --task dual_panda "
-                         "takes --out, --seed, --params, --set, --no-video and --force")
+                         "takes --out, --seed, --params, --set, --ablation, --sweep, --no-video and --force")
+    ablation = sweep = None
+    if getattr(args, "ablation", None):
+        from impact_lfd.ablation import load_ablation
+
+        ablation = load_ablation(args.ablation)
+    if getattr(args, "sweep", None):
+        from impact_lfd.sweep import load_sweep_dir
+
+        sweep = load_sweep_dir(args.sweep, family="dual_panda")
     s = reproduce(args.out, seed=args.seed, params=_resolved(P.DualPandaParams(), args), video=not args.no_video,
-                  force=args.force, progress=True)
+                  force=args.force, progress=True, ablation=ablation, sweep=sweep)
     for sc, d in (s.get("executions") or {}).items():
         print(f"{sc:>20s}: " + ", ".join(f"{c} {'ok' if m.get('success') else 'FAIL'}" for c, m in d.items()))
     for c, h in (s.get("headline") or {}).items():

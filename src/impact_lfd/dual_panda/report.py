@@ -2,7 +2,8 @@
 (:func:`impact_lfd.report_html.to_html`), every number from the summary.
 
 Sections (:data:`SECTIONS`): the header, the headline (RS against both baselines), the demonstrations,
-the per-scenario executions, the figures with their captions, the videos, the wall times.
+the per-scenario executions, the figures with their captions, the videos, the wall times; and, after the
+executions, :data:`BROUGHT_IN` when ``reproduce --ablation`` / ``--sweep`` brought their results in.
 """
 
 from __future__ import annotations
@@ -10,10 +11,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-__all__ = ["SECTIONS", "report_markdown", "write_report"]
+__all__ = ["SECTIONS", "BROUGHT_IN", "report_markdown", "write_report"]
 
 SECTIONS = ("Headline", "Demonstrations and learning", "Executions per scenario", "Figures", "Videos",
             "Wall times")
+#: the sections of results brought in with ``reproduce --ablation`` and ``--sweep`` (after the executions)
+BROUGHT_IN = ("Ablation of the chosen settings", "Robustness sweep")
 DASH = "–"
 
 
@@ -168,9 +171,48 @@ def wall_times_section(s: dict[str, Any]) -> list[str]:
     return ["## Wall times\n", _table(["stage", "wall time [s]"], [[k, f"{v:.1f}"] for k, v in w.items()]) + "\n"]
 
 
+def ablation_section(s: dict[str, Any]) -> list[str]:
+    """The ablation brought in with ``reproduce --task dual_panda --ablation``: its table and figure, and any
+    default it reports that is not this run's."""
+    a = s.get("ablation")
+    if not a:
+        return []
+    from impact_lfd.results import dual_panda_ablation
+
+    L = [f"## {BROUGHT_IN[0]}\n",
+         f"`impact-lfd ablate --task dual_panda` over seeds {', '.join(map(str, a['seeds']))} and the scenarios "
+         f"{', '.join(f'`{sc}`' for sc in a['scenarios'])} (brought in with `--ablation`, not run by this "
+         "reproduce): each setting over its grid, the others at their defaults (★).\n",
+         dual_panda_ablation({"dual_panda_ablation": a})]
+    if a.get("chosen_differs"):
+        L.append("**The ablation's defaults differ from this run's:** "
+                 + "; ".join(f"{k}: ablation {v[0]}, this run {v[1]}" for k, v in a["chosen_differs"].items()) + "\n")
+    for f in s.get("figures_ablation") or []:
+        L.append(f"![ablation]({Path(f).as_posix()})\n")
+    return L
+
+
+def sweep_section(s: dict[str, Any]) -> list[str]:
+    """The robustness sweep brought in with ``reproduce --task dual_panda --sweep``: its table, whether it ran
+    on this run's model, and its figures."""
+    g = s.get("sweep")
+    if not g:
+        return []
+    from impact_lfd.results import dual_panda_robustness
+
+    L = [f"## {BROUGHT_IN[1]}\n",
+         f"`impact-lfd sweep --task dual_panda` (brought in with `--sweep`, not run by this reproduce), "
+         + ("on this run's model.\n" if g.get("same_model") else
+            "on **another model** than this run's (its SHA-256 differs), so its numbers are that model's.\n"),
+         dual_panda_robustness({"dual_panda_sweep": g})]
+    for f in s.get("figures_sweep") or []:
+        L.append(f"![{Path(f).stem}]({Path(f).as_posix()})\n")
+    return L
+
+
 def report_markdown(s: dict[str, Any]) -> str:
-    L = (header_section(s) + headline_section(s) + demos_section(s) + executions_section(s) + figures_section(s)
-         + videos_section(s) + wall_times_section(s))
+    L = (header_section(s) + headline_section(s) + demos_section(s) + executions_section(s) + ablation_section(s)
+         + sweep_section(s) + figures_section(s) + videos_section(s) + wall_times_section(s))
     return "\n".join(L) + "\n"
 
 

@@ -155,26 +155,53 @@ def plan(scenarios=None) -> dict[str, tuple[str, str, bool]]:
 
 def reproduce(out_dir, seed: int = 0, params: P.DualPandaParams | None = None, video: bool = True,
               force: bool = False, progress: bool = True, scenarios=None, workers: int = 2,
-              n_demos: int | None = None) -> dict[str, Any]:
+              n_demos: int | None = None, ablation: dict[str, Any] | None = None,
+              sweep: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run the dual-Panda task's whole pipeline into ``out_dir``; returns the summary (``DIR/summary.json``).
 
     Args:
         scenarios: subset of the task's scenarios (default all; for tests).
         workers: processes of the execution pool (1: sequential, in this process).
         n_demos: demonstrations (default ``params.learn.n_demos``; for tests).
+        ablation: an ``ablation.json`` of ``impact-lfd ablate --task dual_panda``
+            (:func:`impact_lfd.ablation.load_ablation`), shown in the report with its table and figure
+            (``figures/ablation.png``) and whether its defaults are this run's; it runs many seeds, so it is
+            brought in, not run here.
+        sweep: a finished ``impact-lfd sweep --task dual_panda`` directory as
+            :func:`impact_lfd.sweep.load_sweep_dir` reads it, shown in the report with its table and its
+            figures (copied to ``figures/sweep_*.png``).
 
     Raises:
-        InputError: ``out_dir`` holds a previous run and not ``force``; an unknown scenario.
+        InputError: ``out_dir`` holds a previous run and not ``force``; an unknown scenario; an ablation or a
+            sweep of another task.
     """
     from impact_lfd import _blas
     from impact_lfd.io import check_output_dir
     from impact_lfd.pipeline import clear_previous
 
     the_plan = plan(scenarios)
+    _check_brought_in(ablation, sweep)
     out = check_output_dir(out_dir, force=force, marker=MARKER)
     clear_previous(out, RUN_OUTPUTS)
     with _blas.limited():
-        return _Run(out, seed, params or P.DualPandaParams(), progress).run(the_plan, video, workers, n_demos)
+        return _Run(out, seed, params or P.DualPandaParams(), progress).run(the_plan, video, workers, n_demos,
+                                                                          ablation, sweep)
+
+
+def _check_brought_in(ablation: dict[str, Any] | None, sweep: dict[str, Any] | None) -> None:
+    """An ablation or a sweep of the planar task is refused before anything runs."""
+    from impact_lfd.dual_panda.ablation import DEPARTURES
+    from impact_lfd.errors import InputError
+
+    if ablation is not None:
+        other = [n for n in ablation.get("departures", {}) if n not in DEPARTURES]
+        if ablation.get("task") != "dual_panda" or other:
+            raise InputError("--ablation: not an ablation of the dual_panda task"
+                             + (f" (departures {', '.join(other)})" if other else "")
+                             + "; write one with `impact-lfd ablate --task dual_panda --seeds 0..1 --out DIR`")
+    if sweep is not None and sweep.get("family") != "dual_panda":
+        raise InputError(f"--sweep: its space {sweep['sweep'].get('space')!r} is not the dual_panda task's; run "
+                         "`impact-lfd sweep MODEL.npz --task dual_panda --runs N --out DIR` and pass DIR")
 
 
 class _Run:
@@ -203,12 +230,17 @@ class _Run:
 
         return _Stage(self, name, fatal)
 
-    def run(self, the_plan: dict, video: bool, workers: int, n_demos: int | None) -> dict[str, Any]:
+    def run(self, the_plan: dict, video: bool, workers: int, n_demos: int | None, ablation=None,
+            sweep=None) -> dict[str, Any]:
         self.save()
         self._demos(n_demos)
         self._learn()
         self._executions(the_plan, workers)
         self._headline()
+        if ablation is not None:
+            self._ablation(ablation)
+        if sweep is not None:
+            self._sweep(sweep)
         self._figures()
         self._videos(video)
         return self._report()
@@ -285,6 +317,41 @@ class _Run:
 
         with self.stage("headline"):
             self.summary["headline"] = headline(self.summary.get("executions") or {}, tuple(CONTROLLERS))
+
+    def _ablation(self, res: dict[str, Any]) -> None:
+        """An ``ablate --task dual_panda`` result into the summary, with its figure and whether its defaults
+        (``chosen``) are this run's parameters."""
+        from impact_lfd.ablation import chosen_mismatch, plot_ablation
+        from impact_lfd.dual_panda.ablation import DEPARTURES
+        from impact_lfd.results import slim_ablation
+
+        with self.stage("ablation"):
+            self.summary["ablation"] = dict(slim_ablation(res),
+                                            chosen_differs=chosen_mismatch(res, self.params, DEPARTURES))
+            (self.out / "figures").mkdir(exist_ok=True)
+            path = plot_ablation(res, self.out / "figures" / "ablation.png")
+            self.summary["figures_ablation"] = [str(path.relative_to(self.out))]
+
+    def _sweep(self, sw: dict[str, Any]) -> None:
+        """A ``sweep --task dual_panda`` result into the summary, with its figures copied beside the others;
+        whether it ran on this run's model (its SHA-256) is recorded."""
+        import hashlib
+        import shutil
+
+        from impact_lfd.results import slim_dual_panda_sweep
+
+        with self.stage("sweep"):
+            slim = slim_dual_panda_sweep(sw["sweep"], sw["analysis"], sw["rows"])
+            mine = hashlib.sha256((self.out / "model.npz").read_bytes()).hexdigest()
+            slim["same_model"] = slim["analysis"].get("model_sha256") == mine
+            self.summary["sweep"] = slim
+            figs = self.out / "figures"
+            figs.mkdir(exist_ok=True)
+            self.summary["figures_sweep"] = []
+            for f in sw["figures"]:
+                dst = figs / f"sweep_{f.name}"
+                shutil.copyfile(f, dst)
+                self.summary["figures_sweep"].append(str(dst.relative_to(self.out)))
 
     def _figures(self) -> None:
         with self.stage("figures"):
