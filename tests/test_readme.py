@@ -145,3 +145,23 @@ def test_bench_prose_matches_the_committed_bench():
     bench = json.loads((ROOT / "docs" / "results" / "bench.json").read_text())
     assert "A lifting step is still well above 2× its floor, and an RS execution below 10× real" in readme
     assert bench["step_over_floor"]["lifting"] > 2.0 and bench["realtime_factor_mujoco"] < 10.0
+
+
+def test_stiffer_dual_panda_contact_prose_matches_its_record():
+    """The README says the 5 ms contact lowers RS's median slip but loses the grasp in some late and
+    reversed-plate runs (so it is not taken)."""
+    import json
+    import statistics
+
+    g = json.loads((ROOT / "docs" / "results" / "dual_panda_solref5.json").read_text())
+    d = json.loads((ROOT / "docs" / "results" / "dual_panda.json").read_text())
+
+    def med(rec):
+        return statistics.median(x["slip_mm"] for r in rec["per_seed"] for x in r["rs"].values()
+                                 if x.get("slip_mm") is not None)
+
+    failed = {sc for r in g["per_seed"] for sc, x in r["rs"].items() if not x["success"]}
+    assert g["params_changed"] == {"contact.solref": "[0.005,1.0]"}
+    assert med(g) < med(d) and failed == {"impact_timing_late", "plates_reversed"}
+    assert "RS loses the grasp\nin some runs of the late and reversed-plate scenarios" in \
+        (ROOT / "README.md").read_text()

@@ -44,6 +44,8 @@ FILES = {
     "baumgarte": "baumgarte.json",           # python scripts/baumgarte_residual.py --seeds 20
     "dual_panda": "dual_panda.json",         # PYTHONPATH=src python scripts/dual_panda_results.py
     "dual_panda_impratio1": "dual_panda_impratio1.json",  # dual_panda_results.py --set contact.impratio=1
+    # dual_panda_results.py --set "contact.solref=[0.005,1.0]"
+    "dual_panda_solref5": "dual_panda_solref5.json",
     "dual_panda_slip": "dual_panda_slip.json",  # PYTHONPATH=src python scripts/dual_panda_slip.py
     "bad_inputs": "bad_inputs.json",         # python scripts/bad_inputs.py (checked by tests/test_bad_inputs.py)
     "sweep_default": "sweep_default.json",   # impact-lfd sweep --space default (slim sweep.json + analysis.json)
@@ -1021,13 +1023,14 @@ def dual_panda_ablation(d: dict[str, Any]) -> str:
 
 
 def dual_panda_impratio(d: dict[str, Any]) -> str:
-    """The dual-Panda record at the default contact settings beside one made with changed parameters
+    """The dual-Panda record at the default contact settings beside those made with changed parameters
     (``scripts/dual_panda_results.py --set ...``): success, slip while held and what it costs."""
     from impact_lfd.dual_panda.params import DualPandaParams
 
     rows = []
-    for g, label in ((d["dual_panda"], f"default (impratio {DualPandaParams().contact.impratio:g})"),
-                     (d["dual_panda_impratio1"], None)):
+    c = DualPandaParams().contact
+    for g, label in ((d["dual_panda"], f"default (impratio {c.impratio:g}, solref {list(c.solref)})"),
+                     (d["dual_panda_impratio1"], None), (d["dual_panda_solref5"], None)):
         if label is None:
             label = ", ".join(f"{k} = {v}" for k, v in g.get("params_changed", {}).items())
         sd = g["seeds"]
