@@ -90,6 +90,10 @@ CASES: list[tuple[str, list[str]]] = [
                                                         "1e-4,1e-3", "--out", "{tmp}/s"]),
     ("reproduce: unknown detector", ["reproduce", "--detector", "psychic", "--out", "{tmp}/r"]),
     ("sweep: bad Dask address", ["sweep", "{tmp}/none.npz", "--runs", "2", "--dask", "http://x", "--out", "{tmp}/s"]),
+    ("dual_panda: a contact time constant MuJoCo would clamp",
+     ["demos", "--task", "dual_panda", "--set", "contact.solreffriction=[0.0004,1.0]", "--out", "{tmp}/dp.npz"]),
+    ("reproduce --task dual_panda: --sweep not a sweep's folder",
+     ["reproduce", "--task", "dual_panda", "--sweep", "{tmp}/folder.npz", "--out", "{tmp}/rp"]),
 ]
 
 

@@ -16,7 +16,11 @@ contact-face centre in the box frame, in the plate's plane, from ``grasp_complet
   the transport, which shows the vibration of the box between the plates;
 * ``transport``: the slip against the duration of the transport (the default and the previous 0.7 s);
 * ``contact_timeconst``: the slip against the solref time constant of every contact pair
-  (``ContactParams.solref``; a simulator setting, measured, not used).
+  (``ContactParams.solref``; a simulator setting, measured, not used);
+* ``friction_timeconst``: the slip against the time constant of the pairs' frictional dimensions only
+  (``ContactParams.solreffriction``), the normal dimension's solref unchanged;
+* ``other_contact``: the slip with one other contact setting changed (:data:`OTHER_CONTACT`: impratio,
+  mu, solimp, condim), none of which sets the frictional dimensions' time constant.
 """
 
 from __future__ import annotations
@@ -37,6 +41,9 @@ from impact_lfd.dual_panda.scripted import run_scripted
 
 TRANSPORTS = (0.7, 1.0, 1.4, 2.0, 2.8)
 TIMECONSTS = (0.003, 0.005, 0.01, 0.02)
+FRICTION_TIMECONSTS = (0.001, 0.002, 0.003, 0.005, 0.01)
+#: one ContactParams field changed at a time
+OTHER_CONTACT = ({"impratio": 1000.0}, {"mu": 2.0}, {"solimp": (0.95, 0.99, 0.001)}, {"condim": 4})
 
 
 def _r(x, n=3):
@@ -121,8 +128,21 @@ def main(argv=None) -> None:
         r = scripted(q)
         out["contact_timeconst"].append({"solref_timeconst_s": tc, "slip_mm": _r(r.metrics["slip_mm"]),
                                          "success": bool(r.success), "reason": r.reason})
+    out["friction_timeconst"] = []
+    for tc in FRICTION_TIMECONSTS:
+        q = p.replace(contact=p.contact.replace(solreffriction=(tc, p.contact.solref[1])))
+        r = scripted(q)
+        out["friction_timeconst"].append({"solreffriction_timeconst_s": tc, "slip_mm": _r(r.metrics["slip_mm"]),
+                                          "success": bool(r.success), "reason": r.reason})
+    out["other_contact"] = []
+    for change in OTHER_CONTACT:
+        r = scripted(p.replace(contact=p.contact.replace(**change)))
+        out["other_contact"].append({"change": {k: list(v) if isinstance(v, tuple) else v for k, v in change.items()},
+                                     "slip_mm": _r(r.metrics["slip_mm"]), "success": bool(r.success),
+                                     "reason": r.reason})
     out["t_transport_default_s"] = p.script.t_transport
     out["solref_default"] = list(p.contact.solref)
+    out["solreffriction_default"] = list(p.contact.solreffriction)
     out["wall_s"] = round(time.perf_counter() - t_start, 1)
     out["mujoco"] = mujoco.__version__
     path = Path(a.out) if a.out else Path(__file__).resolve().parents[1] / "docs" / "results" / "dual_panda_slip.json"

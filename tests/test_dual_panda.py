@@ -415,3 +415,17 @@ def test_a_place_via_point_out_of_reach_is_a_clear_error_before_any_rollout():
         initial_state(high)
     with pytest.raises(ParameterError, match="partly off the shelf"):
         P.replace(script=P.script.replace(place_x=0.6))
+
+
+def test_solreffriction_reaches_the_pairs_and_a_clamped_time_constant_is_refused():
+    """``ContactParams.solreffriction`` is every pair's; below two MuJoCo timesteps (where MuJoCo silently
+    clamps it) it is a ParameterError that says so."""
+    from impact_lfd.dual_panda.model import build_model
+    from impact_lfd.errors import ParameterError
+
+    p = DualPandaParams()
+    q = p.replace(contact=p.contact.replace(solreffriction=(0.004, 1.0)))
+    m = build_model(q)
+    assert m.npair == 5 and np.allclose(m.pair_solreffriction, [[0.004, 1.0]] * 5)
+    with pytest.raises(ParameterError, match="below twice MuJoCo's timestep"):
+        p.replace(contact=p.contact.replace(solreffriction=(0.0004, 1.0)))

@@ -228,6 +228,7 @@ def test_a_brought_in_ablation_and_sweep_are_in_the_summary_and_the_report(small
     import impact_lfd.dual_panda.reproduce as R
     from impact_lfd.ablation import load_ablation
     from impact_lfd.cli import main
+    from impact_lfd.dual_panda.ablation import DEPARTURES
     from impact_lfd.dual_panda.report import BROUGHT_IN, SECTIONS, write_report
     from impact_lfd.sweep import load_sweep_dir
 
@@ -244,7 +245,7 @@ def test_a_brought_in_ablation_and_sweep_are_in_the_summary_and_the_report(small
     r._sweep(load_sweep_dir(sw_dir, family="dual_panda"))
     assert not r.summary["stages_failed"]
     a, g = r.summary["ablation"], r.summary["sweep"]
-    assert a["chosen_differs"] == {} and set(a["departures"]) == {"cone_impratio", "squeeze", "torque_rate"}
+    assert a["chosen_differs"] == {} and set(a["departures"]) == set(DEPARTURES)
     assert g["same_model"] is True and g["sweep"]["runs"] == 1 and set(g["sweep"]["controllers"]) == {"rs"}
     write_report(run_dir / "report.md", r.summary)
     md = (run_dir / "report.md").read_text()

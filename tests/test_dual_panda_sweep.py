@@ -81,6 +81,12 @@ def test_departures_set_their_parameter():
     assert r.torque_rate_on and r.torque_rate == 500.0
     assert DEPARTURES["torque_rate"].current(p) == p.controller.torque_rate
     assert DEPARTURES["squeeze"].apply(p, 15.0).controller.squeeze == 15.0
+    f = DEPARTURES["friction_timeconst"]
+    assert f.apply(p, 0.003).contact.solreffriction == (0.003, p.contact.solref[1])
+    assert f.current(f.apply(p, 0.003)) == 0.003
+    # MuJoCo's (0, 0) means the contact's solref: its time constant
+    q = p.replace(contact=p.contact.replace(solreffriction=(0.0, 0.0)))
+    assert f.current(q) == q.contact.solref[0] == 0.01
     for d in DEPARTURES.values():                      # each grid holds the default
         assert d.current(p) in d.values, d.name
 

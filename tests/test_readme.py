@@ -124,6 +124,12 @@ def test_prose_claims_hold_in_the_committed_results():
     slip = {round(r["solref_timeconst_s"] * 1e3): r["slip_mm"]
             for r in json.loads((res / "dual_panda_slip.json").read_text())["contact_timeconst"]}
     assert slip[5] < slip[10] < slip[20] and slip[3] > slip[5]
+    # ... and it is the frictional dimensions' time constant that sets it; the other settings leave it
+    rec = json.loads((res / "dual_panda_slip.json").read_text())
+    ft = [r["slip_mm"] for r in sorted(rec["friction_timeconst"], key=lambda r: r["solreffriction_timeconst_s"])]
+    assert ft == sorted(ft) and ft[0] < 0.2 * ft[-1]
+    assert all(abs(r["slip_mm"] - rec["default"]["slip_mm"]) < 0.1 for r in rec["other_contact"])
+    assert "where impratio, mu, solimp and the\ntorsional friction of condim 4 left it where it was" in readme
     # the observer_trace example the prose names is one of the events the table lists beyond tolerance
     examples = re.findall(r"observer_trace\.py --seed (\d+) --run\s+\"([^\"]+)\" --event (\w+)", readme)
     assert len(examples) >= 2, "the README names its observer_trace.py examples"
@@ -163,5 +169,29 @@ def test_stiffer_dual_panda_contact_prose_matches_its_record():
     failed = {sc for r in g["per_seed"] for sc, x in r["rs"].items() if not x["success"]}
     assert g["params_changed"] == {"contact.solref": "[0.005,1.0]"}
     assert med(g) < med(d) and failed == {"impact_timing_late", "plates_reversed"}
+    # the stiffer frictional dimensions: the median RS run slips about as the scripted one, the largest slip
+    # stays above the 1 mm target, and at 3 ms RS loses the grasp in some runs
+    for tc in (5, 3):
+        f = json.loads((ROOT / "docs" / "results" / f"dual_panda_solreffriction{tc}.json").read_text())
+        assert f["params_changed"] == {"contact.solreffriction": f"[0.00{tc},1.0]"}
+        assert abs(med(f) - f["runs"]["scripted"]["slip_mm"]) < 0.05
+        assert max(x["slip_mm"] for r in f["per_seed"] for x in r["rs"].values() if x.get("slip_mm")) > 1.0
+        lost = [x for r in f["per_seed"] for x in r["rs"].values() if not x["success"]]
+        assert (tc == 3) == bool(lost) and all("grasp lost" in x["reason"] for x in lost)
     assert "RS loses the grasp\nin some runs of the late and reversed-plate scenarios" in \
+        (ROOT / "README.md").read_text()
+
+
+def test_dual_panda_ablation_prose_matches_its_record():
+    """The README says every grid value passes on the ablation's seeds but the stiffest frictional time
+    constant, which loses the grasp in plates_reversed."""
+    import json
+
+    a = json.loads((ROOT / "docs" / "results" / "dual_panda_ablation.json").read_text())
+    failing = {(name, v) for name, e in a["departures"].items() for v in e["values"]
+               if e["rs_success"][str(v)] < 1.0 or e["demo_success"][str(v)] < 1.0}
+    ft = a["departures"]["friction_timeconst"]
+    assert failing == {("friction_timeconst", min(ft["values"]))}
+    assert all("plates_reversed" in f for f in ft["failures"][str(min(ft["values"]))])
+    assert "every value on\nthe grid passes on these two seeds but the stiffest frictional time constant" in \
         (ROOT / "README.md").read_text()

@@ -44,8 +44,10 @@ FILES = {
     "baumgarte": "baumgarte.json",           # python scripts/baumgarte_residual.py --seeds 20
     "dual_panda": "dual_panda.json",         # PYTHONPATH=src python scripts/dual_panda_results.py
     "dual_panda_impratio1": "dual_panda_impratio1.json",  # dual_panda_results.py --set contact.impratio=1
-    # dual_panda_results.py --set "contact.solref=[0.005,1.0]"
+    # dual_panda_results.py --set "contact.solref=[0.005,1.0]", and "contact.solreffriction=[0.005,1.0]" / 0.003
     "dual_panda_solref5": "dual_panda_solref5.json",
+    "dual_panda_solreffriction5": "dual_panda_solreffriction5.json",
+    "dual_panda_solreffriction3": "dual_panda_solreffriction3.json",
     "dual_panda_slip": "dual_panda_slip.json",  # PYTHONPATH=src python scripts/dual_panda_slip.py
     "bad_inputs": "bad_inputs.json",         # python scripts/bad_inputs.py (checked by tests/test_bad_inputs.py)
     "sweep_default": "sweep_default.json",   # impact-lfd sweep --space default (slim sweep.json + analysis.json)
@@ -1022,6 +1024,11 @@ def dual_panda_ablation(d: dict[str, Any]) -> str:
                    "peak torque rate, median [max] N m/ms", "slip while held, median [max] mm", "failures"], rows)
 
 
+#: the records of ``scripts/dual_panda_results.py --set ...`` that the contact table sets beside the default
+DUAL_PANDA_CONTACT_VARIANTS = ("dual_panda_impratio1", "dual_panda_solref5", "dual_panda_solreffriction5",
+                               "dual_panda_solreffriction3")
+
+
 def dual_panda_impratio(d: dict[str, Any]) -> str:
     """The dual-Panda record at the default contact settings beside those made with changed parameters
     (``scripts/dual_panda_results.py --set ...``): success, slip while held and what it costs."""
@@ -1030,7 +1037,7 @@ def dual_panda_impratio(d: dict[str, Any]) -> str:
     rows = []
     c = DualPandaParams().contact
     for g, label in ((d["dual_panda"], f"default (impratio {c.impratio:g}, solref {list(c.solref)})"),
-                     (d["dual_panda_impratio1"], None), (d["dual_panda_solref5"], None)):
+                     *((d[k], None) for k in DUAL_PANDA_CONTACT_VARIANTS)):
         if label is None:
             label = ", ".join(f"{k} = {v}" for k, v in g.get("params_changed", {}).items())
         sd = g["seeds"]
@@ -1041,12 +1048,14 @@ def dual_panda_impratio(d: dict[str, Any]) -> str:
         fn = [x["min_normal_force_after_ramp_N"] for x in rs if x.get("min_normal_force_after_ramp_N") is not None]
         n = len(sd["seeds"]) * len(sd["rs_success"])
         rows.append([label, f"{sd['demos_succeeded']}/{sd['demos']}", f"{sum(sd['rs_success'].values())}/{n}",
-                     f"{statistics.median(slip):.2f} [{max(slip):.2f}]", _f(g["runs"]["scripted"]["slip_mm"], ".2f"),
+                     f"{statistics.median(slip):.2f} [{max(slip):.2f}]", str(sum(x > 1.0 for x in slip)),
+                     _f(g["runs"]["scripted"]["slip_mm"], ".2f"),
                      _f(g["runs"]["scripted lift only"]["slip_mm"], ".2f"), f"{statistics.median(pv):.3f}",
                      f"{min(fn):.1f}"])
     sd = d["dual_panda"]["seeds"]["seeds"]
     return _table(["contact", f"demonstrations, seeds {sd[0]}–{sd[-1]}", "RS runs ok",
-                   "RS slip while held, median [max] mm", "scripted slip [mm]", "scripted lift only, slip [mm]",
+                   "RS slip while held, median [max] mm", "RS runs over 1 mm", "scripted slip [mm]",
+                   "scripted lift only, slip [mm]",
                    "RS peak velocity error near events, median [m/s]", "RS min f_N after ramp [N]"], rows)
 
 
@@ -1074,9 +1083,22 @@ def dual_panda_slip(d: dict[str, Any]) -> str:
     tc = ", ".join(f"{1e3 * r['solref_timeconst_s']:g} ms {r['slip_mm']:.2f}"
                    + ("" if r["success"] else f" ({str(r['reason']).split(' at t =')[0]})")
                    for r in g["contact_timeconst"])
-    return out + (f"\nSlip [mm] against the transport duration: {tr}; against the solref time constant of every "
-                  f"contact pair (default {1e3 * g['solref_default'][0]:g} ms; a simulator setting, measured, not "
-                  f"used): {tc}.\n")
+    text = (f"\nSlip [mm] against the transport duration: {tr}; against the solref time constant of every "
+            f"contact pair (default {1e3 * g['solref_default'][0]:g} ms; a simulator setting, measured, not "
+            f"used): {tc}")
+    if "friction_timeconst" in g:
+        srf = g.get("solreffriction_default") or [0.0, 0.0]
+        dflt = srf[0] if any(srf) else g["solref_default"][0]
+        ft = ", ".join(f"{1e3 * r['solreffriction_timeconst_s']:g} ms {r['slip_mm']:.2f}"
+                       + ("" if r["success"] else f" ({str(r['reason']).split(' at t =')[0]})")
+                       for r in g["friction_timeconst"])
+        text += (f"; against the time constant of the frictional dimensions alone (solreffriction, default "
+                 f"{1e3 * dflt:g} ms; the normal dimension's solref unchanged): {ft}")
+    if "other_contact" in g:
+        text += "; with one other contact setting changed: " + ", ".join(
+            ", ".join(f"{k} {v}" for k, v in r["change"].items()) + f" {r['slip_mm']:.2f}"
+            + ("" if r["success"] else f" ({str(r['reason']).split(' at t =')[0]})") for r in g["other_contact"])
+    return out + text + ".\n"
 
 
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {

@@ -8,7 +8,10 @@ The settings of :mod:`impact_lfd.dual_panda.params` that are chosen here rather 
 * ``squeeze`` -- the impact-phase feedforward along the plate normals (``PandaControllerParams.squeeze``,
   with 15 N the box rebounds);
 * ``torque_rate`` -- the |d tau / dt| limit (``torque_rate`` and ``torque_rate_on``): ``off``, or a limit in
-  N m/s (1000, the Panda's 1 N m per ms, is the default).
+  N m/s (1000, the Panda's 1 N m per ms, is the default);
+* ``friction_timeconst`` -- the time constant of the contacts' frictional dimensions
+  (``ContactParams.solreffriction``; 0.01 s is the contacts' solref, MuJoCo's default for friction). A held
+  box creeps along the plates at a rate that grows with it (MuJoCo's friction rows have no position term).
 
 Each job (departure, value, seed) makes that seed's demonstrations (the ``demos --task dual_panda`` noise),
 learns the model and runs RS in every scenario of :data:`impact_lfd.dual_panda.scenarios.SCENARIOS`; the
@@ -51,6 +54,17 @@ def _torque_rate_label(p: DualPandaParams):
     return p.controller.torque_rate if p.controller.torque_rate_on else "off"
 
 
+def _friction_timeconst(p: DualPandaParams, v) -> DualPandaParams:
+    return p.replace(contact=p.contact.replace(solreffriction=(float(v), p.contact.solref[1])))
+
+
+def _friction_timeconst_label(p: DualPandaParams) -> float:
+    """The time constant of the contacts' frictional dimensions: ``solreffriction``'s, or solref's when
+    ``solreffriction`` is MuJoCo's (0, 0)."""
+    srf = p.contact.solreffriction
+    return float(srf[0]) if any(srf) else float(p.contact.solref[0])
+
+
 DEPARTURES: dict[str, Departure] = {d.name: d for d in (
     Departure("cone_impratio", "cone,impratio", ("pyramidal,1", "elliptic,1", "elliptic,100"), _cone, _cone_label,
               doc="MuJoCo's friction cone and impratio of every contact"),
@@ -58,6 +72,9 @@ DEPARTURES: dict[str, Departure] = {d.name: d for d in (
               doc="impact-phase feedforward along the plate normals"),
     Departure("torque_rate", "N m/s", ("off", 500.0, 1000.0), _torque_rate, _torque_rate_label,
               doc="limit on |d tau / dt| (off: none)"),
+    Departure("friction_timeconst", "s", (0.01, 0.005, 0.003, 0.002), _friction_timeconst,
+              _friction_timeconst_label,
+              doc="time constant of the contacts' frictional dimensions (solreffriction; 0.01: solref's)"),
 )}
 
 #: the per-RS-run numbers of ``ablation.json``

@@ -132,7 +132,8 @@ def build_spec(params: DualPandaParams | None = None) -> mujoco.MjSpec:
     pairs = [(f"{a}_plate", "box") for a in ARMS] + [("table", "box"), ("shelf", "box"), ("floor", "box")]
     for g1, g2 in pairs:
         spec.add_pair(name=f"{g1}_{g2}", geomname1=g1, geomname2=g2, condim=cp.condim, friction=friction,
-                      solref=list(cp.solref), solimp=list(cp.solimp) + [0.5, 2.0])
+                      solref=list(cp.solref), solimp=list(cp.solimp) + [0.5, 2.0],
+                      solreffriction=list(cp.solreffriction))
     return spec
 
 

@@ -71,6 +71,8 @@ class ContactParams(_Validated):
     impratio: float = 100.0
     solref: tuple[float, float] = (0.01, 1.0)
     solimp: tuple[float, float, float] = (0.9, 0.95, 0.001)
+    #: solref of the contacts' frictional dimensions (MuJoCo's pair ``solreffriction``); (0, 0): solref's
+    solreffriction: tuple[float, float] = (0.0, 0.0)
     mu: float = 1.0                     # friction of every pair (the simulated truth)
     condim: int = 3
 
@@ -210,6 +212,14 @@ class DualPandaParams(_Validated):
 
     def validate(self) -> None:
         sc, sp = self.scene, self.script
+        h = self.sim.dt / self.sim.mj_substeps
+        for name in ("solref", "solreffriction"):
+            tc = getattr(self.contact, name)[0]
+            if 0 < tc < 2 * h:
+                # MuJoCo would clamp it to 2 timesteps without a word (its refsafe flag)
+                raise ParameterError(f"ContactParams.{name} time constant {tc:g} s is below twice MuJoCo's "
+                                     f"timestep ({2 * h:g} s = 2 sim.dt / sim.mj_substeps), where MuJoCo clamps it; "
+                                     "give at least that, or raise sim.mj_substeps")
         if sp.place and not (sc.shelf_x < sp.place_x - sc.box_size / 2
                              and sp.place_x + sc.box_size / 2 < sc.shelf_x + 2 * sc.shelf_half[0]):
             raise ParameterError(f"ScriptParams.place_x = {sp.place_x} m puts the box (side {sc.box_size} m) "
