@@ -635,7 +635,8 @@ def scaling(d: dict[str, Any]) -> str:
         f"({s['runs_per_sweep']} runs) per sweep, on {s['cores']} cores; 2 local workers give "
         f"{s['speedup_2_over_1']:.2f}× one, the LocalCluster {s['dask_over_local_2']:.2f}× 2 local workers. "
         f"The 1-minute load average during the benchmark was {min(s['load_average_1min']):.1f}–"
-        f"{max(s['load_average_1min']):.1f} (other work on the same 2 cores).{_scaling_profile(s)}\n")
+        f"{max(s['load_average_1min']):.1f} (the benchmark's own 1 or 2 busy processes count towards it; "
+        f"above 2, other work shared the {s['cores']} cores).{_scaling_profile(s)}\n")
 
 
 def _scaling_profile(s: dict[str, Any]) -> str:
