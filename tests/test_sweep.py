@@ -283,36 +283,6 @@ def test_dask_local_cluster_gives_the_local_rows(model_file, tmp_path):
         {k: v for k, v in on_dask.items() if k not in ("runs_per_min", "executor")}
 
 
-def _profilers_running() -> dict[str, bool]:
-    from distributed import get_worker
-
-    w = get_worker()
-    return {k: w.periodic_callbacks[k].is_running() for k in ("profile", "profile-cycle")}
-
-
-def _pin_then_report() -> dict[str, bool]:
-    import time
-
-    from impact_lfd.executors import pin_blas
-
-    pin_blas()
-    time.sleep(0.2)                     # the stop runs on the worker's event loop
-    return _profilers_running()
-
-
-@pytest.mark.slow
-def test_a_job_stops_the_dask_workers_statistical_profiler():
-    """A sweep job on a dask worker stops its profiler (which cost ~30 % of a run); outside a task nothing."""
-    distributed = pytest.importorskip("distributed")
-    from impact_lfd.executors import stop_dask_profiler
-
-    assert stop_dask_profiler() is False                 # not in a dask task
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
-        assert client.submit(_profilers_running, pure=False).result() == {"profile": True, "profile-cycle": True}
-        assert client.submit(_pin_then_report, pure=False).result() == {"profile": False, "profile-cycle": False}
-
-
 # --------------------------------------------------------------------------
 # the timing calibration
 

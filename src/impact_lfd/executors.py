@@ -109,38 +109,13 @@ _PINNED = None
 
 
 def pin_blas() -> None:
-    """One BLAS thread in this process (dask workers run no initializer of ours); a job calls it first. On a
-    dask worker it also stops the worker's statistical profiler (:func:`stop_dask_profiler`)."""
+    """One BLAS thread in this process (dask workers run no initializer of ours); a job calls it first."""
     global _PINNED
     if _PINNED is None:
         from impact_lfd import _blas
 
         _blas.pin_env()
         _PINNED = _blas.limited()
-        stop_dask_profiler()
-
-
-def stop_dask_profiler() -> bool:
-    """On a dask worker, stop its statistical profiler (``distributed.worker.profile``): every 10 ms it takes
-    the GIL to walk the stacks of the worker's threads, which made a sweep's runs ~30 % slower on a worker
-    than in a local process (``scripts/bench_sweep.py``). Only the dashboard's profile plots lose it; a
-    cluster can also be started without it (``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False``).
-    Returns whether a profiler was stopped (False outside a dask task)."""
-    import sys
-
-    if "distributed" not in sys.modules:          # not a dask worker: nothing imported it
-        return False
-    from distributed import get_worker
-
-    try:
-        w = get_worker()
-    except ValueError:                            # distributed imported, but not in a worker's task
-        return False
-    pcs = [w.periodic_callbacks.get(k) for k in ("profile", "profile-cycle")]
-    pcs = [pc for pc in pcs if pc is not None and pc.is_running()]
-    for pc in pcs:
-        w.loop.add_callback(pc.stop)              # on the worker's event loop, not this task's thread
-    return bool(pcs)
 
 
 def worker_init() -> None:
@@ -296,6 +271,5 @@ def backend_for(workers: int | None = None, dask: str | None = None, dask_timeou
     return dask_backend(dask, dask_timeout) if dask else local_backend(workers)
 
 
-__all__ = ["ModelBlob", "Backend", "cache_dir", "load_blob", "pin_blas", "stop_dask_profiler", "worker_init",
-           "make_pool",
+__all__ = ["ModelBlob", "Backend", "cache_dir", "load_blob", "pin_blas", "worker_init", "make_pool",
            "local_backend", "dask_backend", "backend_for", "check_dask_address", "default_workers"]
