@@ -282,6 +282,33 @@ def test_scalar_evaluator_matches_vectorized():
         np.testing.assert_allclose(v, p.velocity(t), rtol=1e-10, atol=1e-9)
 
 
+def test_the_memo_gives_the_bytes_the_computation_gives(monkeypatch):
+    """A time evaluated before is copied from the ProMP's memo (shared by its evaluators): the same bytes as
+    computing it, every time; a time outside the domain still raises."""
+    import impact_lfd.promp as P
+
+    p, _ = _promp(t_bw=0.0, t_fw=2.0, Z=200, h=H, D=3)
+    ts = [float(t) for t in np.linspace(0, 2, 41)]
+    monkeypatch.setattr(P, "MEMO_MAX", 0)                   # no memo: every call computes
+    cold = p.evaluator()
+    want = [tuple(x.copy() for x in cold.evaluate(t)) for t in ts]
+    monkeypatch.setattr(P, "MEMO_MAX", 50_000)
+    a, b = p.evaluator(), p.evaluator()
+    calls = []
+    monkeypatch.setattr(P.ScalarEvaluator, "_compute", lambda self, t, f=P.ScalarEvaluator._compute:
+                        (calls.append(t), f(self, t))[1])
+    for ev in (a, b, a):                                    # a fills the memo, b and a again read it
+        for t, (m, v) in zip(ts, want, strict=True):
+            got = ev.evaluate(t)
+            assert got[0].tobytes() == m.tobytes() and got[1].tobytes() == v.tobytes()
+    assert calls == ts                                      # computed once per time, by a
+    with pytest.raises(DomainError):
+        b.evaluate(2.5)
+    q, _ = _promp(t_bw=0.0, t_fw=2.0, Z=200, h=H, D=3)      # another ProMP has its own memo
+    q.evaluator().evaluate(ts[3])
+    assert calls[-1] == ts[3] and len(calls) == len(ts) + 1
+
+
 def test_arrays_round_trip_exactly():
     p, _ = _promp()
     arrays, info = p.to_arrays("x_")

@@ -10,7 +10,10 @@ that ratios are side by side:
   states the rollout visited, plus the bare solver ``update`` + ``solve`` on
   the QP matrices the loop built at those steps;
 * ``rollout_s``: one RS execution's rollout on MuJoCo and on the ODE plant;
-* ``realtime_factor_mujoco``: simulated time / wall time of the MuJoCo rollout;
+* ``realtime_factor_mujoco``: simulated time / wall time of the MuJoCo rollout, cold (the ProMP memo of
+  :mod:`impact_lfd.promp` cleared, as for a model's first execution); ``rollout_warm_s`` and
+  ``realtime_factor_mujoco_warm`` the same execution run again with the memo warm, as every later
+  execution of a model in a process (a sweep worker's) runs;
 * ``learn_s``: learning from the 5 demonstrations;
 * ``workers``: executions per second with 1 and 2 spawned worker processes;
 * ``reproduce_no_video_s``: ``impact-lfd reproduce --no-video --no-cache`` as a
@@ -212,23 +215,36 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
     log = None
     from impact_lfd.registry import PLANTS
 
+    from impact_lfd.promp import clear_memo
+
+    wall["mujoco_warm"] = []
     for _ in range(reps):
+        # cold: a first execution of the model, every reference evaluated (promp's memo cleared)
+        clear_memo()
         timer = StepTimer()
         ctrl = make_controller("rs", model, params, solver)
         log = rollout(PLANTS.get("mujoco")(params), ctrl, params, setup.q0, timer=timer)
         for k, mode in MODES.items():
             per_mode[k].append(timer.by_mode(mode))
+        clear_memo()
         ctrl = make_controller("rs", model, params, solver)
         plant = PLANTS.get("mujoco")(params)
         t0 = time.perf_counter()
         log = rollout(plant, ctrl, params, setup.q0)
         wall["mujoco"].append(time.perf_counter() - t0)
+        # warm: the same execution again, the references' times memoized (a sweep worker's case)
+        ctrl = make_controller("rs", model, params, solver)
+        plant = PLANTS.get("mujoco")(params)
+        t0 = time.perf_counter()
+        rollout(plant, ctrl, params, setup.q0)
+        wall["mujoco_warm"].append(time.perf_counter() - t0)
     step_us = {k: {p: _median([r[p] for r in rows if p in r]) * (1 if p == "steps" else 1e6)
                    for p in rows[0]} for k, rows in per_mode.items() if rows and rows[0]}
     say("floor ...")
     floor = _floor(log, params, make_controller("rs", model, params, solver), n_states=60 if quick else 200)
     say("ODE rollout ...")
     for _ in range(1 if quick else 3):
+        clear_memo()
         ctrl = make_controller("rs", model, params, solver)
         t0 = time.perf_counter()
         rollout(PLANTS.get("ode")(params), ctrl, params, setup.q0)
@@ -242,6 +258,9 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
         "rollout_s": {"mujoco": _median(wall["mujoco"]), "ode": _median(wall["ode"]),
                       "ode_over_mujoco": _median(wall["ode"]) / _median(wall["mujoco"])},
         "realtime_factor_mujoco": sim_t / _median(wall["mujoco"]),
+        # the same execution with the ProMP memo warm (every later execution of a model in a process)
+        "rollout_warm_s": _median(wall["mujoco_warm"]),
+        "realtime_factor_mujoco_warm": sim_t / _median(wall["mujoco_warm"]),
         "simulated_s": sim_t,
         "learn_s": _median(learn_s),
         "solver": solver,

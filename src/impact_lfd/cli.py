@@ -714,7 +714,8 @@ def cmd_bench(args) -> int:
                                                                ("physics", "readout", "reference", "qp_build",
                                                                 "qp_solve", "other") if p in v))
     print(f"RS rollout {res['rollout_s']['mujoco']:.3f} s on MuJoCo ({res['realtime_factor_mujoco']:.1f}x real "
-          f"time), {res['rollout_s']['ode']:.2f} s on the ODE plant; learn {res['learn_s']:.2f} s; "
+          f"time; {res['realtime_factor_mujoco_warm']:.1f}x run again, the ProMP memo warm), "
+          f"{res['rollout_s']['ode']:.2f} s on the ODE plant; learn {res['learn_s']:.2f} s; "
           f"2 workers {res['workers']['speedup_2_over_1']:.2f}x one; wrote {out}")
     return 0
 

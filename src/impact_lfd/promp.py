@@ -30,6 +30,7 @@ Numerics:
 from __future__ import annotations
 
 import math
+import weakref
 import warnings
 from collections.abc import Sequence
 
@@ -571,15 +572,31 @@ def _domain_tol(t_bw: float, t_fw: float) -> tuple[float, float]:
     return t_bw - tol, t_fw + tol
 
 
+#: results of :meth:`ScalarEvaluator.evaluate` per ProMP, {t: (mean, velocity)}: a ProMP's mean weights never
+#: change after construction, so the mean and velocity at a time are a pure function of it, and every
+#: execution of a model (a sweep runs hundreds on one worker) asks for the same control instants
+_MEMO: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+#: entries kept per ProMP (about 0.3 kB each); beyond it new times are computed and not stored (0: no memo)
+MEMO_MAX = 50_000
+
+
+def clear_memo() -> None:
+    """Forget every ProMP's memo of evaluated times (the benchmark times cold executions with it)."""
+    _MEMO.clear()
+
+
 class ScalarEvaluator:
     """Mean and velocity of a :class:`ProMP` at one scalar t, with reused buffers.
 
     ``evaluate(t)`` returns ``(mean, velocity)``, two (Q,) arrays that are
-    overwritten by the next call (copy them to keep them).
+    overwritten by the next call (copy them to keep them). Every evaluator of
+    one ProMP shares a memo of the times it has evaluated (:data:`_MEMO`): a
+    time seen before is copied from it, the same bytes the computation gives.
     """
 
     def __init__(self, promp: ProMP):
         self.promp = promp
+        self._memo = _MEMO.setdefault(promp, {})
         self._c = promp.centres.copy()
         self._W = np.ascontiguousarray(promp.mean_w)
         self._inv2h = 1.0 / (2.0 * promp.h)
@@ -592,8 +609,19 @@ class ScalarEvaluator:
         self.vel = np.empty(Q)
 
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        hit = self._memo.get(t) if MEMO_MAX else None
+        if hit is not None:                         # evaluated before (so inside the domain)
+            self.mean[:] = hit[0]
+            self.vel[:] = hit[1]
+            return self.mean, self.vel
         if not (self._lo <= t <= self._hi):
             self.promp.check_domain(t)              # raises with the full message
+        self._compute(t)
+        if len(self._memo) < MEMO_MAX:
+            self._memo[t] = (self.mean.copy(), self.vel.copy())
+        return self.mean, self.vel
+
+    def _compute(self, t: float) -> None:
         d, e = self._d, self._e
         np.subtract(t, self._c, out=d)              # t - c
         np.multiply(d, d, out=e)
@@ -607,4 +635,3 @@ class ScalarEvaluator:
         d *= e
         d *= self._invh                             # dphi
         np.dot(d, self._W, out=self.vel)
-        return self.mean, self.vel

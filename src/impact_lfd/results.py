@@ -683,8 +683,11 @@ def speed(d: dict[str, Any]) -> str:
     n_rep = len(b.get("reproduce_no_video_runs_s") or [])
     rep_s = "not timed" if not rep else f"{_f(rep, '.1f')} s (median of {n_rep})"
     out += (f"\nOne RS execution (nominal, {_f(b['simulated_s'], '.2f')} s simulated): "
-            f"{_f(r['mujoco'], '.3f')} s on MuJoCo ({_f(b['realtime_factor_mujoco'], '.1f')}× real time), "
-            f"{_f(r['ode'], '.2f')} s on the ODE plant; `learn` {_f(b['learn_s'], '.2f')} s; 2 worker "
+            f"{_f(r['mujoco'], '.3f')} s on MuJoCo ({_f(b['realtime_factor_mujoco'], '.1f')}× real time)"
+            + ("" if "rollout_warm_s" not in b else
+               f", {_f(b['rollout_warm_s'], '.3f')} s ({_f(b['realtime_factor_mujoco_warm'], '.1f')}×) run again "
+               "with the ProMP memo warm")
+            + f", {_f(r['ode'], '.2f')} s on the ODE plant; `learn` {_f(b['learn_s'], '.2f')} s; 2 worker "
             f"processes {_f(w['speedup_2_over_1'], '.2f')}× the executions per second of one; "
             f"`reproduce --no-video` {rep_s}. Solver {b['solver']}; {b['machine']['cpu']}, "
             f"{b['machine']['cores']} cores, BLAS threads {b['machine']['threads']}")
