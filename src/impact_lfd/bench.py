@@ -213,9 +213,8 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
     per_mode: dict[str, list[dict[str, float]]] = {k: [] for k in MODES}
     wall = {"mujoco": [], "ode": []}
     log = None
-    from impact_lfd.registry import PLANTS
-
     from impact_lfd.promp import clear_memo
+    from impact_lfd.registry import PLANTS
 
     wall["mujoco_warm"] = []
     for _ in range(reps):

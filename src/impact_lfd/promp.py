@@ -30,8 +30,8 @@ Numerics:
 from __future__ import annotations
 
 import math
-import weakref
 import warnings
+import weakref
 from collections.abc import Sequence
 
 import numpy as np

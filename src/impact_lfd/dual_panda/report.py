@@ -201,7 +201,7 @@ def sweep_section(s: dict[str, Any]) -> list[str]:
     from impact_lfd.results import dual_panda_robustness
 
     L = [f"## {BROUGHT_IN[1]}\n",
-         f"`impact-lfd sweep --task dual_panda` (brought in with `--sweep`, not run by this reproduce), "
+         "`impact-lfd sweep --task dual_panda` (brought in with `--sweep`, not run by this reproduce), "
          + ("on this run's model.\n" if g.get("same_model") else
             "on **another model** than this run's (its SHA-256 differs), so its numbers are that model's.\n"),
          dual_panda_robustness({"dual_panda_sweep": g})]
