@@ -326,7 +326,7 @@ def load_ablation(path) -> dict[str, Any]:
     p = Path(path)
     if p.is_dir():
         p = p / "ablation.json"
-    hint = "write one with `impact-lfd ablate --seeds 0..19 --out DIR` and pass DIR/ablation.json"
+    hint = "write one with `impact-lfd ablate [--task dual_panda] --seeds 0..19 --out DIR` and pass DIR/ablation.json"
     try:
         a = json.loads(p.read_text())
     except FileNotFoundError:
