@@ -37,7 +37,7 @@ import numpy as np
 from impact_lfd.dual_panda.control import LIFT
 from impact_lfd.dual_panda.params import DualPandaParams
 from impact_lfd.dual_panda.robot import PandaRobot, rot_log
-from impact_lfd.dual_panda.scripted import run_scripted
+from impact_lfd.dual_panda.scripted import plates_in_box_frame, run_scripted
 
 TRANSPORTS = (0.7, 1.0, 1.4, 2.0, 2.8)
 TIMECONSTS = (0.003, 0.005, 0.01, 0.02)
@@ -56,18 +56,9 @@ def _r(x, n=3):
 def decompose(run, params: DualPandaParams) -> dict:
     """Per-phase drift, rotation about the normal, friction use and normal-force vibration of one run."""
     robot = PandaRobot(params, run_model(run))
-    m, d = robot.model, robot.data
     idx = np.flatnonzero(run.mode == LIFT)
     t = run.t[idx]
-    pts, rots = [], []
-    for i in idx:
-        d.qpos[:] = run.q[i]
-        mujoco.mj_kinematics(m, d)
-        Rb = d.xmat[robot.box_body].reshape(3, 3)
-        pb = d.xpos[robot.box_body]
-        pts.append([Rb.T @ (d.site_xpos[s] - pb) for s in robot.sites])
-        rots.append([Rb.T @ d.site_xmat[s].reshape(3, 3) for s in robot.sites])
-    pts, rots = np.array(pts), np.array(rots)
+    pts, rots = plates_in_box_frame(run, robot, idx)
     R0 = rots[0]
     dp = np.einsum("kji,tkj->tki", R0, pts - pts[0])            # drift in each plate's initial frame
     turn = np.array([[rot_log(R0[k].T @ rots[j][k])[2] for k in range(2)] for j in range(len(idx))])
@@ -117,29 +108,20 @@ def main(argv=None) -> None:
     out = {"default": decompose(scripted(p), p)}
     old = p.replace(script=p.script.replace(t_transport=0.7))
     out["transport_0.7s"] = decompose(scripted(old), old)
-    out["transport"] = []
-    for T in TRANSPORTS:
-        q = p.replace(script=p.script.replace(t_transport=T))
-        r = scripted(q)
-        out["transport"].append({"t_transport_s": T, "slip_mm": _r(r.metrics["slip_mm"]), "success": bool(r.success)})
-    out["contact_timeconst"] = []
-    for tc in TIMECONSTS:
-        q = p.replace(contact=p.contact.replace(solref=(tc, p.contact.solref[1])))
-        r = scripted(q)
-        out["contact_timeconst"].append({"solref_timeconst_s": tc, "slip_mm": _r(r.metrics["slip_mm"]),
-                                         "success": bool(r.success), "reason": r.reason})
-    out["friction_timeconst"] = []
-    for tc in FRICTION_TIMECONSTS:
-        q = p.replace(contact=p.contact.replace(solreffriction=(tc, p.contact.solref[1])))
-        r = scripted(q)
-        out["friction_timeconst"].append({"solreffriction_timeconst_s": tc, "slip_mm": _r(r.metrics["slip_mm"]),
-                                          "success": bool(r.success), "reason": r.reason})
-    out["other_contact"] = []
-    for change in OTHER_CONTACT:
-        r = scripted(p.replace(contact=p.contact.replace(**change)))
-        out["other_contact"].append({"change": {k: list(v) if isinstance(v, tuple) else v for k, v in change.items()},
-                                     "slip_mm": _r(r.metrics["slip_mm"]), "success": bool(r.success),
-                                     "reason": r.reason})
+    def row(params, **label) -> dict:
+        """One scripted run with changed parameters: its label, slip, success and reason."""
+        r = scripted(params)
+        return {**label, "slip_mm": _r(r.metrics["slip_mm"]), "success": bool(r.success), "reason": r.reason}
+
+    c = p.contact
+    out["transport"] = [row(p.replace(script=p.script.replace(t_transport=T)), t_transport_s=T) for T in TRANSPORTS]
+    out["contact_timeconst"] = [row(p.replace(contact=c.replace(solref=(tc, c.solref[1]))), solref_timeconst_s=tc)
+                                for tc in TIMECONSTS]
+    out["friction_timeconst"] = [row(p.replace(contact=c.replace(solreffriction=(tc, c.solref[1]))),
+                                     solreffriction_timeconst_s=tc) for tc in FRICTION_TIMECONSTS]
+    out["other_contact"] = [row(p.replace(contact=c.replace(**change)),
+                                change={k: list(v) if isinstance(v, tuple) else v for k, v in change.items()})
+                            for change in OTHER_CONTACT]
     out["t_transport_default_s"] = p.script.t_transport
     out["solref_default"] = list(p.contact.solref)
     out["solreffriction_default"] = list(p.contact.solreffriction)

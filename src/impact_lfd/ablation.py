@@ -301,20 +301,18 @@ def _planar_job(*args) -> dict[str, Any]:
     return _job(*args)
 
 
-PLANAR = AblationTask("planar", DEPARTURES, _planar_job, Params, lambda p: p.to_dict(), _planar_scenarios,
-                      ("first_impact_phase_s", "peak_input_N"), ("min_normal_force_after_ramp_N",))
+#: the planar task's (as every task module holds its ``ABLATION_TASK``)
+ABLATION_TASK = AblationTask("planar", DEPARTURES, _planar_job, Params, lambda p: p.to_dict(), _planar_scenarios,
+                             ("first_impact_phase_s", "peak_input_N"), ("min_normal_force_after_ramp_N",))
 #: the tasks ``ablate`` runs -> the module holding its :class:`AblationTask` as ``ABLATION_TASK``
 ABLATION_TASKS = {"planar": __name__, "dual_panda": "impact_lfd.dual_panda.ablation"}
 
 
 def ablation_task(name: str) -> AblationTask:
-    if name not in ABLATION_TASKS:
-        raise InputError(f"unknown task {name!r}; the ablation runs: {', '.join(ABLATION_TASKS)}")
-    if name == "planar":
-        return PLANAR
-    import importlib
+    """The :class:`AblationTask` of ``name`` (:data:`ABLATION_TASKS`)."""
+    from impact_lfd.registry import task_part
 
-    return importlib.import_module(ABLATION_TASKS[name]).ABLATION_TASK
+    return task_part(ABLATION_TASKS, name, "ABLATION_TASK", "the ablation runs")
 
 
 def load_ablation(path) -> dict[str, Any]:

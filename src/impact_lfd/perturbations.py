@@ -122,13 +122,9 @@ KNOB_SETS = {"planar": __name__, "dual_panda": "impact_lfd.dual_panda.perturbati
 
 def knobs_of(family: str = "planar") -> dict[str, Knob]:
     """The knobs of the task ``family`` (:data:`KNOB_SETS`); InputError for an unknown task."""
-    if family not in KNOB_SETS:
-        raise InputError(f"unknown task {family!r} of a perturbation space; valid tasks: {', '.join(KNOB_SETS)}")
-    if family == "planar":
-        return KNOBS
-    import importlib
+    from impact_lfd.registry import task_part
 
-    return importlib.import_module(KNOB_SETS[family]).KNOBS
+    return task_part(KNOB_SETS, family, "KNOBS", "a perturbation space perturbs one of the tasks")
 
 
 def check_knobs(names, where: str, family: str = "planar") -> None:

@@ -21,7 +21,22 @@ from impact_lfd.errors import InputError
 
 T = TypeVar("T")
 
-__all__ = ["Registry", "Entry", "CONTROLLERS", "PLANTS", "SCENARIOS", "DETECTORS", "SPACES"]
+__all__ = ["Registry", "Entry", "CONTROLLERS", "PLANTS", "SCENARIOS", "DETECTORS", "SPACES", "task_part"]
+
+
+def task_part(table: dict[str, str], task: str, attr: str, unknown: str) -> Any:
+    """What a command needs of a task: ``attr`` of the module ``table[task]`` names, imported on first use
+    (so the planar commands never import the dual-Panda task). ``unknown``: the message's tail after
+    "unknown task 'X'; ", to which the valid tasks are appended.
+
+    Raises:
+        InputError: ``task`` is not in ``table``.
+    """
+    if task not in table:
+        raise InputError(f"unknown task {task!r}; {unknown}: {', '.join(table)}")
+    import importlib
+
+    return getattr(importlib.import_module(table[task]), attr)
 
 
 @dataclass(frozen=True)

@@ -325,26 +325,38 @@ def impact_phase(d: dict[str, Any]) -> str:
                    "largest separation [mm]", "in contact [%]"], rows)
 
 
+def _grid_rows(a: dict[str, Any], cells: Callable[[dict[str, Any], str], list[str]], rs_fmt: str) -> list[list[str]]:
+    """One row per departure and grid value of an ``ablation.json``: the departure [unit], the value (★ the
+    default), demonstration and RS success, then ``cells(departure's record, value's key)``."""
+    from impact_lfd.ablation import value_label
+
+    rows = []
+    for name, e in a["departures"].items():
+        unit = f" [{e['unit']}]" if e["unit"] else ""
+        for v in e["values"]:
+            k = str(v)
+            demo, rs = e["demo_success"].get(k), e["rs_success"].get(k)
+            rows.append([f"{name}{unit}", f"{value_label(name, v)}{' ★' if v == e['chosen'] else ''}",
+                         "–" if demo is None else f"{100 * demo:.0f} %",
+                         "–" if rs is None else f"{format(100 * rs, rs_fmt)} %", *cells(e, k)])
+    return rows
+
+
+def _median_max(x, scale: float = 1.0, fmt: str = ".2f") -> str:
+    """``[median, max]`` (or ``[median, min]``) as "median [max]"; "–" for none."""
+    return "–" if x is None else f"{format(scale * x[0], fmt)} [{format(scale * x[1], fmt)}]"
+
+
 def ablation(d: dict[str, Any]) -> str:
     """Each departure's grid: success over the seeds, and the cost in first impact phase and peak input."""
     a = d["ablation"]
-    rows = []
-    for name, e in a["departures"].items():
-        for v in e["values"]:
-            k = str(v)
-            ph, pk = e["first_impact_phase_s"].get(k), e["peak_input_N"].get(k)
-            star = " ★" if v == e["chosen"] else ""
-            demo, rs = e["demo_success"].get(k), e["rs_success"].get(k)
-            from impact_lfd.ablation import value_label
 
-            unit = f" [{e['unit']}]" if e["unit"] else ""
-            fn = e.get("min_normal_force_after_ramp_N")
-            fn_k = None if fn is None else fn.get(k)
-            rows.append([f"{name}{unit}", f"{value_label(name, v)}{star}",
-                         "–" if demo is None else f"{100 * demo:.0f} %", "–" if rs is None else f"{100 * rs:.1f} %",
-                         "–" if ph is None else f"{1e3 * ph[0]:.0f} [{1e3 * ph[1]:.0f}]",
-                         "–" if pk is None else f"{pk[0]:.0f} [{pk[1]:.0f}]",
-                         "not recorded" if fn is None else ("–" if fn_k is None else f"{fn_k[0]:.1f} [{fn_k[1]:.1f}]")])
+    def cells(e: dict[str, Any], k: str) -> list[str]:
+        fn = e.get("min_normal_force_after_ramp_N")
+        return [_median_max(e["first_impact_phase_s"].get(k), 1e3, ".0f"), _median_max(e["peak_input_N"].get(k),
+                fmt=".0f"), "not recorded" if fn is None else _median_max(fn.get(k), fmt=".1f")]
+
+    rows = _grid_rows(a, cells, ".1f")
     out = _table(["departure", "value", f"demonstrations ok, seeds {_seeds(a)}", "RS runs ok",
                   "first impact phase, median [max] ms", "peak input, median [max] N",
                   "RS min f_N after the ramp, median [min] N"], rows)
@@ -1004,25 +1016,17 @@ def dual_panda_ablation(d: dict[str, Any]) -> str:
     """Each dual-Panda departure's grid: success over the seeds and the cost in impact phase, torque rate and
     slip while held; the failures by kind."""
     a = d["dual_panda_ablation"]
-    rows = []
-    for name, e in a["departures"].items():
-        for v in e["values"]:
-            k = str(v)
-            demo, rs = e["demo_success"].get(k), e["rs_success"].get(k)
-            unit = f" [{e['unit']}]" if e["unit"] else ""
 
-            def mm(key, scale=1.0, fmt=".2f", e=e, k=k):
-                x = e[key].get(k)
-                return "–" if x is None else f"{format(scale * x[0], fmt)} [{format(scale * x[1], fmt)}]"
+    def cells(e: dict[str, Any], k: str) -> list[str]:
+        kinds: dict[str, int] = {}
+        for f in e["failures"].get(k) or []:
+            sc, kind = _failure_kind(f)
+            kinds[f"{kind} in {sc}"] = kinds.get(f"{kind} in {sc}", 0) + 1
+        return [_median_max(e["first_impact_phase_s"].get(k), 1e3, ".0f"),
+                _median_max(e["peak_torque_rate_Nm_per_ms"].get(k)), _median_max(e["slip_mm"].get(k)),
+                "; ".join(f"{kd} ({n})" for kd, n in kinds.items()) or "–"]
 
-            kinds: dict[str, int] = {}
-            for f in e["failures"].get(k) or []:
-                sc, kind = _failure_kind(f)
-                kinds[f"{kind} in {sc}"] = kinds.get(f"{kind} in {sc}", 0) + 1
-            rows.append([f"{name}{unit}", f"{v}{' ★' if v == e['chosen'] else ''}",
-                         "–" if demo is None else f"{100 * demo:.0f} %", "–" if rs is None else f"{100 * rs:.0f} %",
-                         mm("first_impact_phase_s", 1e3, ".0f"), mm("peak_torque_rate_Nm_per_ms"), mm("slip_mm"),
-                         "; ".join(f"{kd} ({n})" for kd, n in kinds.items()) or "–"])
+    rows = _grid_rows(a, cells, ".0f")
     return _table(["departure", "value", f"demonstrations ok, seeds {_seeds(a)}",
                    f"RS runs ok ({len(a['scenarios'])} scenarios)", "impact phase, median [max] ms",
                    "peak torque rate, median [max] N m/ms", "slip while held, median [max] mm", "failures"], rows)

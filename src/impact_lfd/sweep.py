@@ -233,21 +233,17 @@ class SweepTask:
     detectors: bool = True
 
 
-#: the planar task's
-PLANAR = SweepTask("planar", run_job, None, DEFAULT_CONTROLLERS)
+#: the planar task's (as every task module holds its ``SWEEP_TASK``)
+SWEEP_TASK = SweepTask("planar", run_job, None, DEFAULT_CONTROLLERS)
 #: the tasks a sweep runs -> the module holding its :class:`SweepTask` as ``SWEEP_TASK`` (planar: this one)
 SWEEP_TASKS = {"planar": __name__, "dual_panda": "impact_lfd.dual_panda.perturbations"}
 
 
 def sweep_task(name: str) -> SweepTask:
     """The :class:`SweepTask` of ``name`` (:data:`SWEEP_TASKS`)."""
-    if name not in SWEEP_TASKS:
-        raise InputError(f"unknown task {name!r}; the sweep runs: {', '.join(SWEEP_TASKS)}")
-    if name == "planar":
-        return PLANAR
-    import importlib
+    from impact_lfd.registry import task_part
 
-    return importlib.import_module(SWEEP_TASKS[name]).SWEEP_TASK
+    return task_part(SWEEP_TASKS, name, "SWEEP_TASK", "the sweep runs")
 
 
 #: what a rerun must match, and the value a config written before the key existed had

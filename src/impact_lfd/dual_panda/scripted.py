@@ -30,7 +30,7 @@ from impact_lfd.state import State
 
 __all__ = ["nominal_plate_rotations", "plate_targets", "ScriptedReference", "initial_state", "run_scripted",
            "ScriptedRun", "box_via_points", "task_duration", "evaluate_success", "SUCCESS_HEIGHT_TOL",
-           "REST_WINDOW"]
+           "REST_WINDOW", "plates_in_box_frame"]
 
 #: tolerance of the box bottom against the shelf top in the success check [m] (the planar task's)
 SUCCESS_HEIGHT_TOL = 2e-3
@@ -369,26 +369,32 @@ def impact_metrics(run: ScriptedRun, params: DualPandaParams) -> dict:
     return out
 
 
-def slip_mm(run: ScriptedRun, robot: PandaRobot, held: np.ndarray) -> tuple[float, float]:
-    """Largest drift [mm] of each plate's contact-face centre in the box frame over the held samples.
-
-    Returns (tangential, normal): the drift in the plate's plane (slip) and along its normal (the soft
-    contacts' change of penetration with the force).
-    """
+def plates_in_box_frame(run: ScriptedRun, robot: PandaRobot, idx) -> tuple[np.ndarray, np.ndarray]:
+    """Each plate's contact-face centre (n, 2, 3) [m] and orientation (n, 2, 3, 3) in the box frame at the
+    samples ``idx`` of ``run`` (``robot``'s data is overwritten)."""
     import mujoco
 
     m, d = robot.model, robot.data
-    idx = np.flatnonzero(held)
-    pts, normals = [], []
+    pts, rots = [], []
     for i in idx:
         d.qpos[:] = run.q[i]
         mujoco.mj_kinematics(m, d)
         Rb = d.xmat[robot.box_body].reshape(3, 3)
         pb = d.xpos[robot.box_body]
         pts.append([Rb.T @ (d.site_xpos[s] - pb) for s in robot.sites])
-        normals.append([Rb.T @ d.site_xmat[s].reshape(3, 3)[:, 2] for s in robot.sites])
-    drift = np.array(pts) - np.array(pts)[0]             # (n, 2, 3)
-    n0 = np.array(normals)[0]                             # (2, 3)
+        rots.append([Rb.T @ d.site_xmat[s].reshape(3, 3) for s in robot.sites])
+    return np.array(pts).reshape(-1, 2, 3), np.array(rots).reshape(-1, 2, 3, 3)
+
+
+def slip_mm(run: ScriptedRun, robot: PandaRobot, held: np.ndarray) -> tuple[float, float]:
+    """Largest drift [mm] of each plate's contact-face centre in the box frame over the held samples.
+
+    Returns (tangential, normal): the drift in the plate's plane (slip) and along its normal (the soft
+    contacts' change of penetration with the force).
+    """
+    pts, rots = plates_in_box_frame(run, robot, np.flatnonzero(held))
+    drift = pts - pts[0]                                  # (n, 2, 3)
+    n0 = rots[0, :, :, 2]                                 # (2, 3): the plates' normals
     along = np.einsum("tkj,kj->tk", drift, n0)
     tang = drift - along[:, :, None] * n0[None]
     return 1e3 * float(np.linalg.norm(tang, axis=2).max()), 1e3 * float(np.abs(along).max())
