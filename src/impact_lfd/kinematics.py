@@ -24,6 +24,26 @@ def R_AB(theta: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
+#: (theta, R_AB(theta)) of the last :func:`R_AB_step` call (one tuple: replaced atomically)
+_R_LAST: tuple[float, np.ndarray | None] = (math.nan, None)
+
+
+def R_AB_step(theta: float) -> np.ndarray:
+    """:func:`R_AB` of a scalar angle, read-only and reused while the angle stays the same.
+
+    The control loop asks for the rotation at one angle several times a step (the contact readout, the
+    loop terms of the lifting QP); the same bytes as ``R_AB(theta)``. A zero angle is never reused (the
+    sign of a zero sine follows the sign of the zero).
+    """
+    last = _R_LAST
+    if theta == last[0] and theta != 0.0:
+        return last[1]
+    R = R_AB(theta)
+    R.setflags(write=False)
+    globals()["_R_LAST"] = (theta, R)
+    return R
+
+
 def corner_body_coords(model: ModelParams) -> np.ndarray:
     """Box-frame coordinates of the bottom corners p_3 (left), p_4 (right), shape (2, 2)."""
     w, h = model.w_b, model.h_b

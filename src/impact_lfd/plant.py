@@ -20,12 +20,21 @@ import mujoco
 import numpy as np
 
 from impact_lfd.errors import ParameterError, SimulationDiverged
-from impact_lfd.kinematics import R_AB, contact_geometry
+from impact_lfd.kinematics import R_AB_step, contact_geometry
 from impact_lfd.model import ACTUATOR_NAMES, build_model, dof_adr, qpos_adr
 from impact_lfd.params import Params
 from impact_lfd.state import BOX, NQ, THETA, Contacts, Plant, State, check_box_force, check_input
 
 _SKIP_VEL = mujoco.mjtStage.mjSTAGE_VEL
+
+
+def _as_slices(qadr: np.ndarray, vadr: np.ndarray) -> tuple[slice, slice] | None:
+    """(qpos slice, qvel slice) when both address lists are consecutive runs, else None."""
+    def run(a):
+        a = np.asarray(a)
+        return slice(int(a[0]), int(a[0]) + len(a)) if np.array_equal(a, np.arange(a[0], a[0] + len(a))) else None
+    qs, vs = run(qadr), run(vadr)
+    return None if qs is None or vs is None else (qs, vs)
 
 
 class MujocoPlant(Plant):
@@ -51,6 +60,8 @@ class MujocoPlant(Plant):
         self._qadr = qpos_adr(self.model)
         self._vadr = dof_adr(self.model)
         self._vadr_box = self._vadr[BOX]
+        # slices for the thesis-order state when the model's joints are contiguous and in that order
+        self._q_slices = _as_slices(self._qadr, self._vadr)
         self._act = np.array([mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, n)
                               for n in ACTUATOR_NAMES])
         m = self.model
@@ -150,8 +161,13 @@ class MujocoPlant(Plant):
 
     def read_state(self, q_out: np.ndarray, qd_out: np.ndarray) -> float:
         d = self.data
-        np.take(d.qpos, self._qadr, out=q_out)
-        np.take(d.qvel, self._vadr, out=qd_out)
+        if self._q_slices is not None:                  # the joints in thesis order: plain copies
+            qs, vs = self._q_slices
+            q_out[:] = self._qpos[qs]
+            qd_out[:] = self._qvel[vs]
+        else:
+            np.take(d.qpos, self._qadr, out=q_out)
+            np.take(d.qvel, self._vadr, out=qd_out)
         return float(d.time)
 
     def contacts(self) -> Contacts:
@@ -166,8 +182,13 @@ class MujocoPlant(Plant):
             # contacts and forces consistent with the current qpos/qvel and ctrl
             mujoco.mj_forward(m, d)
             self._fresh = True
-        q = d.qpos[self._qadr].tolist()
-        qd = d.qvel[self._vadr].tolist()
+        if self._q_slices is not None:
+            qs, vs = self._q_slices
+            q = self._qpos[qs].tolist()
+            qd = self._qvel[vs].tolist()
+        else:
+            q = d.qpos[self._qadr].tolist()
+            qd = d.qvel[self._vadr].tolist()
         mp = self.params.model
         delta, delta_dot, on3, on4, al1, al2 = contact_geometry(q, qd, mp)
         lam_N = [0.0, 0.0, 0.0, 0.0]
@@ -175,31 +196,30 @@ class MujocoPlant(Plant):
         ncon = d.ncon
         if ncon:
             con = d.contact
-            geom = con.geom[:ncon].tolist()
-            adr = con.efc_address[:ncon].tolist()
-            dims = con.dim[:ncon].tolist()
+            geom = con.geom.tolist()
+            adr = con.efc_address.tolist()
             elliptic = self._elliptic
-            f6 = np.zeros(6)
-            frames = con.frame[:ncon]
-            pos = con.pos[:ncon].tolist()
+            dims = con.dim.tolist() if elliptic else None
+            frames = con.frame.reshape(ncon, 3, 3)
+            pos = None
             efc = d.efc_force
-            R = R_AB(d.qpos[self._qadr[THETA]])
-            Rt = R.T
-            xb, yb = q[0], q[1]
+            Rt = R_AB_step(q[THETA]).T
             box, ee1, ee2, surf = self._box_geom, self._ee_geoms[0], self._ee_geoms[1], self._surface_geoms
             for k in range(ncon):
                 g1, g2 = geom[k]
                 if g2 != box or adr[k] < 0:          # not on the box, or not an active constraint
                     continue
                 if elliptic:                         # the contact-frame force, as mj_contactForce copies it
-                    f = efc[adr[k]:adr[k] + 3] if dims[k] >= 3 else np.array([efc[adr[k]], 0.0, 0.0])
+                    a = adr[k]
+                    f = efc[a:a + 3] if dims[k] >= 3 else np.array([efc[a], 0.0, 0.0])
                 else:                                # pyramidal: let MuJoCo convert
+                    f6 = np.zeros(6)
                     mujoco.mj_contactForce(m, d, k, f6)
                     f = f6[:3]
                 # force on the box in world 3-D: frame^T f; the thesis plane (x, y) is MuJoCo's (x, z).
                 # The 3 x 3 and 2 x 2 products stay numpy's (BLAS) so that the forces round as they
                 # always have: the demonstrations' force ramp starts from them.
-                F = frames[k].reshape(3, 3).T @ f
+                F = frames[k].T @ f
                 Fa = np.array([F[0], F[2]])
                 if g1 == ee1:                        # (4-3): ^B lambda_1 = R^T F = [lambda_N1, lambda_T1]
                     Fb = (Rt @ Fa).tolist()
@@ -210,7 +230,9 @@ class MujocoPlant(Plant):
                     lam_N[1] += -Fb[0]
                     lam_T[1] += Fb[1]
                 elif g1 in surf:                     # (4-8): ^A lambda = [-lambda_T, lambda_N]
-                    pb = Rt @ np.array([pos[k][0] - xb, pos[k][2] - yb])
+                    if pos is None:
+                        pos = con.pos.tolist()
+                    pb = Rt @ np.array([pos[k][0] - q[0], pos[k][2] - q[1]])
                     idx = 2 if pb[0] < 0 else 3
                     lam_N[idx] += float(Fa[1])
                     lam_T[idx] += float(-Fa[0])

@@ -20,11 +20,11 @@ import math
 
 import numpy as np
 
-from impact_lfd.kinematics import R_AB
+from impact_lfd.kinematics import R_AB_step
 from impact_lfd.params import Params
 from impact_lfd.state import BOX, BOX_POS, EE, EE1, EE2, NQ, NU, THETA
 
-__all__ = ["ControlContext", "PlanarModel", "contact_jacobian", "smooth_step"]
+__all__ = ["ControlContext", "PlanarModel", "contact_jacobian", "contact_jacobian_into", "smooth_step"]
 
 
 def smooth_step(t: float, t0: float, delta: float) -> float:
@@ -58,7 +58,23 @@ def contact_jacobian(q: np.ndarray, r: np.ndarray | None = None) -> tuple[np.nda
         r: shape (2, 2), rows ``^B p_1``, ``^B p_2`` (the box-fixed points that
             coincide with the end effectors now) [m].
     """
-    xb, yb, th, x1, y1, x2, y2 = q.tolist()
+    Jc, r_out = np.zeros((4, NQ)), np.zeros((2, 2))
+    contact_jacobian_into(Jc, r_out, q.tolist(), r)
+    return Jc, r_out
+
+
+#: flat indices in the (4, 7) J_c of its 20 entries that are not always zero, in the order
+#: :func:`contact_jacobian_into` writes them
+_JC_NONZERO = np.array([row * NQ + col for row, cols in enumerate(((0, 1, 2, 3, 4), (0, 1, 2, 3, 4), (0, 1, 2, 5, 6),
+                                                                   (0, 1, 2, 5, 6))) for col in cols])
+
+
+def contact_jacobian_into(Jc: np.ndarray, r_out: np.ndarray, q, r=None) -> None:
+    """:func:`contact_jacobian` written into ``Jc`` (4, 7) and ``r_out`` (2, 2); ``q`` a sequence of 7 floats.
+
+    The entries of ``Jc`` that are always zero are not written (``Jc`` starts as zeros).
+    """
+    xb, yb, th, x1, y1, x2, y2 = q
     c, s = math.cos(th), math.sin(th)
     if r is None:
         d1x, d1y, d2x, d2y = x1 - xb, y1 - yb, x2 - xb, y2 - yb
@@ -68,13 +84,11 @@ def contact_jacobian(q: np.ndarray, r: np.ndarray | None = None) -> tuple[np.nda
         (r1x, r1y), (r2x, r2y) = np.asarray(r, dtype=float).tolist()
     # columns x_b, y_b, theta_b, x_1, y_1, x_2, y_2: R^T (J_z1 - J_z2) = [R^T, S r_z, -R^T at EE z]
     # with S r = [-r_y, r_x]; the lambda_N2 row times -1 (D_2)
-    Jc = np.array([
-        [c, s, -r1y, -c, -s, 0.0, 0.0],
-        [-s, c, r1x, s, -c, 0.0, 0.0],
-        [-c, -s, r2y, 0.0, 0.0, c, s],
-        [-s, c, r2x, 0.0, 0.0, s, -c],
-    ])
-    return Jc, np.array([[r1x, r1y], [r2x, r2y]])
+    Jc.flat[_JC_NONZERO] = (c, s, -r1y, -c, -s,
+                            -s, c, r1x, s, -c,
+                            -c, -s, r2y, c, s,
+                            -s, c, r2x, s, -c)
+    r_out.flat[:] = (r1x, r1y, r2x, r2y)
 
 
 class ControlContext:
@@ -182,16 +196,15 @@ class PlanarModel:
     def update_grasp(self, ctx: ControlContext) -> None:
         """The grasp's contact kinematics at ctx.q, ctx.qd: J_c and r (4-20), the loop terms (4-19)."""
         q, qd = ctx.q, ctx.qd
+        ql_ = q.tolist()
         if self.loop_at_grasp:
             # (4-19): "the location of the end effectors and their initial location on the box"
             if ctx.r_grasp is None:
                 ctx.r_grasp = contact_jacobian(q)[1]
-            Jc, r = contact_jacobian(q, ctx.r_grasp)
+            contact_jacobian_into(ctx.Jc, ctx.r, ql_, ctx.r_grasp)
         else:
-            Jc, r = contact_jacobian(q)
-        ctx.Jc = Jc
-        ctx.r = r
-        (r1x, r1y), (r2x, r2y) = r.tolist()
+            contact_jacobian_into(ctx.Jc, ctx.r, ql_)
+        (r1x, r1y), (r2x, r2y) = ctx.r.tolist()
         w2 = float(qd[THETA]) ** 2             # pow, not w * w: they differ in the last bit at times
         lr = ctx.loop_rhs
         lr[0], lr[1], lr[2], lr[3] = w2 * r1x, w2 * r1y, -w2 * r2x, w2 * r2y
@@ -201,6 +214,6 @@ class PlanarModel:
         # the batched matmul, which rounds as kinematics.box_point_velocity does, bit for bit
         W = self._W
         W[0, 0, 0], W[0, 1, 0], W[1, 0, 0], W[1, 1, 0] = -r1y, r1x, -r2y, r2x
-        V = qd[BOX_POS] + qd[THETA] * np.matmul(R_AB(q[THETA]), W)[:, :, 0]
+        V = qd[BOX_POS] + qd[THETA] * np.matmul(R_AB_step(float(q[THETA])), W)[:, :, 0]
         ql[EE1] = V[0]
         ql[EE2] = V[1]
