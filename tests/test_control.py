@@ -496,3 +496,53 @@ def test_unknown_loop_point_is_refused():
 
     with pytest.raises(ParameterError, match="loop_point"):
         Departures(loop_point="initial")
+
+
+def test_step_timer_with_and_without_parts_leaves_the_log_unchanged(seed0_model):
+    """Timing a rollout changes nothing in it; ``parts=False`` files each step's total and no part."""
+    from impact_lfd.control.controllers import StepTimer
+    from impact_lfd.execution import make_controller, scenario_setup
+    from impact_lfd.log import FREE, LIFT
+    from impact_lfd.plant import MujocoPlant
+    from impact_lfd.rollout import rollout
+
+    p = Params()
+    setup = scenario_setup("nominal", seed0_model.provenance["task"], seed0_model.reference(), p)
+    logs, timers = [], [None, StepTimer(), StepTimer(parts=False)]
+    for timer in timers:
+        logs.append(rollout(MujocoPlant(p), make_controller("rs", seed0_model, p), p, setup.q0, timer=timer))
+    for lg in logs[1:]:
+        for k in lg.ARRAYS:
+            np.testing.assert_array_equal(getattr(lg, k), getattr(logs[0], k))
+    with_parts, totals = timers[1], timers[2]
+    assert len(with_parts.steps) == len(totals.steps) == len(logs[0]) - 1
+    assert {"readout", "reference", "qp_build", "qp_solve", "physics"} <= set(with_parts.parts)
+    assert totals.parts == {} and all(not parts for _, _, parts in totals.steps)
+    for mode in (FREE, LIFT):
+        row = totals.by_mode(mode)
+        assert row["steps"] > 100 and row["median"] > 0 and set(row) == {"median", "other", "steps"}
+
+
+def test_rotation_of_a_step_is_the_same_bytes_and_read_only():
+    from impact_lfd.kinematics import R_AB_step
+
+    for th in (0.3, 0.3, -1e-3, 0.0, -0.0, 0.3):
+        R = R_AB_step(th)
+        assert R.tobytes() == R_AB(th).tobytes() and not R.flags.writeable
+        assert math.copysign(1.0, R[1, 0]) == math.copysign(1.0, R_AB(th)[1, 0])   # the sign of a zero sine
+    assert R_AB_step(0.3) is R_AB_step(0.3)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_contact_jacobian_into_fills_what_contact_jacobian_returns(seed):
+    from impact_lfd.control.context import contact_jacobian_into
+
+    q, _ = random_state(seed)
+    Jc, r = np.full((4, NQ), 0.0), np.full((2, 2), np.nan)
+    contact_jacobian_into(Jc, r, q.tolist())
+    J0, r0 = Q.contact_jacobian(q)
+    assert Jc.tobytes() == J0.tobytes() and r.tobytes() == r0.tobytes()
+    rg = r0 + 0.01
+    contact_jacobian_into(Jc, r, q.tolist(), rg)
+    J1, r1 = Q.contact_jacobian(q, rg)
+    assert Jc.tobytes() == J1.tobytes() and r.tobytes() == r1.tobytes()

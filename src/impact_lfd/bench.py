@@ -4,11 +4,16 @@ Every figure is a median over repeated runs, measured in one process so
 that ratios are side by side:
 
 * ``step_us``: per mode (free motion, lifting), the median step of an RS
-  execution of ``nominal`` and its parts (physics = ``mj_step`` x substeps,
-  readout = state and contacts, reference, qp_build, qp_solve, other);
-* ``floor_us``: the same run's floor: the bare ``mj_step`` x substeps on the
-  states the rollout visited, plus the bare solver ``update`` + ``solve`` on
-  the QP matrices the loop built at those steps;
+  execution of ``nominal`` (``median``: only each step's total timed) and the
+  medians of its parts in a run that times them (physics = ``mj_step`` x
+  substeps, readout = state and contacts, reference, qp_build, qp_solve, other;
+  ``median_parts_timed`` that run's step, the timing's own cost included);
+* ``floor_us``: the floor, measured right after each repeat's untimed run: the
+  bare ``mj_step`` x substeps on the states the rollout visited, plus the bare
+  solver ``update`` + ``solve`` on the QP matrices the loop built at those
+  steps (medians over the repeats); ``step_over_floor`` is the median over the
+  repeats of each repeat's step / floor, so that a drift of the machine's speed
+  between repeats cancels;
 * ``rollout_s``: one RS execution's rollout on MuJoCo and on the ODE plant;
 * ``realtime_factor_mujoco``: simulated time / wall time of the MuJoCo rollout, cold (the ProMP memo of
   :mod:`impact_lfd.promp` cleared, as for a model's first execution); ``rollout_warm_s`` and
@@ -217,6 +222,8 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
     from impact_lfd.registry import PLANTS
 
     wall["mujoco_warm"] = []
+    totals: dict[str, list[float]] = {k: [] for k in MODES}
+    floors: list[dict[str, dict[str, float]]] = []
     for _ in range(reps):
         # cold: a first execution of the model, every reference evaluated (promp's memo cleared)
         clear_memo()
@@ -225,6 +232,18 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
         log = rollout(PLANTS.get("mujoco")(params), ctrl, params, setup.q0, timer=timer)
         for k, mode in MODES.items():
             per_mode[k].append(timer.by_mode(mode))
+        # the same execution with only each step's total timed (timing the parts costs a few us a step),
+        # and the floor on its states right after it: one step / floor ratio per repeat
+        clear_memo()
+        timer = StepTimer(parts=False)
+        log = rollout(PLANTS.get("mujoco")(params), make_controller("rs", model, params, solver), params, setup.q0,
+                      timer=timer)
+        for k, mode in MODES.items():
+            row = timer.by_mode(mode)
+            if row:
+                totals[k].append(row["median"])
+        floors.append(_floor(log, params, make_controller("rs", model, params, solver),
+                             n_states=60 if quick else 200))
         clear_memo()
         ctrl = make_controller("rs", model, params, solver)
         plant = PLANTS.get("mujoco")(params)
@@ -239,8 +258,13 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
         wall["mujoco_warm"].append(time.perf_counter() - t0)
     step_us = {k: {p: _median([r[p] for r in rows if p in r]) * (1 if p == "steps" else 1e6)
                    for p in rows[0]} for k, rows in per_mode.items() if rows and rows[0]}
-    say("floor ...")
-    floor = _floor(log, params, make_controller("rs", model, params, solver), n_states=60 if quick else 200)
+    for k, st in step_us.items():
+        # "median": the step untimed inside (totals only); the parts and "other" come from the timed run
+        st["median_parts_timed"] = st["median"]
+        st["median"] = _median(totals[k]) * 1e6
+    floor = {k: {p: _median([f[k][p] for f in floors]) for p in floors[0][k]} for k in floors[0]}
+    ratio = {k: _median([tot * 1e6 / f[k]["total"] for tot, f in zip(totals[k], floors, strict=True)])
+             for k in floor if k in step_us}
     say("ODE rollout ...")
     for _ in range(1 if quick else 3):
         clear_memo()
@@ -253,7 +277,8 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
         "step_us": step_us,
         "floor_us": {k: v["total"] for k, v in floor.items()},
         "floor_parts_us": floor,
-        "step_over_floor": {k: step_us[k]["median"] / floor[k]["total"] for k in floor if k in step_us},
+        # the median over the repeats of each repeat's step / floor (both measured back to back)
+        "step_over_floor": ratio,
         "rollout_s": {"mujoco": _median(wall["mujoco"]), "ode": _median(wall["ode"]),
                       "ode_over_mujoco": _median(wall["ode"]) / _median(wall["mujoco"])},
         "realtime_factor_mujoco": sim_t / _median(wall["mujoco"]),

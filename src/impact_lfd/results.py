@@ -687,8 +687,10 @@ def speed(d: dict[str, Any]) -> str:
         st, fl = b["step_us"][mode], b["floor_us"][mode]
         parts = ", ".join(f"{k} {_f(st.get(k), '.0f')}" for k in ("physics", "readout", "reference", "qp_build",
                                                                   "qp_solve", "other"))
-        rows.append([mode.replace("_", " "), _f(st["median"], ".0f"), _f(fl, ".0f"),
-                     _f(st["median"] / fl, ".2f") + "×", parts])
+        if "median_parts_timed" in st:          # newer records: the parts come from a run that times them
+            parts = f"{parts} (that run's step {_f(st['median_parts_timed'], '.0f')})"
+        ratio = (b.get("step_over_floor") or {}).get(mode, st["median"] / fl)
+        rows.append([mode.replace("_", " "), _f(st["median"], ".0f"), _f(fl, ".0f"), _f(ratio, ".2f") + "×", parts])
     out = _table(["control step", "median [µs]", "floor [µs]", "step / floor", "parts [µs]"], rows)
     r, w = b["rollout_s"], b["workers"]
     rep = b.get("reproduce_no_video_s")

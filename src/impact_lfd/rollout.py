@@ -96,7 +96,8 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
         detector: the impact detector (:class:`~impact_lfd.detectors.ImpactDetector`;
             default the ``contact`` detector); it is reset first.
         timer: a :class:`~impact_lfd.control.controllers.StepTimer` to time the
-            parts of each step (physics, readout, reference, qp_build, qp_solve);
+            parts of each step (physics, readout, reference, qp_build, qp_solve),
+            or with ``parts=False`` each step's total only (two clock reads a step);
             None (default) times nothing.
     """
     from impact_lfd.registry import DETECTORS
@@ -111,7 +112,8 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
     detector = DETECTORS.get("contact")(params) if detector is None else detector
     detector.reset()
     controller.reset()
-    controller.timer = timer
+    parts = timer is not None and getattr(timer, "time_parts", True)
+    controller.timer = timer if parts else None
     robot = getattr(controller, "robot", None)
     if robot is None:
         from impact_lfd.control.context import PlanarModel
@@ -133,7 +135,7 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
             t_step = t0
             t = plant.read_state(q, qd)
             c = plant.contacts()
-            if timer is not None:
+            if parts:
                 timer.add("readout", pc() - t0)
             B.T[n] = t
             B.LN[n], B.LT[n], B.DE[n] = c.lambda_N, c.lambda_T, c.delta
@@ -168,7 +170,8 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
                 t0 = pc()
                 plant.step(u, f_box)
                 t1 = pc()
-                timer.add("physics", t1 - t0)
+                if parts:
+                    timer.add("physics", t1 - t0)
                 timer.end_step(mode, t1 - t_step)
             else:
                 plant.step(u, f_box)

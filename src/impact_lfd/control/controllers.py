@@ -312,9 +312,15 @@ class StepTimer:
     ``qp_build``, ``qp_solve``, ``physics``) and closes it with
     :meth:`end_step`, which files the step's parts and its total under the
     step's mode; :meth:`by_mode` gives per-mode medians.
+
+    Timing the parts costs time itself (about ten clock reads and list appends a
+    step): with ``parts=False`` the rollout reads the clock only at a step's start
+    and end, and files the totals alone, which is what a step costs untimed.
     """
 
-    def __init__(self):
+    def __init__(self, parts: bool = True):
+        #: whether the rollout and the controller time each part (else only each step's total)
+        self.time_parts = bool(parts)
         self.parts: dict[str, list[float]] = {}
         self._step: dict[str, float] = {}
         self.steps: list[tuple[tuple[int, int], float, dict[str, float]]] = []

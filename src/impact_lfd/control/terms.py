@@ -113,6 +113,11 @@ def _selection(layout: Layout, index: Sequence[int] | slice) -> np.ndarray:
     return J
 
 
+def _floats(a) -> list[float]:
+    """A vector as a list of floats (an array's ``tolist()``)."""
+    return a.tolist() if type(a) is np.ndarray and a.dtype == np.float64 else np.asarray(a, dtype=float).tolist()
+
+
 def _frozen(a) -> np.ndarray:
     a = np.array(a, dtype=float)
     a.setflags(write=False)
@@ -155,10 +160,15 @@ class AccelerationTask:
         return self.ref_pos - ctx.q[self.coords], self.ref_vel - ctx.qd[self.coords]
 
     def write(self, ctx, c: np.ndarray) -> None:
-        """Write ``c[index] = -2 w gdd_des``; the other entries of c are left alone."""
-        a = desired_acceleration(ctx.q[self.coords], ctx.qd[self.coords], self.ref_pos, self.ref_vel,
-                                 self.ref_acc, self.kp, self.kd)
-        np.multiply(a, -2.0 * self.weight, out=c[self.index])
+        """Write ``c[index] = -2 w gdd_des``; the other entries of c are left alone.
+
+        :func:`desired_acceleration` per coordinate on floats: each operation rounds as numpy's
+        element-wise one does (the same bytes), without the small arrays' overhead.
+        """
+        kp, kd, k = self.kp, self.kd, -2.0 * self.weight
+        c[self.index] = [(ra + kp * (rp - p) + kd * (rv - v)) * k for p, v, rp, rv, ra in zip(
+            ctx.q[self.coords].tolist(), ctx.qd[self.coords].tolist(), _floats(self.ref_pos),
+            _floats(self.ref_vel), _floats(self.ref_acc), strict=True)]
 
     def objective(self, ctx) -> Objective:
         c = np.zeros(self.n)
