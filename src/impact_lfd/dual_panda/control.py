@@ -137,7 +137,13 @@ def lifting_qp(params: DualPandaParams, robot: PandaRobot) -> ModeQP:
     posture, cons = _common(params, robot, L, "qdd_arms")
     eqs = [LiftDynamics(L, robot, 0.0, robot.arms), KinematicLoops(L, c.loop_kd, rows=12)]
     cone = WrenchCone(L, "lam", 2, c.mu_assumed, sc.plate_half, c.cop_margin, c.torsion, c.lambda_min)
-    return ModeQP("lifting", L, [box, force, posture], [*eqs, cone, *cons], c.w_reg)
+    tasks = [box, force, posture]
+    if c.w_moment > 0:
+        # the plates' moments (lambda entries 3..5 of each 6-D wrench) towards 0 (PandaControllerParams.w_moment)
+        moments = ForceTask("plate_moments", L, [lam0 + 6 * k + j for k in range(2) for j in (3, 4, 5)], c.w_moment)
+        moments.set_target(0.0)
+        tasks.append(moments)
+    return ModeQP("lifting", L, tasks, [*eqs, cone, *cons], c.w_reg)
 
 
 def impact_feedforward(ctx, robot: PandaRobot, params: DualPandaParams, shelf: bool = False) -> np.ndarray:

@@ -107,6 +107,11 @@ class PandaControllerParams(_Validated):
     kp_posture: float = 25.0
     kd_posture: float = 10.0
     w_force: float = 1e-3               # normal-force task of lifting
+    #: lifting: a cost pulling each plate's three moments towards 0 (0: none). Without it the Tikhonov term
+    #: lets the QP use the plates' moments, internal to the grasp, to save joint torque: they sit at the
+    #: wrench cone's centre-of-pressure and torsion limits, and a plate tips onto a corner when the real
+    #: normal force dips below the commanded one after the grasp (issue 16)
+    w_moment: float = 0.0
     w_reg: float = 1e-7                 # Tikhonov term on every variable (keeps P positive definite)
     squeeze: float = 30.0               # impact-phase feedforward along the plate normal [N] (15 N rebounds)
     lambda_ref: float = 30.0            # lifting normal-force reference per plate [N]
@@ -137,7 +142,7 @@ class PandaControllerParams(_Validated):
                  "torque_rate", "grasp_settle", "grasp_force_max", "place_settle", "place_force_frac", "release_gap",
                  "t_release")
     _nonneg = ("w_posture", "kp_posture", "kd_posture", "squeeze", "lambda_ref", "torsion", "loop_kd",
-               "contact_force_min")
+               "contact_force_min", "w_moment")
 
 
 @dataclass(frozen=True)
