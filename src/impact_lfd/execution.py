@@ -80,8 +80,16 @@ def tracking_error(log: RolloutLog, controller, *, angle: bool = False
         instead (NaN elsewhere). NaN wherever the controller feeds back no
         error (the impact phases of RS and ``classical``, after ``placed``).
     """
+    t, ep, ev, ea, ew = tracking_errors(log, controller)
+    return (t, ea, ew) if angle else (t, ep, ev)
+
+
+def tracking_errors(log: RolloutLog, controller) -> tuple[np.ndarray, ...]:
+    """Both of :func:`tracking_error`'s answers from one evaluation of the references:
+    (t, e_pos, e_vel, e_angle, e_angle_rate)."""
     n = len(log)
     ep, ev = np.full(n, np.nan), np.full(n, np.nan)
+    ea, ew = np.full(n, np.nan), np.full(n, np.nan)
     grasped = ee_grasp_mask(log, controller.params)
     # one reference evaluation per run of samples that share (mode, grasped): arrays of times
     key = np.column_stack([log.mode, grasped]) if n else np.zeros((0, 3), dtype=np.int64)
@@ -92,17 +100,12 @@ def tracking_error(log: RolloutLog, controller, *, angle: bool = False
         if ref is None:
             continue
         ee_task = ref[0].shape[1] == 4      # end-effector tasks: x_1, y_1, x_2, y_2; box tasks: 3
-        if angle and ee_task:
-            continue
-        if ee_task:
-            idx, sl = slice(0, 4), EE
-        elif angle:
-            idx, sl = slice(2, 3), slice(THETA, THETA + 1)
-        else:
-            idx, sl = slice(0, 2), BOX_POS
-        ep[rows] = np.linalg.norm(ref[0][:, idx] - log.q[rows, sl], axis=1)
-        ev[rows] = np.linalg.norm(ref[1][:, idx] - log.qd[rows, sl], axis=1)
-    return log.t, ep, ev
+        parts = [(slice(0, 4), EE, ep, ev)] if ee_task else [(slice(0, 2), BOX_POS, ep, ev),
+                                                            (slice(2, 3), slice(THETA, THETA + 1), ea, ew)]
+        for idx, sl, e_p, e_v in parts:
+            e_p[rows] = np.linalg.norm(ref[0][:, idx] - log.q[rows, sl], axis=1)
+            e_v[rows] = np.linalg.norm(ref[1][:, idx] - log.qd[rows, sl], axis=1)
+    return log.t, ep, ev, ea, ew
 
 
 def _tracking_rows(controller, t: np.ndarray, rows: np.ndarray, mode, grasped: bool):
@@ -169,8 +172,7 @@ def impact_phase_contact(log: RolloutLog, params: Params) -> dict[str, Any]:
 
 def metrics(log: RolloutLog, controller, task: dict[str, Any], params: Params) -> dict[str, Any]:
     """Every number reported per execution (documented in the README)."""
-    t, ep, ev = tracking_error(log, controller)
-    _, ea, ew = tracking_error(log, controller, angle=True)
+    t, ep, ev, ea, ew = tracking_errors(log, controller)
 
     def _max(x, mask):
         x = x[mask & np.isfinite(x)]
