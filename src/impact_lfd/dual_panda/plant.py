@@ -59,6 +59,14 @@ class PandaContacts:
         return (self.n_plate > 0) & (self.wrench[:, 2] > f_min)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors: the same products and differences per component (so the same bytes),
+    without np.cross's broadcasting machinery, which costs several times the arithmetic."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 class DualPandaPlant(Plant):
     """Two torque-controlled Pandas, a box, a table and a shelf in MuJoCo."""
 
@@ -136,18 +144,28 @@ class DualPandaPlant(Plant):
         depth = np.zeros(2)
         f6 = self._f6
         shelf = self._support[1]
-        for k in range(d.ncon):
-            c = d.contact[k]
-            if c.efc_address < 0:
+        ncon = d.ncon
+        if ncon:
+            # each contact field read once for all contacts (a per-contact struct view costs more than
+            # the arithmetic); the per-contact products below are the same numpy calls as before
+            con = d.contact
+            geoms = con.geom.tolist()
+            adr = con.efc_address.tolist()
+            frames = con.frame
+            pos = con.pos
+            dist = con.dist.tolist()
+        box = self._box_geom
+        for k in range(ncon):
+            if adr[k] < 0:
                 continue
-            g1, g2 = int(c.geom[0]), int(c.geom[1])
-            if g2 != self._box_geom and g1 != self._box_geom:
+            g1, g2 = geoms[k]
+            if g2 != box and g1 != box:
                 continue
-            other = g1 if g2 == self._box_geom else g2
+            other = g1 if g2 == box else g2
             mujoco.mj_contactForce(m, d, k, f6)
             # force on geom2 along the frame's normal (first row); on the box
-            F = c.frame.reshape(3, 3).T @ f6[:3]
-            if g1 == self._box_geom:
+            F = frames[k].reshape(3, 3).T @ f6[:3]
+            if g1 == box:
                 F = -F
             if other in self._plate_geoms:
                 z = self._plate_geoms.index(other)
@@ -155,14 +173,14 @@ class DualPandaPlant(Plant):
                 R = d.site_xmat[sid].reshape(3, 3)
                 p = d.site_xpos[sid]
                 wrench[z, :3] += R.T @ F
-                wrench[z, 3:] += R.T @ np.cross(c.pos - p, F)
+                wrench[z, 3:] += R.T @ _cross(pos[k] - p, F)
                 n_plate[z] += 1
-                depth[z] = max(depth[z], -float(c.dist))
+                depth[z] = max(depth[z], -dist[k])
             elif other in self._support:
                 support[self._support.index(other)] += F[2]
                 if other == shelf:
                     # which bottom half: the contact point's x in the box frame
                     Rb = d.xmat[self._box_body].reshape(3, 3)
-                    xb = float(Rb[:, 0] @ (c.pos - d.xpos[self._box_body]))
+                    xb = float(Rb[:, 0] @ (pos[k] - d.xpos[self._box_body]))
                     edges[int(xb > 0.0)] += F[2]
         return PandaContacts(wrench=wrench, n_plate=n_plate, support=support, shelf_edges=edges, depth=depth)
