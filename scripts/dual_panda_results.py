@@ -35,6 +35,7 @@ import numpy as np
 
 from impact_lfd.config import apply_overrides
 from impact_lfd.dual_panda.bench import bench_dual_panda
+from impact_lfd.dual_panda.commands import params_to_dict
 from impact_lfd.dual_panda.learning import CONTROLLERS, demonstrate, learn, run_controller, run_scenario
 from impact_lfd.dual_panda.params import DualPandaParams
 from impact_lfd.dual_panda.scenarios import SCENARIOS
@@ -159,6 +160,8 @@ def main(argv=None) -> None:
            "seeds": summary, "per_seed": per_seed, "baselines": base_summary, "scenarios_seed0": scen0,
            "bench": {k: v for k, v in bench_dual_panda(p, quick=True).items() if k != "metrics"},
            "params_changed": dict(kv.split("=", 1) for kv in a.set),
+           # every setting the record was measured with (the defaults change; params_changed is relative to them)
+           "params": params_to_dict(p),
            "wall_s": time.perf_counter() - t_start,
            "load_average": {"start": list(load_start), "end": list(os.getloadavg()), "cores": os.cpu_count()},
            "machine": platform.machine(), "mujoco": mujoco.__version__}

@@ -15,10 +15,15 @@ contact-face centre in the box frame, in the plate's plane, from ``grasp_complet
   the normal force's high-frequency content (the standard deviation of its second difference) over
   the transport, which shows the vibration of the box between the plates;
 * ``transport``: the slip against the duration of the transport (the default and the previous 0.7 s);
-* ``contact_timeconst``: the slip against the solref time constant of every contact pair
-  (``ContactParams.solref``; a simulator setting, measured, not used);
+* ``previous_default``: the decomposition at the prototype's contact settings, the defaults before issue
+  16's slip target was met (:data:`PREVIOUS_DEFAULT`: one solref of 10 ms for every dimension, no cost on
+  the plates' moments);
+* ``contact_timeconst``: the slip against one solref time constant of every dimension of every contact
+  pair (``ContactParams.solref``, with ``solreffriction`` MuJoCo's (0, 0): the prototype's form);
 * ``friction_timeconst``: the slip against the time constant of the pairs' frictional dimensions only
-  (``ContactParams.solreffriction``), the normal dimension's solref unchanged;
+  (``ContactParams.solreffriction``), the normal dimension's solref at its default;
+* ``normal_timeconst``: the slip against the normal dimension's time constant (``ContactParams.solref``),
+  the frictional dimensions' at their default;
 * ``other_contact``: the slip with one other contact setting changed (:data:`OTHER_CONTACT`: impratio,
   mu, solimp, condim), none of which sets the frictional dimensions' time constant.
 """
@@ -35,13 +40,16 @@ import mujoco
 import numpy as np
 
 from impact_lfd.dual_panda.control import LIFT
-from impact_lfd.dual_panda.params import DualPandaParams
+from impact_lfd.dual_panda.params import PROTOTYPE_SETTINGS, DualPandaParams
 from impact_lfd.dual_panda.robot import PandaRobot, rot_log
 from impact_lfd.dual_panda.scripted import plates_in_box_frame, run_scripted
 
 TRANSPORTS = (0.7, 1.0, 1.4, 2.0, 2.8)
 TIMECONSTS = (0.003, 0.005, 0.01, 0.02)
 FRICTION_TIMECONSTS = (0.001, 0.002, 0.003, 0.005, 0.01)
+NORMAL_TIMECONSTS = (0.01, 0.015, 0.02)
+#: the contact and controller settings before issue 16's slip target was met (the feasibility prototype's)
+PREVIOUS_DEFAULT = PROTOTYPE_SETTINGS
 #: one ContactParams field changed at a time
 OTHER_CONTACT = ({"impratio": 1000.0}, {"mu": 2.0}, {"solimp": (0.95, 0.99, 0.001)}, {"condim": 4})
 
@@ -108,6 +116,11 @@ def main(argv=None) -> None:
     out = {"default": decompose(scripted(p), p)}
     old = p.replace(script=p.script.replace(t_transport=0.7))
     out["transport_0.7s"] = decompose(scripted(old), old)
+    prev = p.replace(contact=p.contact.replace(**PREVIOUS_DEFAULT["contact"]),
+                     controller=p.controller.replace(**PREVIOUS_DEFAULT["controller"]))
+    out["previous_default"] = decompose(scripted(prev), prev)
+    out["previous_default_settings"] = {g: {k: list(v) if isinstance(v, tuple) else v for k, v in kv.items()}
+                                        for g, kv in PREVIOUS_DEFAULT.items()}
     def row(params, **label) -> dict:
         """One scripted run with changed parameters: its label, slip, success and reason."""
         r = scripted(params)
@@ -115,10 +128,12 @@ def main(argv=None) -> None:
 
     c = p.contact
     out["transport"] = [row(p.replace(script=p.script.replace(t_transport=T)), t_transport_s=T) for T in TRANSPORTS]
-    out["contact_timeconst"] = [row(p.replace(contact=c.replace(solref=(tc, c.solref[1]))), solref_timeconst_s=tc)
-                                for tc in TIMECONSTS]
+    out["contact_timeconst"] = [row(p.replace(contact=c.replace(solref=(tc, c.solref[1]), solreffriction=(0.0, 0.0))),
+                                    solref_timeconst_s=tc) for tc in TIMECONSTS]
     out["friction_timeconst"] = [row(p.replace(contact=c.replace(solreffriction=(tc, c.solref[1]))),
                                      solreffriction_timeconst_s=tc) for tc in FRICTION_TIMECONSTS]
+    out["normal_timeconst"] = [row(p.replace(contact=c.replace(solref=(tc, c.solref[1]))), solref_timeconst_s=tc)
+                               for tc in NORMAL_TIMECONSTS]
     out["other_contact"] = [row(p.replace(contact=c.replace(**change)),
                                 change={k: list(v) if isinstance(v, tuple) else v for k, v in change.items()})
                             for change in OTHER_CONTACT]

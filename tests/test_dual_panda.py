@@ -432,24 +432,26 @@ def test_solreffriction_reaches_the_pairs_and_a_clamped_time_constant_is_refused
 
 
 def test_the_moment_cost_keeps_the_plates_moments_off_the_cone_limits(scripted):
-    """``controller.w_moment`` > 0 adds a task pulling the plates' moments to 0: without it the measured
-    centre of pressure rides the wrench cone's limit (cop_margin x half-width); with it, it stays near the
-    plate centre, and the box is still lifted with the normal force above its minimum."""
+    """``controller.w_moment`` (default 1e-3) adds a task pulling the plates' moments to 0: without it the
+    measured centre of pressure rides the wrench cone's limit (cop_margin x half-width); with it, it stays
+    near the plate centre, and the box is lifted with the normal force above its minimum either way."""
     from impact_lfd.errors import ParameterError
 
     def cop(run):   # per held sample and plate, the larger |m_x|, |m_y| over f_N [m]
         W = run.wrench[run.mode == LIFT]
         return np.abs(W[:, :, 3:5]).max(axis=2) / W[:, :, 2]
 
+    assert P.controller.w_moment > 0
     robot = PandaRobot(P, build_model(P))
-    Pm = P_LIFT.replace(controller=P.controller.replace(w_moment=1e-3))
-    assert "plate_moments" in lifting_qp(Pm, robot).tasks and "plate_moments" not in lifting_qp(P, robot).tasks
-    with_cost = run_scripted(Pm)
+    P0 = P_LIFT.replace(controller=P.controller.replace(w_moment=0.0))
+    assert "plate_moments" in lifting_qp(P, robot).tasks and "plate_moments" not in lifting_qp(P0, robot).tasks
+    without = run_scripted(P0)
     limit = P.controller.cop_margin * P.scene.plate_half
-    assert np.median(cop(scripted)) > 0.9 * limit
-    assert np.median(cop(with_cost)) < 0.1 * limit
-    mt = with_cost.metrics
-    assert mt["lift_mm"] == pytest.approx(1e3 * P.script.lift, abs=5.0)
-    assert mt["min_normal_force_after_ramp_N"] >= P.controller.lambda_min * 0.99
+    assert np.median(cop(without)) > 0.9 * limit
+    assert np.median(cop(scripted)) < 0.1 * limit
+    for run in (scripted, without):
+        mt = run.metrics
+        assert mt["lift_mm"] == pytest.approx(1e3 * P.script.lift, abs=5.0)
+        assert mt["min_normal_force_after_ramp_N"] >= P.controller.lambda_min * 0.99
     with pytest.raises(ParameterError):
         P.controller.replace(w_moment=-1.0)

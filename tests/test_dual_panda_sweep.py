@@ -86,7 +86,11 @@ def test_departures_set_their_parameter():
     assert f.current(f.apply(p, 0.003)) == 0.003
     # MuJoCo's (0, 0) means the contact's solref: its time constant
     q = p.replace(contact=p.contact.replace(solreffriction=(0.0, 0.0)))
-    assert f.current(q) == q.contact.solref[0] == 0.01
+    assert f.current(q) == q.contact.solref[0] == 0.02
+    n = DEPARTURES["normal_timeconst"]
+    assert n.apply(p, 0.01).contact.solref == (0.01, p.contact.solref[1]) and n.current(p) == 0.02
+    m = DEPARTURES["moment_cost"]
+    assert m.apply(p, 0.0).controller.w_moment == 0.0 and m.current(p) == p.controller.w_moment == 1e-3
     for d in DEPARTURES.values():                      # each grid holds the default
         assert d.current(p) in d.values, d.name
 

@@ -119,11 +119,11 @@ def test_prose_claims_hold_in_the_committed_results():
 
     readme = (ROOT / "README.md").read_text()
     res = ROOT / "docs" / "results"
-    # the dual-Panda slip grows with the contacts' time constant from 5 to 20 ms, and is larger again at 3 ms
-    assert "grows with the contacts' time constant from 5 to 20 ms" in readme
+    # the dual-Panda slip grows with one time constant of every contact dimension from 3 to 20 ms
+    assert "grows with the contacts' time constant from 3 to 20 ms" in readme
     slip = {round(r["solref_timeconst_s"] * 1e3): r["slip_mm"]
             for r in json.loads((res / "dual_panda_slip.json").read_text())["contact_timeconst"]}
-    assert slip[5] < slip[10] < slip[20] and slip[3] > slip[5]
+    assert slip[3] < slip[5] < slip[10] < slip[20]
     # ... and it is the frictional dimensions' time constant that sets it; the other settings leave it
     rec = json.loads((res / "dual_panda_slip.json").read_text())
     ft = [r["slip_mm"] for r in sorted(rec["friction_timeconst"], key=lambda r: r["solreffriction_timeconst_s"])]
@@ -162,7 +162,8 @@ def test_stiffer_dual_panda_contact_prose_matches_its_record():
     import statistics
 
     g = json.loads((ROOT / "docs" / "results" / "dual_panda_solref5.json").read_text())
-    d = json.loads((ROOT / "docs" / "results" / "dual_panda.json").read_text())
+    # the record these variants changed: the prototype's settings (the previous default)
+    d = json.loads((ROOT / "docs" / "results" / "dual_panda_previous.json").read_text())
 
     def med(rec):
         return statistics.median(x["slip_mm"] for r in rec["per_seed"] for x in r["rs"].values()
@@ -185,15 +186,49 @@ def test_stiffer_dual_panda_contact_prose_matches_its_record():
 
 
 def test_dual_panda_ablation_prose_matches_its_record():
-    """The README says every grid value passes on the ablation's seeds but the stiffest frictional time
-    constant, which loses the grasp in plates_reversed."""
+    """The README says every grid value passes on the ablation's seeds but the prototype's normal time
+    constant, which loses the grasp in plates_reversed, and that the frictional time constants above the
+    default slip more than 1 mm."""
     import json
+
+    from impact_lfd.dual_panda.params import PROTOTYPE_SETTINGS, DualPandaParams
 
     a = json.loads((ROOT / "docs" / "results" / "dual_panda_ablation.json").read_text())
     failing = {(name, v) for name, e in a["departures"].items() for v in e["values"]
                if e["rs_success"][str(v)] < 1.0 or e["demo_success"][str(v)] < 1.0}
+    assert failing == {("normal_timeconst", PROTOTYPE_SETTINGS["contact"]["solref"][0])}
+    nt = a["departures"]["normal_timeconst"]
+    assert all("plates_reversed" in f for f in nt["failures"][str(PROTOTYPE_SETTINGS["contact"]["solref"][0])])
     ft = a["departures"]["friction_timeconst"]
-    assert failing == {("friction_timeconst", min(ft["values"]))}
-    assert all("plates_reversed" in f for f in ft["failures"][str(min(ft["values"]))])
-    assert "every value on\nthe grid passes on these two seeds but the stiffest frictional time constant" in \
+    default = DualPandaParams().contact.solreffriction[0]
+    assert ft["chosen"] == default
+    for v in ft["values"]:
+        assert (ft["slip_mm"][str(v)][1] > 1.0) == (v > default), v      # [median, max]
+    assert "every value on\nthe grid passes on these two seeds but the prototype's normal time constant" in \
         (ROOT / "README.md").read_text()
+
+
+def test_dual_panda_slip_target_prose_matches_the_records():
+    """The README says the three settings together keep every RS run of the ten seeds under 1 mm of slip,
+    that without the moment cost the largest slips are `disturbed` runs, and that the stiff friction with
+    the prototype's normal dimension loses the grasp in `plates_reversed` runs."""
+    import json
+
+    from impact_lfd.dual_panda.params import DualPandaParams
+
+    res = ROOT / "docs" / "results"
+
+    def rs_runs(name):
+        rec = json.loads((res / f"{name}.json").read_text())
+        return [(sc, x) for r in rec["per_seed"] for sc, x in r["rs"].items()]
+
+    default = rs_runs("dual_panda")
+    assert len(default) == 70 and all(x["success"] and x["slip_mm"] <= 1.0 for _, x in default)
+    assert min(x["min_normal_force_after_ramp_N"] for _, x in default) >= DualPandaParams().controller.lambda_min
+    over = [sc for sc, x in rs_runs("dual_panda_no_moment_cost") if x["slip_mm"] > 1.0]
+    assert over and set(over) == {"disturbed"}
+    lost = [(sc, x["reason"]) for sc, x in rs_runs("dual_panda_solreffriction3") if not x["success"]]
+    assert lost and all(sc == "plates_reversed" and "grasp lost" in why for sc, why in lost)
+    readme = (ROOT / "README.md").read_text()
+    assert "with both, every RS run of the ten\nseeds slips less than 1 mm" in readme
+    assert "(the row `w_moment 0`, whose largest slips are `disturbed` runs)" in readme

@@ -47,6 +47,23 @@ def _median(xs) -> float:
     return float(statistics.median(xs))
 
 
+def python_loop_ms(repeats: int = 5) -> float:
+    """Median wall time [ms] of a fixed pure-Python loop (float arithmetic, 200 000 iterations).
+
+    This machine's speed drifts with other tenants' load, and Python-heavy code (the loop around the
+    solver) drifts more than MuJoCo's and the solver's C: the loop's time, recorded beside the step
+    timing, says which phase a record was measured in.
+    """
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        x = 0.0
+        for i in range(200_000):
+            x = x * 0.5 + i * 1e-6
+        ts.append(time.perf_counter() - t0)
+    return 1e3 * _median(ts)
+
+
 def _machine() -> dict[str, Any]:
     info: dict[str, Any] = {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
                             "python": platform.python_version()}
@@ -206,6 +223,7 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
     reps = 3 if quick else 7
     say("demonstrations and learning ...")
     load_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    loop_start = python_loop_ms()
     params, logs, model, _ = _model()
     learn_s = []
     for _ in range(reps):
@@ -294,6 +312,7 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
     # the 1-minute load average at the start and after the step timing: medians taken on a loaded
     # machine are upper bounds (ratios measured in this run stay side by side)
     res["machine"]["loadavg_1min"] = [load_start, os.getloadavg()[0] if hasattr(os, "getloadavg") else None]
+    res["machine"]["python_loop_ms"] = [loop_start, python_loop_ms()]
     say("worker throughput ...")
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "model.npz")

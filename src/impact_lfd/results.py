@@ -47,6 +47,10 @@ FILES = {
     # dual_panda_results.py --set "contact.solref=[0.005,1.0]", and "contact.solreffriction=[0.005,1.0]" / 0.003
     "dual_panda_solref5": "dual_panda_solref5.json",
     "dual_panda_solreffriction5": "dual_panda_solreffriction5.json",
+    # dual_panda_results.py --set "contact.solref=[0.02,1.0]" --set "contact.solreffriction=[0.003,1.0]", before
+    # the moment cost existed: today's default without it; and the record of the prototype's settings
+    "dual_panda_no_moment_cost": "dual_panda_no_moment_cost.json",
+    "dual_panda_previous": "dual_panda_previous.json",
     "dual_panda_solreffriction3": "dual_panda_solreffriction3.json",
     "dual_panda_slip": "dual_panda_slip.json",  # PYTHONPATH=src python scripts/dual_panda_slip.py
     "bad_inputs": "bad_inputs.json",         # python scripts/bad_inputs.py (checked by tests/test_bad_inputs.py)
@@ -708,6 +712,10 @@ def speed(d: dict[str, Any]) -> str:
     la = b["machine"].get("loadavg_1min")
     if la and None not in la:
         out += f"; 1-minute load average {la[0]:.1f} at the start, {la[1]:.1f} after the step timing"
+    pl = b["machine"].get("python_loop_ms")
+    if pl:
+        out += (f"; a fixed pure-Python loop (`bench.python_loop_ms`) took {pl[0]:.1f} ms at the start and "
+                f"{pl[1]:.1f} ms after the step timing")
     return out + ".\n"
 
 
@@ -1034,9 +1042,44 @@ def dual_panda_ablation(d: dict[str, Any]) -> str:
                    "peak torque rate, median [max] N m/ms", "slip while held, median [max] mm", "failures"], rows)
 
 
-#: the records of ``scripts/dual_panda_results.py --set ...`` that the contact table sets beside the default
-DUAL_PANDA_CONTACT_VARIANTS = ("dual_panda_impratio1", "dual_panda_solref5", "dual_panda_solreffriction5",
-                               "dual_panda_solreffriction3")
+#: the records of ``scripts/dual_panda_results.py [--set ...]`` that the contact table sets beside the default:
+#: the default without the moment cost, the prototype's settings (the previous default) and four changes of it
+DUAL_PANDA_CONTACT_VARIANTS = ("dual_panda_no_moment_cost", "dual_panda_previous", "dual_panda_impratio1",
+                               "dual_panda_solref5", "dual_panda_solreffriction5", "dual_panda_solreffriction3")
+#: the settings the contact table tells its rows apart by
+_CONTACT_KEYS = (("contact", "impratio"), ("contact", "solref"), ("contact", "solreffriction"),
+                 ("controller", "w_moment"))
+
+
+def dual_panda_record_settings(rec: dict[str, Any]) -> dict[tuple[str, str], Any]:
+    """The settings of :data:`_CONTACT_KEYS` a ``dual_panda_results.py`` record was measured with: its ``params``,
+    or for a record made before they were stored, the prototype's settings
+    (:data:`impact_lfd.dual_panda.params.PROTOTYPE_SETTINGS`, then the defaults) changed by its ``--set``s."""
+    import ast
+
+    from impact_lfd.dual_panda.params import PROTOTYPE_SETTINGS, DualPandaParams
+
+    if "params" in rec:
+        return {(g, k): _norm(rec["params"][g][k]) for g, k in _CONTACT_KEYS}
+    p = DualPandaParams()
+    out = {(g, k): _norm(PROTOTYPE_SETTINGS.get(g, {}).get(k, getattr(getattr(p, g), k))) for g, k in _CONTACT_KEYS}
+    for key, v in rec.get("params_changed", {}).items():
+        g, k = key.split(".", 1)
+        out[(g, k)] = _norm(ast.literal_eval(v))
+    return out
+
+
+def _norm(v):
+    return [float(x) for x in v] if isinstance(v, list | tuple) else float(v)
+
+
+def _fmt_setting(v) -> str:
+    return "[" + ", ".join(f"{x:g}" for x in v) + "]" if isinstance(v, list) else f"{v:g}"
+
+
+def _settings_label(st: dict[tuple[str, str], Any], ref: dict[tuple[str, str], Any]) -> str:
+    """The settings of ``st`` that differ from ``ref``, as ``name value, ...`` ('' when none do)."""
+    return ", ".join(f"{k} {_fmt_setting(v)}" for (g, k), v in st.items() if v != ref[(g, k)])
 
 
 def dual_panda_impratio(d: dict[str, Any]) -> str:
@@ -1045,11 +1088,14 @@ def dual_panda_impratio(d: dict[str, Any]) -> str:
     from impact_lfd.dual_panda.params import DualPandaParams
 
     rows = []
-    c = DualPandaParams().contact
-    for g, label in ((d["dual_panda"], f"default (impratio {c.impratio:g}, solref {list(c.solref)})"),
-                     *((d[k], None) for k in DUAL_PANDA_CONTACT_VARIANTS)):
-        if label is None:
-            label = ", ".join(f"{k} = {v}" for k, v in g.get("params_changed", {}).items())
+    p = DualPandaParams()
+    ref = {(g, k): _norm(getattr(getattr(p, g), k)) for g, k in _CONTACT_KEYS}
+    default = "default (" + ", ".join(f"{k} {_fmt_setting(v)}" for (_, k), v in ref.items()) + ")"
+    for key in ("dual_panda", *DUAL_PANDA_CONTACT_VARIANTS):
+        g = d[key]
+        label = _settings_label(dual_panda_record_settings(g), ref) or default
+        if key == "dual_panda_previous":
+            label += " (the prototype's, the previous default)"
         sd = g["seeds"]
         rs = [r["rs"][sc] for r in g["per_seed"] for sc in r["rs"]]
         slip = [x["slip_mm"] for x in rs if x.get("slip_mm") is not None]
@@ -1057,15 +1103,17 @@ def dual_panda_impratio(d: dict[str, Any]) -> str:
               if x.get("peak_velocity_error_near_impacts_mps") is not None]
         fn = [x["min_normal_force_after_ramp_N"] for x in rs if x.get("min_normal_force_after_ramp_N") is not None]
         n = len(sd["seeds"]) * len(sd["rs_success"])
+        sc = g["runs"]["scripted"]
         rows.append([label, f"{sd['demos_succeeded']}/{sd['demos']}", f"{sum(sd['rs_success'].values())}/{n}",
                      f"{statistics.median(slip):.2f} [{max(slip):.2f}]", str(sum(x > 1.0 for x in slip)),
-                     _f(g["runs"]["scripted"]["slip_mm"], ".2f"),
-                     _f(g["runs"]["scripted lift only"]["slip_mm"], ".2f"), f"{statistics.median(pv):.3f}",
-                     f"{min(fn):.1f}"])
+                     f"{_f(sc['slip_mm'], '.2f')} / {_f(g['runs']['scripted lift only']['slip_mm'], '.2f')}",
+                     f"{_f(sc.get('impact_phase_ms'), '.0f')}, {_f(sc.get('impact_peak_normal_force_N'), '.0f')}; "
+                     f"{_f(sc.get('shelf_peak_force_N'), '.0f')}", f"{statistics.median(pv):.3f}", f"{min(fn):.1f}"])
     sd = d["dual_panda"]["seeds"]["seeds"]
-    return _table(["contact", f"demonstrations, seeds {sd[0]}–{sd[-1]}", "RS runs ok",
-                   "RS slip while held, median [max] mm", "RS runs over 1 mm", "scripted slip [mm]",
-                   "scripted lift only, slip [mm]",
+    return _table(["contact and moment cost", f"demonstrations, seeds {sd[0]}–{sd[-1]}", "RS runs ok",
+                   "RS slip while held, median [max] mm", "RS runs over 1 mm",
+                   "scripted slip: task / lift only [mm]",
+                   "scripted grasp impact phase [ms], its peak f_N [N]; shelf peak force [N]",
                    "RS peak velocity error near events, median [m/s]", "RS min f_N after ramp [N]"], rows)
 
 
@@ -1078,7 +1126,10 @@ def dual_panda_slip(d: dict[str, Any]) -> str:
         return " / ".join(format(x, fmt) for x in v)
 
     rows = []
-    for name, r in (("default", g["default"]), ("0.7 s transport", g["transport_0.7s"])):
+    named = [("default", g["default"]), ("0.7 s transport", g["transport_0.7s"])]
+    if "previous_default" in g:
+        named.append(("previous default", g["previous_default"]))
+    for name, r in named:
         ph = r["phases"]
         rows.append([name, f"{r['slip_mm']:.2f}"]
                     + [f"{pair(ph[k]['drift_x_mm'])}; {pair(ph[k]['drift_y_mm'])}"
@@ -1093,17 +1144,28 @@ def dual_panda_slip(d: dict[str, Any]) -> str:
     tc = ", ".join(f"{1e3 * r['solref_timeconst_s']:g} ms {r['slip_mm']:.2f}"
                    + ("" if r["success"] else f" ({str(r['reason']).split(' at t =')[0]})")
                    for r in g["contact_timeconst"])
-    text = (f"\nSlip [mm] against the transport duration: {tr}; against the solref time constant of every "
-            f"contact pair (default {1e3 * g['solref_default'][0]:g} ms; a simulator setting, measured, not "
-            f"used): {tc}")
-    if "friction_timeconst" in g:
-        srf = g.get("solreffriction_default") or [0.0, 0.0]
-        dflt = srf[0] if any(srf) else g["solref_default"][0]
-        ft = ", ".join(f"{1e3 * r['solreffriction_timeconst_s']:g} ms {r['slip_mm']:.2f}"
-                       + ("" if r["success"] else f" ({str(r['reason']).split(' at t =')[0]})")
-                       for r in g["friction_timeconst"])
-        text += (f"; against the time constant of the frictional dimensions alone (solreffriction, default "
-                 f"{1e3 * dflt:g} ms; the normal dimension's solref unchanged): {ft}")
+    def grid(rows, key):
+        return ", ".join(f"{1e3 * r[key]:g} ms {r['slip_mm']:.2f}"
+                         + ("" if r["success"] else f" ({str(r['reason']).split(' at t =')[0]})") for r in rows)
+
+    srf = g.get("solreffriction_default") or [0.0, 0.0]
+    dflt = srf[0] if any(srf) else g["solref_default"][0]
+    if "normal_timeconst" in g:          # newer records: the grids around today's defaults
+        text = (f"\nSlip [mm] against the transport duration: {tr}; against one solref time constant of every "
+                f"dimension of every pair (the prototype's form, solreffriction MuJoCo's (0, 0)): {tc}; against "
+                f"the time constant of the frictional dimensions alone (solreffriction, default {1e3 * dflt:g} "
+                f"ms; the normal dimension's {1e3 * g['solref_default'][0]:g} ms): "
+                f"{grid(g['friction_timeconst'], 'solreffriction_timeconst_s')}; against the normal dimension's "
+                f"(solref, the frictional dimensions' {1e3 * dflt:g} ms): "
+                f"{grid(g['normal_timeconst'], 'solref_timeconst_s')}")
+    else:
+        text = (f"\nSlip [mm] against the transport duration: {tr}; against the solref time constant of every "
+                f"contact pair (default {1e3 * g['solref_default'][0]:g} ms; a simulator setting, measured, not "
+                f"used): {tc}")
+        if "friction_timeconst" in g:
+            text += (f"; against the time constant of the frictional dimensions alone (solreffriction, default "
+                     f"{1e3 * dflt:g} ms; the normal dimension's solref unchanged): "
+                     f"{grid(g['friction_timeconst'], 'solreffriction_timeconst_s')}")
     if "other_contact" in g:
         text += "; with one other contact setting changed: " + ", ".join(
             ", ".join(f"{k} {v}" for k, v in r["change"].items()) + f" {r['slip_mm']:.2f}"

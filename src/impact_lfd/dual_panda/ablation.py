@@ -10,8 +10,13 @@ The settings of :mod:`impact_lfd.dual_panda.params` that are chosen here rather 
 * ``torque_rate`` -- the |d tau / dt| limit (``torque_rate`` and ``torque_rate_on``): ``off``, or a limit in
   N m/s (1000, the Panda's 1 N m per ms, is the default);
 * ``friction_timeconst`` -- the time constant of the contacts' frictional dimensions
-  (``ContactParams.solreffriction``; 0.01 s is the contacts' solref, MuJoCo's default for friction). A held
-  box creeps along the plates at a rate that grows with it (MuJoCo's friction rows have no position term).
+  (``ContactParams.solreffriction``, default 3 ms; 0.01 s was the prototype's, its solref). A held box creeps
+  along the plates at a rate that grows with it (MuJoCo's friction rows have no position term);
+* ``normal_timeconst`` -- the time constant of the contacts' normal dimension (``ContactParams.solref``,
+  default 20 ms; the prototype's 10 ms): with the stiffer one, a plate that meets the face slightly tilted
+  touches at one corner, about which the held box turns;
+* ``moment_cost`` -- the lifting QP's cost on the plates' moments (``PandaControllerParams.w_moment``):
+  without it the moments sit at the wrench cone's limits.
 
 Each job (departure, value, seed) makes that seed's demonstrations (the ``demos --task dual_panda`` noise),
 learns the model and runs RS in every scenario of :data:`impact_lfd.dual_panda.scenarios.SCENARIOS`; the
@@ -54,6 +59,14 @@ def _torque_rate_label(p: DualPandaParams):
     return p.controller.torque_rate if p.controller.torque_rate_on else "off"
 
 
+def _normal_timeconst(p: DualPandaParams, v) -> DualPandaParams:
+    return p.replace(contact=p.contact.replace(solref=(float(v), p.contact.solref[1])))
+
+
+def _moment_cost(p: DualPandaParams, v) -> DualPandaParams:
+    return p.replace(controller=p.controller.replace(w_moment=float(v)))
+
+
 def _friction_timeconst(p: DualPandaParams, v) -> DualPandaParams:
     return p.replace(contact=p.contact.replace(solreffriction=(float(v), p.contact.solref[1])))
 
@@ -74,7 +87,11 @@ DEPARTURES: dict[str, Departure] = {d.name: d for d in (
               doc="limit on |d tau / dt| (off: none)"),
     Departure("friction_timeconst", "s", (0.01, 0.005, 0.003, 0.002), _friction_timeconst,
               _friction_timeconst_label,
-              doc="time constant of the contacts' frictional dimensions (solreffriction; 0.01: solref's)"),
+              doc="time constant of the contacts' frictional dimensions (solreffriction)"),
+    Departure("normal_timeconst", "s", (0.01, 0.015, 0.02), _normal_timeconst, lambda p: p.contact.solref[0],
+              doc="time constant of the contacts' normal dimension (solref; 0.01: the prototype's)"),
+    Departure("moment_cost", "", (0.0, 1e-3), _moment_cost, lambda p: p.controller.w_moment,
+              doc="lifting QP's cost on the plates' moments (controller.w_moment; 0: none)"),
 )}
 
 #: the per-RS-run numbers of ``ablation.json``

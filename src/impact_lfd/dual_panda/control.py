@@ -139,7 +139,8 @@ def lifting_qp(params: DualPandaParams, robot: PandaRobot) -> ModeQP:
     cone = WrenchCone(L, "lam", 2, c.mu_assumed, sc.plate_half, c.cop_margin, c.torsion, c.lambda_min)
     tasks = [box, force, posture]
     if c.w_moment > 0:
-        # the plates' moments (lambda entries 3..5 of each 6-D wrench) towards 0 (PandaControllerParams.w_moment)
+        # the plates' moments (lambda entries 3..5 of each 6-D wrench) towards 0 (PandaControllerParams.w_moment):
+        # internal to the grasp, they do no work on the box
         moments = ForceTask("plate_moments", L, [lam0 + 6 * k + j for k in range(2) for j in (3, 4, 5)], c.w_moment)
         moments.set_target(0.0)
         tasks.append(moments)

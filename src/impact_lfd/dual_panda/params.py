@@ -69,10 +69,15 @@ class ContactParams(_Validated):
 
     cone: str = "elliptic"              # with "pyramidal" and impratio 1 the held box creeps ~2.5 mm/s
     impratio: float = 100.0
-    solref: tuple[float, float] = (0.01, 1.0)
+    #: the normal dimension's time constant: 20 ms, softer than the prototype's 10 ms, so that a plate that
+    #: meets the face tilted by a few tenths of a degree presses on a patch and not on one corner, about
+    #: which the held box would turn (README "Dual-Panda contact"; issue 16)
+    solref: tuple[float, float] = (0.02, 1.0)
     solimp: tuple[float, float, float] = (0.9, 0.95, 0.001)
-    #: solref of the contacts' frictional dimensions (MuJoCo's pair ``solreffriction``); (0, 0): solref's
-    solreffriction: tuple[float, float] = (0.0, 0.0)
+    #: solref of the contacts' frictional dimensions (MuJoCo's pair ``solreffriction``; (0, 0): solref's):
+    #: 3 ms, because MuJoCo's friction rows damp the tangential velocity and have no position term, so a
+    #: held box creeps at a rate that grows with this time constant (10 ms: ~2 mm over the task)
+    solreffriction: tuple[float, float] = (0.003, 1.0)
     mu: float = 1.0                     # friction of every pair (the simulated truth)
     condim: int = 3
 
@@ -83,6 +88,14 @@ class ContactParams(_Validated):
             raise ParameterError(f"ContactParams.cone = {self.cone!r}; use 'elliptic' or 'pyramidal'")
         if self.condim not in (1, 3, 4, 6):
             raise ParameterError(f"ContactParams.condim = {self.condim!r}; use 1, 3, 4 or 6")
+
+
+#: the contact and controller settings of the feasibility prototype, the defaults until issue 16's slip target
+#: was met: one solref for every dimension of every pair (``solreffriction`` MuJoCo's (0, 0)), no cost on the
+#: plates' moments. Records made before (``docs/results/dual_panda_previous.json`` and the contact variants
+#: measured beside it) changed their ``--set`` parameters from these.
+PROTOTYPE_SETTINGS = {"contact": {"solref": (0.01, 1.0), "solreffriction": (0.0, 0.0)},
+                      "controller": {"w_moment": 0.0}}
 
 
 @dataclass(frozen=True)
@@ -111,7 +124,7 @@ class PandaControllerParams(_Validated):
     #: lets the QP use the plates' moments, internal to the grasp, to save joint torque: they sit at the
     #: wrench cone's centre-of-pressure and torsion limits, and a plate tips onto a corner when the real
     #: normal force dips below the commanded one after the grasp (issue 16)
-    w_moment: float = 0.0
+    w_moment: float = 1e-3
     w_reg: float = 1e-7                 # Tikhonov term on every variable (keeps P positive definite)
     squeeze: float = 30.0               # impact-phase feedforward along the plate normal [N] (15 N rebounds)
     lambda_ref: float = 30.0            # lifting normal-force reference per plate [N]
