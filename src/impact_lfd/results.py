@@ -1117,6 +1117,12 @@ def dual_panda_impratio(d: dict[str, Any]) -> str:
                    "RS peak velocity error near events, median [m/s]", "RS min f_N after ramp [N]"], rows)
 
 
+def _friction_use(fr: dict[str, Any]) -> str:
+    """Per plate, max f_t / min f_N of the held samples, or the smallest f_N where it nearly let go (< 0.5 N)."""
+    return " / ".join(f"{r:.2f}" if fn >= 0.5 else f"f_N down to {fn:.2f} N"
+                      for r, fn in zip(fr["ft_over_fN_max"], fr["fN_min_N"], strict=True))
+
+
 def dual_panda_slip(d: dict[str, Any]) -> str:
     """The dual-Panda slip while held, split by phase and direction, and against the transport duration and
     the contacts' time constant (``scripts/dual_panda_slip.py``)."""
@@ -1134,7 +1140,7 @@ def dual_panda_slip(d: dict[str, Any]) -> str:
         rows.append([name, f"{r['slip_mm']:.2f}"]
                     + [f"{pair(ph[k]['drift_x_mm'])}; {pair(ph[k]['drift_y_mm'])}"
                        for k in ("lift", "transport", "lowering")]
-                    + [pair(ph["transport"]["turn_about_normal_deg"]), pair(r["friction"]["ft_over_fN_max"]),
+                    + [pair(ph["transport"]["turn_about_normal_deg"]), _friction_use(r["friction"]),
                        pair(r["friction"]["transport_fN_second_difference_std_N"], ".3f")])
     out = _table(["scripted run", "slip [mm]", "lift drift x; y [mm] (l / r)", "transport drift x; y [mm]",
                   "lowering drift x; y [mm]", "transport: turn about the normal [deg]",
