@@ -16,8 +16,8 @@ contact-face centre in the box frame, in the plate's plane, from ``grasp_complet
   the transport, which shows the vibration of the box between the plates;
 * ``transport``: the slip against the duration of the transport (the default and the previous 0.7 s);
 * ``previous_default``: the decomposition at the prototype's contact settings, the defaults before issue
-  16's slip target was met (:data:`PREVIOUS_DEFAULT`: one solref of 10 ms for every dimension, no cost on
-  the plates' moments);
+  16's slip target was met (:data:`impact_lfd.dual_panda.params.PROTOTYPE_SETTINGS`: one solref for every
+  dimension, no cost on the plates' moments);
 * ``contact_timeconst``: the slip against one solref time constant of every dimension of every contact
   pair (``ContactParams.solref``, with ``solreffriction`` MuJoCo's (0, 0): the prototype's form);
 * ``friction_timeconst``: the slip against the time constant of the pairs' frictional dimensions only
@@ -48,8 +48,6 @@ TRANSPORTS = (0.7, 1.0, 1.4, 2.0, 2.8)
 TIMECONSTS = (0.003, 0.005, 0.01, 0.02)
 FRICTION_TIMECONSTS = (0.001, 0.002, 0.003, 0.005, 0.01)
 NORMAL_TIMECONSTS = (0.01, 0.015, 0.02)
-#: the contact and controller settings before issue 16's slip target was met (the feasibility prototype's)
-PREVIOUS_DEFAULT = PROTOTYPE_SETTINGS
 #: one ContactParams field changed at a time
 OTHER_CONTACT = ({"impratio": 1000.0}, {"mu": 2.0}, {"solimp": (0.95, 0.99, 0.001)}, {"condim": 4})
 
@@ -116,11 +114,11 @@ def main(argv=None) -> None:
     out = {"default": decompose(scripted(p), p)}
     old = p.replace(script=p.script.replace(t_transport=0.7))
     out["transport_0.7s"] = decompose(scripted(old), old)
-    prev = p.replace(contact=p.contact.replace(**PREVIOUS_DEFAULT["contact"]),
-                     controller=p.controller.replace(**PREVIOUS_DEFAULT["controller"]))
+    prev = p.replace(contact=p.contact.replace(**PROTOTYPE_SETTINGS["contact"]),
+                     controller=p.controller.replace(**PROTOTYPE_SETTINGS["controller"]))
     out["previous_default"] = decompose(scripted(prev), prev)
     out["previous_default_settings"] = {g: {k: list(v) if isinstance(v, tuple) else v for k, v in kv.items()}
-                                        for g, kv in PREVIOUS_DEFAULT.items()}
+                                        for g, kv in PROTOTYPE_SETTINGS.items()}
     def row(params, **label) -> dict:
         """One scripted run with changed parameters: its label, slip, success and reason."""
         r = scripted(params)

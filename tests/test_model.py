@@ -138,3 +138,15 @@ def test_derived_contact_numbers_match_an_integrated_impact():
     # the linear damper that dissipates the same energy restitutes the same
     zeta = d["linear_damping"] / (2 * math.sqrt(mp.k_ccm * m))
     assert math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2)) == pytest.approx(e, abs=1e-6)
+
+
+def test_state_selectors_are_slices_for_contiguous_joints_and_index_arrays_otherwise():
+    import numpy as np
+
+    from impact_lfd.plant import _selector
+
+    x = np.arange(10.0) * 1.5
+    assert _selector(np.arange(2, 9)) == slice(2, 9)
+    order = np.array([0, 1, 2, 5, 6, 3, 4])
+    sel = _selector(order)
+    assert isinstance(sel, np.ndarray) and x[sel].tolist() == np.take(x, order).tolist()

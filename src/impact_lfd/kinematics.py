@@ -35,12 +35,13 @@ def R_AB_step(theta: float) -> np.ndarray:
     loop terms of the lifting QP); the same bytes as ``R_AB(theta)``. A zero angle is never reused (the
     sign of a zero sine follows the sign of the zero).
     """
+    global _R_LAST
     last = _R_LAST
     if theta == last[0] and theta != 0.0:
         return last[1]
     R = R_AB(theta)
     R.setflags(write=False)
-    globals()["_R_LAST"] = (theta, R)
+    _R_LAST = (theta, R)
     return R
 
 

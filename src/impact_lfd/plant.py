@@ -28,13 +28,10 @@ from impact_lfd.state import BOX, NQ, THETA, Contacts, Plant, State, check_box_f
 _SKIP_VEL = mujoco.mjtStage.mjSTAGE_VEL
 
 
-def _as_slices(qadr: np.ndarray, vadr: np.ndarray) -> tuple[slice, slice] | None:
-    """(qpos slice, qvel slice) when both address lists are consecutive runs, else None."""
-    def run(a):
-        a = np.asarray(a)
-        return slice(int(a[0]), int(a[0]) + len(a)) if np.array_equal(a, np.arange(a[0], a[0] + len(a))) else None
-    qs, vs = run(qadr), run(vadr)
-    return None if qs is None or vs is None else (qs, vs)
+def _selector(adr: np.ndarray) -> slice | np.ndarray:
+    """``adr`` as a slice when it is one consecutive run (a plain copy, cheaper than fancy indexing), else itself."""
+    a = np.asarray(adr)
+    return slice(int(a[0]), int(a[0]) + len(a)) if np.array_equal(a, np.arange(a[0], a[0] + len(a))) else a
 
 
 class MujocoPlant(Plant):
@@ -60,8 +57,8 @@ class MujocoPlant(Plant):
         self._qadr = qpos_adr(self.model)
         self._vadr = dof_adr(self.model)
         self._vadr_box = self._vadr[BOX]
-        # slices for the thesis-order state when the model's joints are contiguous and in that order
-        self._q_slices = _as_slices(self._qadr, self._vadr)
+        # the thesis-order state's entries of qpos, qvel (slices when the joints are contiguous and in order)
+        self._qsel, self._vsel = _selector(self._qadr), _selector(self._vadr)
         self._act = np.array([mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, n)
                               for n in ACTUATOR_NAMES])
         m = self.model
@@ -161,13 +158,8 @@ class MujocoPlant(Plant):
 
     def read_state(self, q_out: np.ndarray, qd_out: np.ndarray) -> float:
         d = self.data
-        if self._q_slices is not None:                  # the joints in thesis order: plain copies
-            qs, vs = self._q_slices
-            q_out[:] = self._qpos[qs]
-            qd_out[:] = self._qvel[vs]
-        else:
-            np.take(d.qpos, self._qadr, out=q_out)
-            np.take(d.qvel, self._vadr, out=qd_out)
+        q_out[:] = self._qpos[self._qsel]
+        qd_out[:] = self._qvel[self._vsel]
         return float(d.time)
 
     def contacts(self) -> Contacts:
@@ -182,13 +174,8 @@ class MujocoPlant(Plant):
             # contacts and forces consistent with the current qpos/qvel and ctrl
             mujoco.mj_forward(m, d)
             self._fresh = True
-        if self._q_slices is not None:
-            qs, vs = self._q_slices
-            q = self._qpos[qs].tolist()
-            qd = self._qvel[vs].tolist()
-        else:
-            q = d.qpos[self._qadr].tolist()
-            qd = d.qvel[self._vadr].tolist()
+        q = self._qpos[self._qsel].tolist()
+        qd = self._qvel[self._vsel].tolist()
         mp = self.params.model
         delta, delta_dot, on3, on4, al1, al2 = contact_geometry(q, qd, mp)
         lam_N = [0.0, 0.0, 0.0, 0.0]
