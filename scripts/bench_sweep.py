@@ -1,4 +1,5 @@
-"""Runs/min of ``impact-lfd sweep`` on 1 and 2 local processes and on a 2-worker dask LocalCluster.
+"""Runs/min of ``impact-lfd sweep`` on 1 and 2 local processes and on a 2-worker dask LocalCluster
+(with dask's default worker settings and with ``executors.DASK_COMPUTE_CONFIG``).
 
     python scripts/bench_sweep.py MODEL.npz --runs 40 --repeats 3 --out bench_sweep.json
 
@@ -32,19 +33,20 @@ from contextlib import contextmanager, nullcontext
 from pathlib import Path
 
 from impact_lfd import _blas
+from impact_lfd.executors import DASK_COMPUTE_CONFIG
 from impact_lfd.io import write_json
 
 
 @contextmanager
-def _cluster():
-    """A 2-worker LocalCluster for one sweep; closed quietly (a worker's last heartbeat may race the
+def _cluster(config=None):
+    """A 2-worker LocalCluster for one sweep (``executors.local_cluster``: ``config`` None is
+    DASK_COMPUTE_CONFIG, {} dask's defaults); closed quietly (a worker's last heartbeat may race the
     scheduler's shutdown and log a harmless traceback)."""
     import logging
 
-    import distributed
+    from impact_lfd.executors import local_cluster
 
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                       dashboard_address=None)
+    cluster = local_cluster(2, config=config)
     try:
         yield cluster
     finally:
@@ -77,7 +79,7 @@ def main() -> int:
     from impact_lfd.sweep import sweep
 
     kw = dict(space=args.space, controllers=args.controllers, figures=False, progress=False)
-    names = ["processes_1", "processes_2", "dask_localcluster_2"] + (
+    names = ["processes_1", "processes_2", "dask_localcluster_2", "dask_localcluster_2_compute"] + (
         ["processes_2_idle_cluster"] if args.idle_cluster else [])
     res: dict[str, list[float]] = {k: [] for k in names}
     prof: dict[str, list[dict]] = {k: [] for k in names}
@@ -87,7 +89,8 @@ def main() -> int:
         for r in range(args.repeats):
             for name in names:
                 out = Path(tmp) / f"{name}_{r}"
-                with nullcontext() if name in ("processes_1", "processes_2") else _cluster() as cluster:
+                local = name in ("processes_1", "processes_2")
+                with nullcontext() if local else _cluster(None if name.endswith("_compute") else {}) as cluster:
                     if name.startswith("dask"):
                         s = sweep(args.model, args.runs, 0, out, dask=cluster.scheduler_address, **kw)
                     else:
@@ -106,6 +109,8 @@ def main() -> int:
     out = {"runs_per_min": {k: {"median": med[k], "all": v} for k, v in res.items()},
            "speedup_2_over_1": med["processes_2"] / med["processes_1"],
            "dask_over_local_2": med["dask_localcluster_2"] / med["processes_2"],
+           "dask_compute_over_local_2": med["dask_localcluster_2_compute"] / med["processes_2"],
+           "dask_compute_config": DASK_COMPUTE_CONFIG,
            "profile": {k: {key: [x[key] for x in v] for key in ("mean_run_s", "busy_share", "window_s")}
                        for k, v in prof.items()},
            "speedup_split": split,
@@ -118,7 +123,8 @@ def main() -> int:
     write_json(args.out, out)
     print(f"1 worker {med['processes_1']:.1f}, 2 workers {med['processes_2']:.1f} "
           f"({out['speedup_2_over_1']:.2f}x), dask LocalCluster 2 workers {med['dask_localcluster_2']:.1f} runs/min "
-          f"({out['dask_over_local_2']:.2f}x local); wrote {args.out}")
+          f"({out['dask_over_local_2']:.2f}x local), with DASK_COMPUTE_CONFIG "
+          f"{med['dask_localcluster_2_compute']:.1f} ({out['dask_compute_over_local_2']:.2f}x); wrote {args.out}")
     for s in split:
         print(f"  speedup {s['speedup']:.3f} = 2 x run-time ratio {s['run_time_ratio_1_over_2']:.3f} "
               f"x busy-share ratio {s['busy_share_ratio_2_over_1']:.3f}")

@@ -14,6 +14,7 @@ import pytest
 
 from impact_lfd.cli import main
 from impact_lfd.errors import InputError
+from impact_lfd.executors import DASK_COMPUTE_CONFIG, dask_compute_env, local_cluster
 from impact_lfd.params import Params
 from impact_lfd.perturbations import (
     DEFAULT,
@@ -268,19 +269,38 @@ def test_ctrl_c_keeps_the_rows_and_says_so(model_file, tmp_path):
 # Dask
 
 
+def _worker_config():
+    import dask
+
+    return {k: dask.config.get(k) for k in DASK_COMPUTE_CONFIG}
+
+
 @pytest.mark.slow
 def test_dask_local_cluster_gives_the_local_rows(model_file, tmp_path):
     distributed = pytest.importorskip("distributed")
     kw = dict(controllers="rs,classical", figures=False, progress=False)
     local = sweep(model_file, 3, 2, tmp_path / "local", workers=2, **kw)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster:
+    with local_cluster(2) as cluster, distributed.Client(cluster) as client:
+        # the workers run with the compute settings (the nannies pass the configuration on)
+        assert list(client.run(_worker_config).values()) == [DASK_COMPUTE_CONFIG] * 2
         on_dask = sweep(model_file, 3, 2, tmp_path / "dask", dask=cluster.scheduler_address, **kw)
     assert local["executor"] == "processes" and on_dask["executor"] == "dask" and on_dask["workers"] == 2
     a, b = _rows(tmp_path / "local"), _rows(tmp_path / "dask")
     assert len(a) == 6 and a == b
     assert {k: v for k, v in local.items() if k not in ("runs_per_min", "executor")} == \
         {k: v for k, v in on_dask.items() if k not in ("runs_per_min", "executor")}
+
+
+def test_dask_compute_env_reads_back_as_the_config():
+    dask = pytest.importorskip("dask")
+    env = dask_compute_env()
+    assert all(k.startswith("DASK_DISTRIBUTED__") for k in env)
+    # what `dask worker` started with these variables reads
+    got = dask.config.collect_env(env)
+    assert {k: dask.config.get(k, config=got) for k in DASK_COMPUTE_CONFIG} == DASK_COMPUTE_CONFIG
+    # and every key is one dask knows (a misspelt key would be silently ignored by dask)
+    for k in DASK_COMPUTE_CONFIG:
+        dask.config.get(k)
 
 
 # --------------------------------------------------------------------------

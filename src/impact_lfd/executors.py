@@ -8,6 +8,9 @@
   inherited but the environment), each with one BLAS thread (:func:`worker_init`).
 * :func:`dask_backend`: the workers of an existing ``dask.distributed`` scheduler (the ``cluster``
   extra); a job pins BLAS itself (:func:`pin_blas`: dask runs no initializer of ours).
+* :func:`local_cluster`: a ``dask.distributed.LocalCluster`` on this machine whose workers run with
+  :data:`DASK_COMPUTE_CONFIG` (dask's periodic housekeeping slowed down for jobs that hold the GIL);
+  :func:`dask_compute_env` gives the same settings as environment variables for ``dask worker``.
 
 A job carries a learned model as a :class:`ModelBlob` (the file's bytes and their SHA-256), never a
 path that only one machine has; a worker loads each model once (:func:`load_blob`).
@@ -30,6 +33,30 @@ from impact_lfd.errors import InputError
 
 #: schemes a dask.distributed address may have
 DASK_SCHEMES = ("tcp", "tls", "inproc", "ucx", "ws", "wss")
+
+#: dask settings for workers that run compute-bound jobs of a few hundred milliseconds holding the GIL
+#: (a sweep's runs). With dask's defaults each worker process wakes about 160 times a second for its
+#: own housekeeping, and on a machine with as many workers as cores each wake-up takes the core (and
+#: the GIL) from a run, so that a run takes longer there than in a local process (measured beside
+#: these settings by ``scripts/bench_sweep.py``: README *Runs per minute*). Each setting keeps its
+#: feature, less often (the dashboard's task profiles are off); none changes a result.
+DASK_COMPUTE_CONFIG: dict[str, Any] = {
+    # the statistical profiler: samples the task thread's stack every 10 ms (a GIL hand-over each time)
+    "distributed.worker.profile.enabled": False,
+    # the event loop's latency tick: default every 20 ms
+    "distributed.admin.tick.interval": "1s",
+    # the memory monitor (psutil): default every 100 ms
+    "distributed.worker.memory.monitor-interval": "1s",
+    # the CPU / memory / network monitor (psutil): default every 500 ms
+    "distributed.admin.system-monitor.interval": "5s",
+}
+
+
+def dask_compute_env() -> dict[str, str]:
+    """:data:`DASK_COMPUTE_CONFIG` as the environment variables ``dask worker`` reads
+    (``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False``, ...)."""
+    return {"DASK_" + k.upper().replace(".", "__").replace("-", "_"): str(v)
+            for k, v in DASK_COMPUTE_CONFIG.items()}
 
 
 # --------------------------------------------------------------------------
@@ -262,6 +289,25 @@ def dask_backend(address: str, timeout: float = 10.0) -> Backend:
                    shared_fs=False)
 
 
+def local_cluster(n_workers: int = 2, config: dict[str, Any] | None = None, **kwargs: Any):
+    """A ``dask.distributed.LocalCluster`` for :func:`dask_backend`: ``n_workers`` processes of one thread,
+    on the loopback interface only, no dashboard, the workers started under ``config`` (default
+    :data:`DASK_COMPUTE_CONFIG`; ``{}`` for dask's defaults). ``kwargs`` go to ``LocalCluster``.
+    Close it (or use it as a context manager) when done."""
+    try:
+        import dask
+        import distributed
+    except ImportError:
+        raise InputError("a LocalCluster needs dask.distributed, which is not installed: "
+                         "pip install -e \".[cluster]\" (or pip install \"dask[distributed]\")") from None
+    opts = dict(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                dashboard_address=None)
+    opts.update(kwargs)
+    # the nannies copy the configuration in force when they are created into their workers
+    with dask.config.set(DASK_COMPUTE_CONFIG if config is None else config):
+        return distributed.LocalCluster(**opts)
+
+
 def backend_for(workers: int | None = None, dask: str | None = None, dask_timeout: float = 10.0) -> Backend:
     """``--workers K`` local processes, or the ``--dask ADDRESS`` scheduler's workers (not both)."""
     if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
@@ -272,4 +318,5 @@ def backend_for(workers: int | None = None, dask: str | None = None, dask_timeou
 
 
 __all__ = ["ModelBlob", "Backend", "cache_dir", "load_blob", "pin_blas", "worker_init", "make_pool",
-           "local_backend", "dask_backend", "backend_for", "check_dask_address", "default_workers"]
+           "local_backend", "dask_backend", "backend_for", "check_dask_address", "default_workers",
+           "DASK_COMPUTE_CONFIG", "dask_compute_env", "local_cluster"]

@@ -641,15 +641,23 @@ def scaling(d: dict[str, Any]) -> str:
     s = d["sweep_scaling"]
     r = s["runs_per_min"]
     one = r["processes_1"]["median"]
+    compute = "dask_localcluster_2_compute" in r
     labels = {"processes_1": ("local processes", 1), "processes_2": ("local processes", 2),
-              "dask_localcluster_2": ("dask.distributed LocalCluster", 2)}
+              "dask_localcluster_2": ("dask.distributed LocalCluster" + (", dask's defaults" if compute else ""), 2)}
+    if compute:
+        labels["dask_localcluster_2_compute"] = ("dask.distributed LocalCluster, `DASK_COMPUTE_CONFIG`", 2)
     rows = [[name, str(w), f"{r[k]['median']:.0f}", ", ".join(f"{x:.0f}" for x in r[k]["all"]),
-             f"{r[k]['median'] / one:.2f}×"] for k, (name, w) in labels.items()]
+             f"{r[k]['median'] / one:.2f}×", f"{r[k]['median'] / r['processes_2']['median']:.2f}×"]
+            for k, (name, w) in labels.items()]
+    dask_txt = f"the LocalCluster {s['dask_over_local_2']:.2f}× 2 local workers"
+    if compute:
+        dask_txt = (f"a LocalCluster with dask's default worker settings {s['dask_over_local_2']:.2f}× 2 local "
+                    f"workers, and with `DASK_COMPUTE_CONFIG` {s['dask_compute_over_local_2']:.2f}×")
     return _table(["executor", "workers", "runs/min (median)", f"each of {s['repeats']} repeats",
-                   "vs 1 local worker"], rows) + (
+                   "vs 1 local worker", "vs 2 local workers"], rows) + (
         f"\n{s['perturbations']} perturbations of `{s['space']}` × {', '.join(s['controllers'])} "
         f"({s['runs_per_sweep']} runs) per sweep, on {s['cores']} cores; 2 local workers give "
-        f"{s['speedup_2_over_1']:.2f}× one, the LocalCluster {s['dask_over_local_2']:.2f}× 2 local workers. "
+        f"{s['speedup_2_over_1']:.2f}× one, {dask_txt}. "
         f"The 1-minute load average during the benchmark was {min(s['load_average_1min']):.1f}–"
         f"{max(s['load_average_1min']):.1f} (the benchmark's own 1 or 2 busy processes count towards it; "
         f"above 2, other work shared the {s['cores']} cores).{_scaling_profile(s)}\n")
@@ -683,6 +691,22 @@ def scaling_full(d: dict[str, Any]) -> str:
 
 
 #: table name -> renderer
+def floor_realtime_factor(b: dict[str, Any]) -> float | None:
+    """The real-time factor of ``bench``'s RS run if each of its steps cost its floor: the lifting and
+    free-motion steps their ``floor_us``, the impact-phase steps (feedforward, no QP) the bare physics."""
+    from impact_lfd.params import Params
+
+    try:
+        st, fl, phys = b["step_us"], b["floor_us"], b["floor_parts_us"]["lifting"]["physics"]
+        n_free, n_lift = st["free_motion"]["steps"], st["lifting"]["steps"]
+    except (KeyError, TypeError):
+        return None
+    n_all = round(b["simulated_s"] / Params().sim.dt)
+    n_ff = max(n_all - n_free - n_lift, 0)
+    cost_s = 1e-6 * (n_free * fl["free_motion"] + n_lift * fl["lifting"] + n_ff * phys)
+    return b["simulated_s"] / cost_s
+
+
 def speed(d: dict[str, Any]) -> str:
     """``impact-lfd bench``: a control step against its floor measured in the same run, and whole runs."""
     b = d["bench"]
@@ -716,6 +740,12 @@ def speed(d: dict[str, Any]) -> str:
     if pl:
         out += (f"; a fixed pure-Python loop (`bench.python_loop_ms`) took {pl[0]:.1f} ms at the start and "
                 f"{pl[1]:.1f} ms after the step timing")
+    fl_rt = floor_realtime_factor(b)
+    if fl_rt is not None:
+        out += (f". With every step at its floor (the lifting and free-motion floors above, the bare physics "
+                f"{_f(b['floor_parts_us']['lifting']['physics'], '.0f')} µs for the steps of the impact phases, "
+                f"which apply the feedforward), the same run would be {_f(fl_rt, '.1f')}× real time: 10× real "
+                f"time needs the whole run within {_f(fl_rt / 10, '.2f')}× its floor")
     return out + ".\n"
 
 
