@@ -109,6 +109,55 @@ def test_indentations_match_kinematics():
 
 
 @VARIANTS
+def test_restarted_radau_integrates_each_period_as_solve_ivp_does(params):
+    """The plant's one Radau restarted per control period gives the bits of a solve_ivp call per period:
+    a tilted box dropped on the floor while an end effector is driven into its side, through the impacts."""
+    m = params.model
+    q0 = far_q(0.0, m.h_b / 2 + 0.01, 0.05)
+    q0[3:5] = [-m.w_b / 2 - 0.02, m.h_b / 2 + 0.01]
+    plants = [make(params, q0), make(params, q0)]
+    plants[1]._restart = False
+    u = hold_u(m) + np.array([40.0, 0.0, 0.0, 0.0])
+    peak = np.zeros(4)
+    for _ in range(150):
+        for p in plants:
+            p.step(u)
+        peak = np.maximum(peak, plants[0].contacts().lambda_N)
+    a, b = (p.state for p in plants)
+    assert np.array_equal(a.q, b.q) and np.array_equal(a.qd, b.qd) and a.t == b.t
+    assert plants[0].stats == plants[1].stats
+    assert peak[0] > 0 and peak[2:].max() > 0                     # the end effector hit the box, the box the floor
+
+
+@VARIANTS
+def test_integrator_rhs_is_the_models_accelerations_bit_for_bit(params):
+    """``_qdd`` (what Radau integrates) gives ``_eval``'s accelerations to the last bit: contacts open and
+    closed, over the floor and the shelf, the exponential clipped, a corner's damped force below zero,
+    with and without an input, at n = 1 and n = 1.3."""
+    from impact_lfd.ode import EXP_CLIP, _Consts, _eval, _qdd
+
+    rng = np.random.default_rng(7)
+    m = params.model
+    seen = set()
+    for n_ccm in (m.n_ccm, 1.3):
+        p = params.replace(model=m.replace(n_ccm=n_ccm))
+        C = _Consts(p)
+        for i in range(400):
+            q, qd = random_state(rng, p.model)
+            q[0] += rng.choice([0.0, m.x_shelf - 0.5 * m.w_b, m.x_shelf])    # floor, straddling, shelf
+            q[1] += rng.choice([0.0, m.y_shelf])
+            # the last: an indentation rate of about 10 EXP_CLIP / a, the exponential clipped
+            qd *= rng.choice([1.0, 30.0, -1e3 * EXP_CLIP / C.a])
+            x = np.concatenate([q, qd])
+            u = None if i % 3 == 0 else rng.standard_normal(4).tolist()
+            qdd, lN, _, (d, dd, _), _ = _eval(x, u, C, False)
+            assert _qdd(x.tolist(), u, C) == qdd                            # == on floats: every bit
+            seen.update(f"open{j}" if d[j] <= 0 else ("pulls" if lN[j] == 0 else f"on{j}") for j in range(4))
+            seen.update("clipped" for j in range(4) if d[j] > 0 and C.a * dd[j] > EXP_CLIP)
+    assert {"on0", "on1", "on2", "on3", "open0", "open1", "open2", "open3", "pulls", "clipped"} <= seen
+
+
+@VARIANTS
 def test_analytic_jacobian_matches_finite_differences(params):
     rng = np.random.default_rng(2)
     params = params.replace(model=params.model.replace(n_ccm=1.3))     # exercise delta^n too

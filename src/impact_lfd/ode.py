@@ -59,9 +59,13 @@ a 0.5 m/s drop. Hence
 With these settings Radau is within ~5e-8 (m, rad) of a 1e-10-tolerance
 reference through a tilted impact; BDF and LSODA (lower order) within ~6e-5.
 
-By default there is one ``solve_ivp`` call per control period (the input
-jumps at the period boundaries, so each period is a fresh smooth problem;
-the previous period's largest step is passed as ``first_step``). With
+By default each control period is integrated as one ``solve_ivp`` call
+would integrate it (the input jumps at the period boundaries, so each period
+is a fresh smooth problem; the previous period's largest step is passed as
+``first_step``): one Radau object is restarted at every period in exactly
+the state a new one starts from (``_PeriodRadau.restart``), which saves
+``solve_ivp``'s per-call set-up and gives the same bits. The right-hand side
+is :func:`_qdd`, the accelerations of :func:`_eval` written out alone. With
 ``persistent=True`` one scipy ``Radau`` object lives across periods
 instead: its Jacobian (independent of ``u``) is reused, and at each period
 boundary the new ``u`` is set and the solver's cached ``f`` recomputed, so
@@ -285,18 +289,91 @@ def _eval(x: np.ndarray, u: np.ndarray | None, C: _Consts, want_jac: bool):
     return qdd, lam_N, lam_T, (delta, ddelta, on_shelf), dqdd
 
 
+def _qdd(xs: list, u, C: _Consts) -> list:
+    """The accelerations of (4-2) alone, the integrator's right-hand side: :func:`_eval`'s ``qdd`` with the
+    same operations in the same order (the same bits; ``tests/test_ode.py`` checks it), written out for the
+    two end effectors and the two corners without the forces, indentations and Jacobian that ``_eval`` also
+    returns. ``xs``: the state as a list of 14 floats; ``u``: 4 floats or None."""
+    xb, yb, th, x1, y1, x2, y2, vxb, vyb, w, vx1, vy1, vx2, vy2 = xs
+    c, s = math.cos(th), math.sin(th)
+    k, a, n, mu, kw, hw, hh = C.k, C.a, C.n, C.mu, C.kw, C.hw, C.hh
+    Fx = Fy = tau = 0.0
+    F0 = F1 = F2 = F3 = 0.0
+    # end effector 1 (sig = +1): (4-3), (4-5), (4-6)
+    dx, dy = x1 - xb, y1 - yb
+    rbx, rby = c * dx + s * dy, -s * dx + c * dy
+    dl = rbx + hw
+    if dl > 0.0 and -hh <= rby <= hh:
+        ddx, ddy = vx1 - vxb, vy1 - vyb
+        ex, ey = c * ddx + s * ddy, -s * ddx + c * ddy
+        vbx, vby = ex + w * rby, ey - w * rbx
+        arg = a * vbx
+        lN = k * math.exp(EXP_CLIP if arg > EXP_CLIP else arg) * dl ** n
+        phi = kw * vby
+        phi = 1.0 if phi > 1.0 else (-1.0 if phi < -1.0 else phi)
+        lT = lN * mu * phi
+        fx, fy = c * lN - s * lT, s * lN + c * lT
+        Fx += fx
+        Fy += fy
+        tau += rbx * lT - rby * lN
+        F0 -= fx
+        F1 -= fy
+    # end effector 2 (sig = -1): (4-7)
+    dx, dy = x2 - xb, y2 - yb
+    rbx, rby = c * dx + s * dy, -s * dx + c * dy
+    dl = -rbx + hw
+    if dl > 0.0 and -hh <= rby <= hh:
+        ddx, ddy = vx2 - vxb, vy2 - vyb
+        ex, ey = c * ddx + s * ddy, -s * ddx + c * ddy
+        vbx, vby = ex + w * rby, ey - w * rbx
+        arg = a * -vbx
+        lN = k * math.exp(EXP_CLIP if arg > EXP_CLIP else arg) * dl ** n
+        phi = kw * vby
+        phi = 1.0 if phi > 1.0 else (-1.0 if phi < -1.0 else phi)
+        lT = lN * mu * phi
+        Blx = -lN
+        fx, fy = c * Blx - s * lT, s * Blx + c * lT
+        Fx += fx
+        Fy += fy
+        tau += rbx * lT - rby * Blx
+        F2 -= fx
+        F3 -= fy
+    # bottom corners p_3, p_4 on the floor or the shelf: (4-8), (4-9), (4-10)
+    ry = -hh
+    for rx in (-hw, hw):
+        Rrx, Rry = c * rx - s * ry, s * rx + c * ry
+        pcx = xb + Rrx
+        dl = -(yb + Rry) + (C.y_shelf if pcx >= C.x_shelf else 0.0)
+        if not dl > 0.0:
+            continue
+        dld = -(vyb + w * Rrx)
+        arg = a * dld
+        lN = k * math.exp(EXP_CLIP if arg > EXP_CLIP else arg) * dl ** n + C.D * dld
+        if lN <= 0.0:
+            continue
+        phi = kw * (vxb - w * Rry)
+        phi = 1.0 if phi > 1.0 else (-1.0 if phi < -1.0 else phi)
+        lT = lN * mu * phi
+        Fx -= lT
+        Fy += lN
+        tau += Rrx * lN + Rry * lT
+    u1x, u1y, u2x, u2y = (0.0, 0.0, 0.0, 0.0) if u is None else u
+    b, g = C.b, C.g
+    return [Fx / C.m_b, Fy / C.m_b - g, tau / C.I_b,
+            (u1x + F0 - b * vx1) / C.m_1, (u1y + F1 - b * vy1) / C.m_1 - g,
+            (u2x + F2 - b * vx2) / C.m_2, (u2y + F3 - b * vy2) / C.m_2 - g]
+
+
 def _rhs_fast(x: np.ndarray, u, C: _Consts) -> np.ndarray:
     """xdot = [qd, qdd], shape (14,). Raises _NonFinite on NaN/Inf."""
+    xs = x.tolist()
     try:
-        qdd = _eval(x, u, C, False)[0]
+        qdd = _qdd(xs, u, C)
     except (ValueError, OverflowError) as e:    # math.cos(inf), float overflow
         raise _NonFinite(str(e)) from e
-    if not math.isfinite(math.fsum(qdd)) or not math.isfinite(math.fsum(x.tolist())):
+    if not math.isfinite(math.fsum(qdd)) or not math.isfinite(math.fsum(xs)):
         raise _NonFinite("non-finite state or acceleration")
-    out = np.empty(NX)
-    out[:NQ] = x[NQ:]
-    out[NQ:] = qdd
-    return out
+    return np.array(xs[NQ:] + qdd)
 
 
 def _jac_fast(x: np.ndarray, C: _Consts) -> np.ndarray:
@@ -428,6 +505,42 @@ class _Radau(Radau):
         self.lu, self.solve_lu = lu, solve_lu
 
 
+class _PeriodRadau(_Radau):
+    """:class:`_Radau` restarted at each control period instead of built anew (``solve_ivp`` builds one).
+
+    :meth:`restart` puts the solver in exactly the state that ``solve_ivp(fun, (t0, t_bound), y0,
+    method=_Radau, first_step=first_step, ...)`` starts its integration from: f and the Jacobian at
+    (t0, y0), no step-size history, no dense output, no LU factors (the same bits: the golden logs hold
+    the ODE executions, and ``tests/test_ode.py`` runs both paths side by side). What it saves is the
+    per-period set-up: the argument and tolerance checks, the wrappers and the identity matrix.
+    """
+
+    def restart(self, t0: float, y0: np.ndarray, t_bound: float, first_step: float) -> None:
+        if not np.isfinite(y0).all():
+            raise ValueError("All components of the initial state `y0` must be finite.")
+        if first_step <= 0 or first_step > np.abs(t_bound - t0):     # scipy's validate_first_step
+            raise ValueError(f"`first_step` {first_step} must be positive and within the interval")
+        # OdeSolver.__init__
+        self.t_old = None
+        self.t = t0
+        self.y = y0
+        self.t_bound = t_bound
+        self.direction = np.sign(t_bound - t0) if t_bound != t0 else 1
+        self.status = "running"
+        # Radau.__init__
+        self.y_old = None
+        self.f = self.fun(t0, y0)
+        self.h_abs = first_step
+        self.h_abs_old = None
+        self.error_norm_old = None
+        self.sol = None
+        self.J = self.jac(t0, y0)
+        self.current_jac = True
+        self.LU_real = None
+        self.LU_complex = None
+        self.Z = None
+
+
 class OdePlant(Plant):
     """The thesis's ODE model (4-2) as a :class:`impact_lfd.state.Plant`.
 
@@ -462,6 +575,9 @@ class OdePlant(Plant):
         self._box_inv_mass = 1.0 / np.array([mp.m_b, mp.m_b, mp.I_b])
         self._solver: Radau | None = None
         self._h_last: float | None = None
+        #: one solver restarted per control period (False: a solve_ivp call per period, the same bits)
+        self._restart = True
+        self._period: _PeriodRadau | None = None
         self.stats = {"nfev": 0, "njev": 0, "nsteps": 0}
 
     # ---- Plant interface
@@ -477,6 +593,7 @@ class OdePlant(Plant):
         self._x = x
         self._t = t
         self._solver = None
+        self._period = None
         self._h_last = None
 
     @property
@@ -503,16 +620,16 @@ class OdePlant(Plant):
                 else:
                     y = self._step_ivp(t1)
         except _NonFinite as e:
-            self._solver = None
+            self._solver = self._period = None
             raise SimulationDiverged(f"OdePlant: NaN/Inf in the model ({e})",
                                      t=self._t, q=x[:NQ].copy(), qd=x[NQ:].copy()) from None
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
             # e.g. scipy's lu_factor refusing an overflowed iteration matrix
-            self._solver = None
+            self._solver = self._period = None
             raise SimulationDiverged(f"OdePlant: the integrator broke down ({type(e).__name__}: {e})",
                                      t=self._t, q=x[:NQ].copy(), qd=x[NQ:].copy()) from e
         if not np.isfinite(y).all():
-            self._solver = None
+            self._solver = self._period = None
             raise SimulationDiverged("OdePlant: the state became NaN/Inf",
                                      t=self._t, q=x[:NQ].copy(), qd=x[NQ:].copy())
         self._x = y
@@ -553,6 +670,8 @@ class OdePlant(Plant):
     def _step_ivp(self, t1: float) -> np.ndarray:
         sim = self.params.sim
         first = None if self._h_last is None else min(self._h_last, sim.dt, sim.ode_max_step)
+        if sim.ode_method == "Radau" and self._restart:
+            return self._step_period(t1, first)
         method = _Radau if sim.ode_method == "Radau" else sim.ode_method
         sol = solve_ivp(self._fun, (self._t, t1), self._x, method=method, rtol=sim.ode_rtol,
                         atol=self._atol, max_step=sim.ode_max_step, first_step=first, jac=self._jac)
@@ -563,6 +682,34 @@ class OdePlant(Plant):
         if sol.t.size >= 2:
             self._h_last = float(np.max(np.diff(sol.t)))
         return np.array(sol.y[:, -1])
+
+    def _step_period(self, t1: float, first: float | None) -> np.ndarray:
+        """One control period as ``solve_ivp`` integrates it (a fresh Radau from (t, x) with ``first``),
+        on one :class:`_PeriodRadau` restarted at each period; the first period builds it (and lets
+        Radau choose its initial step, as ``solve_ivp`` does without ``first_step``)."""
+        sim = self.params.sim
+        S = self._period
+        if S is None or first is None:
+            S = self._period = _PeriodRadau(self._fun, self._t, self._x, t1, max_step=sim.ode_max_step,
+                                            rtol=sim.ode_rtol, atol=self._atol, jac=self._jac, first_step=first)
+        else:
+            S.restart(self._t, self._x, t1, first)
+        t_prev, h_max, n = S.t, 0.0, 0
+        while S.status == "running":
+            msg = S.step()
+            if S.status == "failed":
+                self._period = None
+                raise SimulationDiverged(f"OdePlant: {sim.ode_method} failed: {msg}", t=self._t,
+                                         q=self._x[:NQ].copy(), qd=self._x[NQ:].copy())
+            h = S.t - t_prev
+            t_prev = S.t
+            if n == 0 or h > h_max:
+                h_max = h
+            n += 1
+        self.stats["nsteps"] += n
+        if n:
+            self._h_last = float(h_max)
+        return np.array(S.y)
 
     def _step_persistent(self, t1: float) -> np.ndarray:
         sim = self.params.sim
