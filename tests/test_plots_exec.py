@@ -55,6 +55,35 @@ def test_peaking_figure_computes_each_runs_error_once_and_takes_precomputed_ones
 
 
 @pytest.mark.slow
+def test_peaking_figure_lays_out_its_legend_clear_of_title_and_axes(setup, monkeypatch, tmp_path):
+    """The constrained layout is applied (no 'axes sizes collapsed' warning: the events' labels in the zoom
+    lie outside its window), and the legend overlaps neither the title nor any axes, in both figures."""
+    import warnings
+
+    p, _, model, logs = setup
+    runs = {c: logs[("disturbed", c, "mujoco")] for c in ("rs", "classical")}
+    monkeypatch.setattr(figstyle, "DPI", 40)
+    seen = []
+    real = plots_exec._save
+
+    def save(fig, out_dir, name):
+        path = real(fig, out_dir, name)             # draws the figure, so the extents below are laid out
+        legend, title = fig.legends[0].get_window_extent(), fig._suptitle.get_window_extent()
+        boxes = [a.get_window_extent() for a in fig.axes]
+        seen.append((name, legend.overlaps(title), [legend.overlaps(b) for b in boxes]))
+        return path
+
+    monkeypatch.setattr(plots_exec, "_save", save)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        plots_exec.fig_peaking(model, runs, p, tmp_path, "disturbed")
+    assert not [str(w.message) for w in caught if "constrained_layout" in str(w.message)]
+    assert [name for name, _, _ in seen] == ["peaking_rs_vs_classical_disturbed.png",
+                                            "peaking_rs_vs_classical_disturbed_zoom.png"]
+    assert all(not on_title and not any(on_axes) for _, on_title, on_axes in seen), seen
+
+
+@pytest.mark.slow
 def test_figure_jobs_are_picklable_and_in_the_order_of_plot_executions(setup, counted, tmp_path):
     p, demos, model, logs = setup
     jobs = plots_exec.figure_jobs(model, demos, logs, p, tmp_path / "jobs")

@@ -79,8 +79,12 @@ def events(ax, runs, names: Sequence[str] = EVENTS, *, who: str | None = None, s
                 lab = EVENT_LABELS.get(e, e) + (f" ({who})" if who else "")
             ax.axvline(te, color=color or EVENT_COLORS.get(e, "0.4"), ls=style, lw=1.0, alpha=0.85, label=lab)
             if text and first:
+                # a label inside the axes: clipped to them (a zoomed figure hides the events outside its
+                # window) and left out of the constrained layout, which otherwise makes room for a label
+                # outside the window until the axes collapse and the layout is dropped
                 ax.text(te, 0.99, " " + EVENT_LABELS.get(e, e), transform=trans, rotation=90, va="top",
-                        ha="right", fontsize=7, color=color or EVENT_COLORS.get(e, "0.4"))
+                        ha="right", fontsize=7, color=color or EVENT_COLORS.get(e, "0.4"), clip_on=True,
+                        in_layout=False)
             first = False
         if first:
             missing.append(e)

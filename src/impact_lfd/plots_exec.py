@@ -384,8 +384,9 @@ def fig_peaking(model, runs: dict[str, RolloutLog], params, out_dir: Path, scena
                           markevery=max(1, len(lg.t) // 40), ms=3, label=lab)
         for n, (ctl, lg) in enumerate(runs.items()):
             _events(ax[r, 0], lg, style=LS_CTRL[ctl], who=L_CTRL[ctl], label=(r == 0), text=(r == 0 and n == 0))
-    # one legend outside the axes, placed by the constrained layout (long "coincides with" labels fit)
-    fig.legend(*ax[0, 0].get_legend_handles_labels(), fontsize=7, loc="outside right upper")
+    # one legend below the axes, placed by the constrained layout (long "coincides with" labels fit; on the
+    # right it would reach up beside the title)
+    fig.legend(*ax[0, 0].get_legend_handles_labels(), fontsize=7, loc="outside lower center", ncols=3)
     ax[0, 0].set_ylabel("position error\n" r"$\|e_{pos}\|$ [mm]")
     ax[1, 0].set_ylabel("velocity error\n" r"$\|e_{vel}\|$ [m/s]")
     ax[2, 0].set_ylabel("input\n" r"$\|u\|$ [N]")
