@@ -98,3 +98,28 @@ def test_one_job_per_case_writes_the_same_validate_json(tmp_path):
     assert '"push"' in a and "validate_push.png" in a
     assert a == b
     assert sorted(p.name for p in split.glob("*.png")) == sorted(p.name for p in one.glob("*.png"))
+
+
+@pytest.mark.parametrize("case", ["drop", "corner_drop", "squeeze", "push", "task"])
+def test_validation_figure_has_one_legend_entry_per_plant(case, tmp_path, monkeypatch):
+    """Panels with two curves per plant (two indentations, two forces) label the plant once."""
+    import numpy as np
+
+    from impact_lfd import figstyle, plots
+    from impact_lfd.validate import Trace
+
+    monkeypatch.setattr(figstyle, "DPI", 30)
+    n = 50
+    tr = Trace(np.linspace(0.0, 0.05, n), np.zeros((n, 7)), np.zeros((n, 7)), np.zeros((n, 4)), np.zeros((n, 4)),
+               np.zeros((n, 4)))
+    legends = []
+    real = figstyle.save
+
+    def save(fig, out_dir, name):
+        legends.append([t.get_text() for t in fig.axes[-1].get_legend().get_texts()])
+        return real(fig, out_dir, name)
+
+    monkeypatch.setattr(figstyle, "save", save)
+    [path] = plots.plot_validation({case: {"ode": {"a": tr}, "mujoco": {"a": tr}}}, tmp_path)
+    assert path.is_file() and len(legends) == 1
+    assert sorted(legends[0]) == sorted(plots.PLANT_STYLE[p]["label"] for p in ("ode", "mujoco"))

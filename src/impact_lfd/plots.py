@@ -57,7 +57,9 @@ def plot_validation(traces, out_dir) -> list[Path]:
                 axes[1].set(xlabel="t [s]", ylabel="floor friction λT3 + λT4 [N]")
                 axes[2].plot(tr.t, tr.qd[:, 0], **st)
                 axes[2].set(xlabel="t [s]", ylabel="box velocity [m/s]")
-        axes[-1].legend(loc="best", fontsize=8)
+        # one entry per plant (a panel of two curves per plant labels both)
+        entries = dict(zip(*reversed(axes[-1].get_legend_handles_labels()), strict=True))
+        axes[-1].legend(entries.values(), entries.keys(), loc="best", fontsize=8)
         fig.suptitle(f"validation case '{case}': MuJoCo vs the ODE model")
         paths.append(figstyle.save(fig, out_dir, f"validate_{case}.png"))
     return paths
