@@ -83,6 +83,57 @@ def test_peaking_figure_lays_out_its_legend_clear_of_title_and_axes(setup, monke
     assert all(not on_title and not any(on_axes) for _, on_title, on_axes in seen), seen
 
 
+def _texts_outside(fig) -> list[str]:
+    """The titles, axis labels and legends of ``fig`` (drawn) that reach past the figure's edges."""
+    W, H = fig.canvas.get_width_height()
+    arts = [fig._suptitle] if fig._suptitle is not None else []
+    arts += list(fig.legends)
+    for a in fig.axes:
+        if a.get_visible():
+            arts += [a.title, a._left_title, a._right_title, a.xaxis.label, a.yaxis.label]
+            arts += [a.get_legend()] if a.get_legend() is not None else []
+    out = []
+    for art in arts:
+        if art is None or not art.get_visible() or (hasattr(art, "get_text") and not art.get_text()):
+            continue
+        b = art.get_window_extent()
+        if b.x0 < -1 or b.y0 < -1 or b.x1 > W + 1 or b.y1 > H + 1:
+            out.append(getattr(art, "get_text", lambda: type(art).__name__)()[:60])
+    return out
+
+
+@pytest.mark.slow
+def test_learning_and_execution_figures_keep_their_texts_inside(setup, monkeypatch, tmp_path):
+    """No title, label or legend is cut at a figure's edge (fig. 3-7's titles and fig. D's were): every
+    figure of reproduce, on the runs it draws them from."""
+    from impact_lfd import plots_learning, plots_refs
+
+    p, demos, model, logs = setup
+    logs = dict(logs)
+    for sc, ctls in (("nominal", ("rs", "classical")), ("offset", ("rs",)), ("reversed", ("rs", "classical")),
+                     ("lift_offset", ("rs",))):
+        for c in ctls:
+            logs[(sc, c, "mujoco")] = execution.run_execution(model, sc, c, "mujoco", p)[0]
+    monkeypatch.setattr(figstyle, "DPI", 40)
+    cut = {}
+
+    def save(fig, out_dir, name):
+        path = figstyle.save(fig, out_dir, name)          # draws the figure
+        cut[name] = _texts_outside(fig)
+        return path
+
+    for module in (plots_learning, plots_exec):
+        monkeypatch.setattr(module, "_save", save)
+    monkeypatch.setattr(plots_refs, "_save", lambda fig, out_dir, name: [save(fig, out_dir, name)])
+    for fn, args, kw in plots_learning.figure_jobs(model, demos, tmp_path):
+        fn(*args, **kw)
+    for fn, args, kw in plots_exec.figure_jobs(model, demos, logs, p, tmp_path):
+        fn(*args, **kw)
+    assert len(cut) >= 25 and {"fig3-7_common_instants.png", "figD-4_box_forces_mode1.png",
+                                "fig4-16_snapshots_distributions_nominal.png", "figC-3_refs_box_forces_mode1.png"} <= set(cut)
+    assert {k: v for k, v in cut.items() if v} == {}
+
+
 @pytest.mark.slow
 def test_figure_jobs_are_picklable_and_in_the_order_of_plot_executions(setup, counted, tmp_path):
     p, demos, model, logs = setup

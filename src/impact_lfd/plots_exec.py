@@ -180,7 +180,7 @@ def _indent_fig(runs: dict[str, RolloutLog], mode, cols, names, fname: str, titl
         insets[r].tick_params(labelsize=6)
     ax[-1, 0].set_xlabel("t [s]")
     ax[0, 0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    fig.suptitle(title + f"\naxis at the contact scale (0-{contact_mm:g} mm; below 0: a gap; inset: full "
+    fig.suptitle(title + f"\naxis at the contact scale (0-{top:.2g} mm; below 0: a gap; inset: full "
                  f"range), window: RS's impact phase +- {margin * 1e3:.0f} ms", fontsize=9)
     return [_save(fig, out_dir, fname)]
 

@@ -156,7 +156,7 @@ def fig_3_3(model, logs, out_dir, *, demo: int = 0, signal: str = "lambda_N1") -
 def fig_3_7(model, logs, out_dir) -> list[Path]:
     """Fig. 3-7 analogue: the data of all demonstrations extended to the same instants."""
     ext = L.extended_data(logs, model.promp_params)
-    fig, axes = _new(2, 1, size=(9.0, 7.0), sharex=False)
+    fig, axes = _new(2, 1, size=(12.5, 7.0), sharex=False)
     cmap = [f"C{k % 10}" for k in range(len(logs))]
     for row, (i, name, evs) in enumerate(((0, "x_1", ("first_ee_contact",)),
                                           (1, "y_b", ("grasp_complete", "first_shelf_contact")))):
@@ -175,10 +175,11 @@ def fig_3_7(model, logs, out_dir) -> list[Path]:
         _events(ax, logs, evs)
         ax.set_xlabel("t [s]")
         ax.set_ylabel(axis_label(name))
-        ax.set_title(f"Mode {i} ({MODE_WORDS[i]}): every demonstration extended to the same instants "
+        ax.set_title(f"Mode {i} ({MODE_WORDS[i]}):\nevery demonstration extended to the same instants "
                      f"[{t_bw:g}, {t_fw:g}] s (3-5, 3-6); 1 in {every} samples", fontsize=10)
         h2, _ = ax.get_legend_handles_labels()
-        ax.legend(handles=handles + h2, fontsize=7, ncol=2, loc="upper left")
+        # beside the axes: inside, its ten entries would cover the data
+        ax.legend(handles=handles + h2, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
         ax.grid(alpha=0.3)
     return [_save(fig, Path(out_dir), "fig3-7_common_instants.png")]
 
@@ -304,8 +305,8 @@ def fig_4_9(model, logs, out_dir) -> list[Path]:
     ax = axes[0, 0]
     _dist_panel(ax, model, logs, ext, 1, "theta_b", 40)
     ax.set_xlabel("t [s]")
-    ax.set_title(rf"$\theta_b$ in mode 1: {len(logs)} demonstrations and ProMP ({_hyper(model, 1)}); "
-                 "1 in 40 samples", fontsize=9)
+    ax.set_title(rf"$\theta_b$ in mode 1: {len(logs)} demonstrations and ProMP"
+                 f"\n({_hyper(model, 1)}); 1 in 40 samples", fontsize=9)
     ax.legend(fontsize=8, loc="best")
     return [_save(fig, Path(out_dir), "fig4-9_theta_b.png")]
 
@@ -318,7 +319,7 @@ def fig_4_10(model, logs, out_dir) -> list[Path]:
     _dist_panel(ax, model, logs, ext, 1, "theta_b", 40, derivative=True)
     ax.set_xlabel("t [s]")
     ax.set_title(r"d$\theta_b$/dt in mode 1: numerical derivative of the data, analytic ProMP velocity "
-                 f"(2-15); {_hyper(model, 1)}", fontsize=9)
+                 f"(2-15)\n{_hyper(model, 1)}", fontsize=9)
     ax.legend(fontsize=8, loc="best")
     return [_save(fig, Path(out_dir), "fig4-10_theta_b_velocity.png")]
 
@@ -335,10 +336,12 @@ def _grid_fig(model, logs, ext, i: int, names: Sequence[str], every: int, fname:
             ax.set_visible(False)
             continue
         _dist_panel(ax, model, logs, ext, i, names[k], every, legend=(k == 0))
+        if len(ax.get_ylabel()) > 32:       # a long label on two lines, within its panel's height
+            ax.set_ylabel(ax.get_ylabel().replace(", ", ",\n", 1))
         if k + ncols >= n:                  # lowest visible panel of its column
             ax.set_xlabel("t [s]")
             ax.tick_params(labelbottom=True)
-    fig.suptitle(f"{what}, mode {i} ({MODE_WORDS[i]}): {len(logs)} demonstrations, extended data and ProMP "
+    fig.suptitle(f"{what}, mode {i} ({MODE_WORDS[i]}):\n{len(logs)} demonstrations, extended data and ProMP "
                  f"({_hyper(model, i)})\n1 in {every} samples plotted; light grey: outside the "
                  "demonstrated mode interval", fontsize=10)
     handles, labels = axes[0, 0].get_legend_handles_labels()

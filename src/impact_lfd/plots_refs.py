@@ -216,8 +216,8 @@ def fig_C_4(demos: Sequence[RolloutLog], params, out_dir) -> list[Path]:
     _label_axes(a, "theta_b")
     signed = " and ".join(str(n + 2) for n, s in enumerate(dp.lift_theta_signed) if s)
     n_neg = sum(r.theta_sign < 0 for r in refs)
-    a.set_title(f"Demonstration references of the box angle, lifting mode: via points {signed} have noise and a "
-                f"Bernoulli sign\n(negative with probability {dp.p_theta_negative:g}); negative in {n_neg} of "
+    a.set_title(f"Demonstration references of the box angle, lifting mode:\nvia points {signed} have noise and a "
+                f"Bernoulli sign (negative with probability {dp.p_theta_negative:g});\nnegative in {n_neg} of "
                 f"{len(refs)} demonstrations", fontsize=10)
     a.legend(fontsize=8, loc="best")
     return _save(fig, out_dir, "figC-4_refs_theta_b_mode1.png")
