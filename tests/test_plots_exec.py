@@ -98,7 +98,7 @@ def _texts_outside(fig) -> list[str]:
             continue
         b = art.get_window_extent()
         if b.x0 < -1 or b.y0 < -1 or b.x1 > W + 1 or b.y1 > H + 1:
-            out.append(getattr(art, "get_text", lambda: type(art).__name__)()[:60])
+            out.append(art.get_text()[:60] if hasattr(art, "get_text") else type(art).__name__)
     return out
 
 
@@ -130,7 +130,8 @@ def test_learning_and_execution_figures_keep_their_texts_inside(setup, monkeypat
     for fn, args, kw in plots_exec.figure_jobs(model, demos, logs, p, tmp_path):
         fn(*args, **kw)
     assert len(cut) >= 25 and {"fig3-7_common_instants.png", "figD-4_box_forces_mode1.png",
-                                "fig4-16_snapshots_distributions_nominal.png", "figC-3_refs_box_forces_mode1.png"} <= set(cut)
+                                "fig4-16_snapshots_distributions_nominal.png",
+                                "figC-3_refs_box_forces_mode1.png"} <= set(cut)
     assert {k: v for k, v in cut.items() if v} == {}
 
 
