@@ -20,7 +20,8 @@ that ratios are side by side:
   ``realtime_factor_mujoco_warm`` the same execution run again with the memo warm, as every later
   execution of a model in a process (a sweep worker's) runs;
 * ``learn_s``: learning from the 5 demonstrations;
-* ``workers``: executions per second with 1 and 2 spawned worker processes;
+* ``workers``: executions per second with 1 and 2 spawned worker processes, taking turns 3 times
+  (once with ``--quick``); ``speedup_2_over_1`` is the median of the repeats' own ratios;
 * ``reproduce_no_video_s``: ``impact-lfd reproduce --no-video --no-cache`` as a
   subprocess, every stage run afresh (skipped with ``--quick``).
 """
@@ -176,22 +177,27 @@ def _bare_solve(solver, ws) -> float:
     return time.perf_counter() - t0
 
 
-def _throughput(model_path: str, solver: str, n_jobs: int) -> dict[str, float]:
+def _throughput(model_path: str, solver: str, n_jobs: int, repeats: int = 1) -> dict[str, Any]:
+    """Executions per second on 1 and 2 spawned workers, the two taking turns ``repeats`` times: the
+    medians, and the speed-up as the median of each repeat's own ratio (a drift of the machine's load
+    between repeats cancels in it)."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     from impact_lfd._blas import worker_init
 
-    out = {}
-    for workers in (1, 2):
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                 initializer=worker_init) as pool:
-            list(pool.map(_warm, range(workers)))             # start the workers before timing
-            t0 = time.perf_counter()
-            list(pool.map(_run_one, [(model_path, solver)] * n_jobs))
-            out[f"runs_per_s_{workers}"] = n_jobs / (time.perf_counter() - t0)
-    out["speedup_2_over_1"] = out["runs_per_s_2"] / out["runs_per_s_1"]
-    return out
+    rates: dict[int, list[float]] = {1: [], 2: []}
+    for _ in range(repeats):
+        for workers in (1, 2):
+            with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                     initializer=worker_init) as pool:
+                list(pool.map(_warm, range(workers)))             # start the workers before timing
+                t0 = time.perf_counter()
+                list(pool.map(_run_one, [(model_path, solver)] * n_jobs))
+                rates[workers].append(n_jobs / (time.perf_counter() - t0))
+    ratios = [b / a for a, b in zip(rates[1], rates[2], strict=True)]
+    return {"runs_per_s_1": _median(rates[1]), "runs_per_s_2": _median(rates[2]),
+            "speedup_2_over_1": _median(ratios), "speedup_repeats": ratios, "jobs": n_jobs}
 
 
 def _warm(_):
@@ -317,7 +323,7 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "model.npz")
         model.save(path)
-        res["workers"] = _throughput(path, solver, 4 if quick else 12)
+        res["workers"] = _throughput(path, solver, 4 if quick else 12, 1 if quick else 3)
     res["reproduce_no_video_s"] = None
     if not quick:
         say("reproduce --no-video ...")

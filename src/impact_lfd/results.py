@@ -730,7 +730,11 @@ def speed(d: dict[str, Any]) -> str:
                f", {_f(b['rollout_warm_s'], '.3f')} s ({_f(b['realtime_factor_mujoco_warm'], '.1f')}×) run again "
                "with the ProMP memo warm")
             + f", {_f(r['ode'], '.2f')} s on the ODE plant; `learn` {_f(b['learn_s'], '.2f')} s; 2 worker "
-            f"processes {_f(w['speedup_2_over_1'], '.2f')}× the executions per second of one; "
+            f"processes {_f(w['speedup_2_over_1'], '.2f')}× the executions per second of one"
+            + ("" if not w.get("speedup_repeats") else
+               f" (median of {len(w['speedup_repeats'])} alternating repeats: "
+               + ", ".join(f"{x:.2f}" for x in w["speedup_repeats"]) + ")")
+            + "; "
             f"`reproduce --no-video` {rep_s}. Solver {b['solver']}; {b['machine']['cpu']}, "
             f"{b['machine']['cores']} cores, BLAS threads {b['machine']['threads']}")
     la = b["machine"].get("loadavg_1min")
