@@ -308,8 +308,8 @@ def _qdd(xs: list, u, C: _Consts) -> list:
         ex, ey = c * ddx + s * ddy, -s * ddx + c * ddy
         vbx, vby = ex + w * rby, ey - w * rbx
         arg = a * vbx
-        lN = k * math.exp(EXP_CLIP if arg > EXP_CLIP else arg) * dl ** n
-        phi = kw * vby
+        lN = k * math.exp(EXP_CLIP if arg > EXP_CLIP else arg) * dl ** n    # (2-35), (4-4)
+        phi = kw * vby                                                      # (2-36), (4-5)
         phi = 1.0 if phi > 1.0 else (-1.0 if phi < -1.0 else phi)
         lT = lN * mu * phi
         fx, fy = c * lN - s * lT, s * lN + c * lT
@@ -327,8 +327,8 @@ def _qdd(xs: list, u, C: _Consts) -> list:
         ex, ey = c * ddx + s * ddy, -s * ddx + c * ddy
         vbx, vby = ex + w * rby, ey - w * rbx
         arg = a * -vbx
-        lN = k * math.exp(EXP_CLIP if arg > EXP_CLIP else arg) * dl ** n
-        phi = kw * vby
+        lN = k * math.exp(EXP_CLIP if arg > EXP_CLIP else arg) * dl ** n    # (2-35), (4-4)
+        phi = kw * vby                                                      # (2-36), (4-5)
         phi = 1.0 if phi > 1.0 else (-1.0 if phi < -1.0 else phi)
         lT = lN * mu * phi
         Blx = -lN
@@ -348,7 +348,7 @@ def _qdd(xs: list, u, C: _Consts) -> list:
             continue
         dld = -(vyb + w * Rrx)
         arg = a * dld
-        lN = k * math.exp(EXP_CLIP if arg > EXP_CLIP else arg) * dl ** n + C.D * dld
+        lN = k * math.exp(EXP_CLIP if arg > EXP_CLIP else arg) * dl ** n + C.D * dld   # (2-35) + ground damping
         if lN <= 0.0:
             continue
         phi = kw * (vxb - w * Rry)
