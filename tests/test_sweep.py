@@ -14,7 +14,14 @@ import pytest
 
 from impact_lfd.cli import main
 from impact_lfd.errors import InputError
-from impact_lfd.executors import DASK_COMPUTE_CONFIG, dask_compute_env, local_cluster
+from impact_lfd.executors import (
+    DASK_COMPUTE_CONFIG,
+    compute_config_note,
+    dask_backend,
+    dask_compute_env,
+    local_cluster,
+    worker_config,
+)
 from impact_lfd.params import Params
 from impact_lfd.perturbations import (
     DEFAULT,
@@ -269,12 +276,6 @@ def test_ctrl_c_keeps_the_rows_and_says_so(model_file, tmp_path):
 # Dask
 
 
-def _worker_config():
-    import dask
-
-    return {k: dask.config.get(k) for k in DASK_COMPUTE_CONFIG}
-
-
 @pytest.mark.slow
 def test_dask_local_cluster_gives_the_local_rows(model_file, tmp_path):
     distributed = pytest.importorskip("distributed")
@@ -282,13 +283,23 @@ def test_dask_local_cluster_gives_the_local_rows(model_file, tmp_path):
     local = sweep(model_file, 3, 2, tmp_path / "local", workers=2, **kw)
     with local_cluster(2) as cluster, distributed.Client(cluster) as client:
         # the workers run with the compute settings (the nannies pass the configuration on)
-        assert list(client.run(_worker_config).values()) == [DASK_COMPUTE_CONFIG] * 2
+        assert list(client.run(worker_config).values()) == [DASK_COMPUTE_CONFIG] * 2
+        with dask_backend(cluster.scheduler_address) as backend:
+            assert backend.note is None
         on_dask = sweep(model_file, 3, 2, tmp_path / "dask", dask=cluster.scheduler_address, **kw)
+    with local_cluster(1, config={}) as cluster, dask_backend(cluster.scheduler_address) as backend:
+        assert backend.note.startswith("1 of 1 dask workers run dask's default housekeeping")
     assert local["executor"] == "processes" and on_dask["executor"] == "dask" and on_dask["workers"] == 2
     a, b = _rows(tmp_path / "local"), _rows(tmp_path / "dask")
     assert len(a) == 6 and a == b
     assert {k: v for k, v in local.items() if k not in ("runs_per_min", "executor")} == \
         {k: v for k, v in on_dask.items() if k not in ("runs_per_min", "executor")}
+
+
+def test_compute_config_note_names_the_workers_off_the_config():
+    other = dict(DASK_COMPUTE_CONFIG, **{"distributed.worker.profile.enabled": True})
+    assert compute_config_note({"a": dict(DASK_COMPUTE_CONFIG), "b": dict(DASK_COMPUTE_CONFIG)}) is None
+    assert compute_config_note({"a": dict(DASK_COMPUTE_CONFIG), "b": other}).startswith("1 of 2 dask workers")
 
 
 def test_dask_compute_env_reads_back_as_the_config():

@@ -191,6 +191,7 @@ class Backend:
         close: shuts everything down (cancelling what has not run).
         shared_fs: the workers see this machine's files (local processes): jobs that write into an output
             folder (``reproduce``'s figures and cross-validation) need it.
+        note: a line for the user about these workers (dask workers on dask's default housekeeping), or None.
     """
 
     executor: Any
@@ -199,6 +200,7 @@ class Backend:
     put: Any = None
     close: Any = None
     shared_fs: bool = True
+    note: str | None = None
 
     def ref(self, blob: ModelBlob):
         return self.put(blob) if self.put else blob
@@ -280,13 +282,34 @@ def dask_backend(address: str, timeout: float = 10.0) -> Backend:
         client.close()
         raise InputError(f"--dask {address}: the scheduler has no workers")
     ex = client.get_executor(pure=False)
+    try:                                        # advice only: a worker that cannot answer is left out
+        note = compute_config_note(client.run(worker_config, on_error="ignore"))
+    except Exception:
+        note = None
 
     def close():
         _shutdown(ex)
         client.close()
 
     return Backend(ex, "dask", workers, put=lambda b: client.scatter(b, broadcast=True), close=close,
-                   shared_fs=False)
+                   shared_fs=False, note=note)
+
+
+def worker_config() -> dict[str, Any]:
+    """This process's values of the :data:`DASK_COMPUTE_CONFIG` keys (run on each dask worker)."""
+    import dask
+
+    return {k: dask.config.get(k, None) for k in DASK_COMPUTE_CONFIG}
+
+
+def compute_config_note(configs: dict[str, dict[str, Any]]) -> str | None:
+    """The line to print when some dask workers (``{address: worker_config()}``) do not run with
+    :data:`DASK_COMPUTE_CONFIG`; None when all do."""
+    off = sorted(a for a, c in configs.items() if c != DASK_COMPUTE_CONFIG)
+    if not off:
+        return None
+    return (f"{len(off)} of {len(configs)} dask workers run dask's default housekeeping, which slows GIL-holding "
+            "runs; start them with impact_lfd.executors.dask_compute_env() (README, Scaling out)")
 
 
 def local_cluster(n_workers: int = 2, config: dict[str, Any] | None = None, **kwargs: Any):
@@ -319,4 +342,4 @@ def backend_for(workers: int | None = None, dask: str | None = None, dask_timeou
 
 __all__ = ["ModelBlob", "Backend", "cache_dir", "load_blob", "pin_blas", "worker_init", "make_pool",
            "local_backend", "dask_backend", "backend_for", "check_dask_address", "default_workers",
-           "DASK_COMPUTE_CONFIG", "dask_compute_env", "local_cluster"]
+           "DASK_COMPUTE_CONFIG", "dask_compute_env", "local_cluster", "worker_config", "compute_config_note"]

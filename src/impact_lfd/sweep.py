@@ -395,6 +395,8 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=None
         if progress:
             print(f"sweep: {len(todo)} of {runs * len(controllers)} runs to do ({len(rows)} rows in {rows_path}); "
                   f"{backend.workers} {backend.kind} worker(s)", file=sys.stderr)
+            if backend.note:
+                print(f"sweep: {backend.note}", file=sys.stderr)
         if todo:
             from tqdm import tqdm
 
