@@ -109,9 +109,15 @@ def test_indentations_match_kinematics():
 
 
 @VARIANTS
-def test_restarted_radau_integrates_each_period_as_solve_ivp_does(params):
-    """The plant's one Radau restarted per control period gives the bits of a solve_ivp call per period:
-    a tilted box dropped on the floor while an end effector is driven into its side, through the impacts."""
+@pytest.mark.parametrize("ported", [True, False], ids=["ported_step", "scipy_step"])
+def test_restarted_radau_integrates_each_period_as_solve_ivp_does(params, ported, monkeypatch):
+    """The plant's one Radau restarted per control period, with the ported step (``ode._radau_step``) or
+    scipy's own, gives the bits of a solve_ivp call per period (scipy's Radau): a tilted box dropped on
+    the floor while an end effector is driven into its side, through the impacts."""
+    import impact_lfd.ode as ode
+
+    assert ode._PORTED                                   # the installed scipy has what the port reads
+    monkeypatch.setattr(ode, "_PORTED", ported)
     m = params.model
     q0 = far_q(0.0, m.h_b / 2 + 0.01, 0.05)
     q0[3:5] = [-m.w_b / 2 - 0.02, m.h_b / 2 + 0.01]

@@ -64,8 +64,10 @@ would integrate it (the input jumps at the period boundaries, so each period
 is a fresh smooth problem; the previous period's largest step is passed as
 ``first_step``): one Radau object is restarted at every period in exactly
 the state a new one starts from (``_PeriodRadau.restart``), which saves
-``solve_ivp``'s per-call set-up and gives the same bits. The right-hand side
-is :func:`_qdd`, the accelerations of :func:`_eval` written out alone. With
+``solve_ivp``'s per-call set-up and gives the same bits; its step is scipy's
+Radau step with the same operations and shorter calls (:func:`_radau_step`).
+The right-hand side is :func:`_qdd`, the accelerations of :func:`_eval`
+written out alone. With
 ``persistent=True`` one scipy ``Radau`` object lives across periods
 instead: its Jacobian (independent of ``u``) is reused, and at each period
 boundary the new ``u`` is set and the solver's cached ``f`` recomputed, so
@@ -85,6 +87,16 @@ import math
 import numpy as np
 from scipy.integrate import Radau, solve_ivp
 from scipy.linalg import lapack
+
+try:    # scipy's Radau IIA constants and step-size rule, for _radau_step (a private module: without it, or
+    # with other names in it, the plant takes scipy's own step)
+    from scipy.integrate._ivp import radau as _sr
+
+    _PORTED = all(hasattr(_sr, n) for n in ("C", "E", "T", "TI", "TI_REAL", "TI_COMPLEX", "P", "MU_REAL",
+                                            "MU_COMPLEX", "NEWTON_MAXITER", "MIN_FACTOR", "MAX_FACTOR",
+                                            "predict_factor"))
+except ImportError:
+    _sr, _PORTED = None, False
 
 from impact_lfd import kinematics
 from impact_lfd.errors import SimulationDiverged
@@ -505,6 +517,163 @@ class _Radau(Radau):
         self.lu, self.solve_lu = lu, solve_lu
 
 
+def _rms(x: np.ndarray):
+    """scipy's ``norm`` (the RMS norm, np.linalg.norm(x) / sqrt(size)) as np.linalg.norm computes it for a
+    real array: sqrt(x . x) over the flattened array."""
+    v = x.ravel()
+    return np.sqrt(v.dot(v)) / x.size ** 0.5
+
+
+def _radau_step(S) -> tuple[bool, str | None]:
+    """One step of scipy's ``Radau._step_impl`` (scipy 1.17, BSD-3-Clause, (c) the SciPy developers) on
+    the solver ``S``, with the same operations in the same order: only the calls around them are shorter
+    (the plant's right-hand side and Jacobian without scipy's wrappers, the RMS norm and the dense output
+    inline). ``tests/test_ode.py`` integrates through impacts with it and with scipy's own step side by
+    side (restart vs solve_ivp) and checks every bit, and the golden logs hold the ODE executions."""
+    t, y, f = S.t, S.y, S.f
+    max_step, atol, rtol = S.max_step, S.atol, S.rtol
+    direction = S.direction
+    min_step = 10 * np.abs(np.nextafter(t, direction * np.inf) - t)
+    if S.h_abs > max_step:
+        h_abs, h_abs_old, error_norm_old = max_step, None, None
+    elif S.h_abs < min_step:
+        h_abs, h_abs_old, error_norm_old = min_step, None, None
+    else:
+        h_abs, h_abs_old, error_norm_old = S.h_abs, S.h_abs_old, S.error_norm_old
+    J, LU_real, LU_complex = S.J, S.LU_real, S.LU_complex
+    current_jac = S.current_jac
+    rhs, lu, solve_lu, I = S._rhs, S.lu, S.solve_lu, S.I
+    rejected = False
+    step_accepted = False
+    message = None
+    while not step_accepted:
+        if h_abs < min_step:
+            return False, S.TOO_SMALL_STEP
+        h = h_abs * direction
+        t_new = t + h
+        if direction * (t_new - S.t_bound) > 0:
+            t_new = S.t_bound
+        h = t_new - t
+        h_abs = np.abs(h)
+        if S.sol is None:
+            Z0 = np.zeros((3, y.shape[0]))
+        else:                                   # RadauDenseOutput(t + h C).T - y
+            t_old, h_d, y_old, Q = S.sol
+            x = (t + h * _sr.C - t_old) / h_d
+            p = np.empty((3, 3))
+            p[0] = x
+            p[1] = p[0] * x
+            p[2] = p[1] * x
+            yd = np.dot(Q, p)
+            yd += y_old[:, None]
+            Z0 = yd.T - y
+        scale = atol + np.abs(y) * rtol
+        converged = False
+        while not converged:
+            if LU_real is None or LU_complex is None:
+                LU_real = lu(_sr.MU_REAL / h * I - J)
+                LU_complex = lu(_sr.MU_COMPLEX / h * I - J)
+            converged, n_iter, Z, rate = _collocation(rhs, t, y, h, Z0, scale, S.newton_tol, LU_real, LU_complex,
+                                                      solve_lu)
+            if not converged:
+                if current_jac:
+                    break
+                J = S._jac_direct(t, y)
+                current_jac = True
+                LU_real = None
+                LU_complex = None
+        if not converged:
+            h_abs *= 0.5
+            LU_real = None
+            LU_complex = None
+            continue
+        y_new = y + Z[-1]
+        ZE = Z.T.dot(_sr.E) / h
+        error = solve_lu(LU_real, f + ZE)
+        scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
+        error_norm = _rms(error / scale)
+        safety = 0.9 * (2 * _sr.NEWTON_MAXITER + 1) / (2 * _sr.NEWTON_MAXITER + n_iter)
+        if rejected and error_norm > 1:
+            error = solve_lu(LU_real, rhs(t, y + error) + ZE)
+            error_norm = _rms(error / scale)
+        if error_norm > 1:
+            factor = _sr.predict_factor(h_abs, h_abs_old, error_norm, error_norm_old)
+            h_abs *= max(_sr.MIN_FACTOR, safety * factor)
+            LU_real = None
+            LU_complex = None
+            rejected = True
+        else:
+            step_accepted = True
+    recompute_jac = n_iter > 2 and rate > 1e-3
+    factor = _sr.predict_factor(h_abs, h_abs_old, error_norm, error_norm_old)
+    factor = min(_sr.MAX_FACTOR, safety * factor)
+    if not recompute_jac and factor < 1.2:
+        factor = 1
+    else:
+        LU_real = None
+        LU_complex = None
+    f_new = rhs(t_new, y_new)
+    if recompute_jac:
+        J = S._jac_direct(t_new, y_new)
+        current_jac = True
+    else:
+        current_jac = False
+    S.h_abs_old = S.h_abs
+    S.error_norm_old = error_norm
+    S.h_abs = h_abs * factor
+    S.y_old = y
+    S.t = t_new
+    S.y = y_new
+    S.f = f_new
+    S.Z = Z
+    S.LU_real = LU_real
+    S.LU_complex = LU_complex
+    S.current_jac = current_jac
+    S.J = J
+    S.t_old = t
+    S.sol = (t, t_new - t, y, np.dot(Z.T, _sr.P))          # RadauDenseOutput(t_old, t, y_old, Q)
+    return step_accepted, message
+
+
+def _collocation(rhs, t, y, h, Z0, scale, tol, LU_real, LU_complex, solve_lu):
+    """scipy's ``radau.solve_collocation_system`` (scipy 1.17), the same operations in the same order."""
+    n = y.shape[0]
+    M_real = _sr.MU_REAL / h
+    M_complex = _sr.MU_COMPLEX / h
+    W = _sr.TI.dot(Z0)
+    Z = Z0
+    F = np.empty((3, n))
+    ch = h * _sr.C
+    dW_norm_old = None
+    dW = np.empty_like(W)
+    converged = False
+    rate = None
+    for k in range(_sr.NEWTON_MAXITER):
+        for i in range(3):
+            F[i] = rhs(t + ch[i], y + Z[i])
+        if not np.all(np.isfinite(F)):
+            break
+        f_real = F.T.dot(_sr.TI_REAL) - M_real * W[0]
+        f_complex = F.T.dot(_sr.TI_COMPLEX) - M_complex * (W[1] + 1j * W[2])
+        dW_real = solve_lu(LU_real, f_real)
+        dW_complex = solve_lu(LU_complex, f_complex)
+        dW[0] = dW_real
+        dW[1] = dW_complex.real
+        dW[2] = dW_complex.imag
+        dW_norm = _rms(dW / scale)
+        if dW_norm_old is not None:
+            rate = dW_norm / dW_norm_old
+        if (rate is not None and (rate >= 1 or rate ** (_sr.NEWTON_MAXITER - k) / (1 - rate) * dW_norm > tol)):
+            break
+        W += dW
+        Z = _sr.T.dot(W)
+        if dW_norm == 0 or rate is not None and rate / (1 - rate) * dW_norm < tol:
+            converged = True
+            break
+        dW_norm_old = dW_norm
+    return converged, k + 1, Z, rate
+
+
 class _PeriodRadau(_Radau):
     """:class:`_Radau` restarted at each control period instead of built anew (``solve_ivp`` builds one).
 
@@ -512,8 +681,19 @@ class _PeriodRadau(_Radau):
     method=_Radau, first_step=first_step, ...)`` starts its integration from: f and the Jacobian at
     (t0, y0), no step-size history, no dense output, no LU factors (the same bits: the golden logs hold
     the ODE executions, and ``tests/test_ode.py`` runs both paths side by side). What it saves is the
-    per-period set-up: the argument and tolerance checks, the wrappers and the identity matrix.
+    per-period set-up: the argument and tolerance checks, the wrappers and the identity matrix. Its step
+    is :func:`_radau_step`, scipy's with the same operations and shorter calls (scipy's own where
+    scipy's private Radau module is not as expected).
     """
+
+    def __init__(self, fun, *args, jac=None, **kwargs):
+        super().__init__(fun, *args, jac=jac, **kwargs)
+        # the plant's own functions, without scipy's counting and conversion wrappers (they return
+        # float arrays, which the wrappers pass through unchanged)
+        self._rhs, self._jac_direct = fun, jac
+
+    def _step_impl(self):
+        return _radau_step(self) if _PORTED else super()._step_impl()
 
     def restart(self, t0: float, y0: np.ndarray, t_bound: float, first_step: float) -> None:
         if not np.isfinite(y0).all():
