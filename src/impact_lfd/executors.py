@@ -254,14 +254,20 @@ def check_dask_address(address: str) -> str:
     return f"{scheme}://{rest}"
 
 
-def dask_backend(address: str, timeout: float = 10.0) -> Backend:
-    """The workers of the ``dask.distributed`` scheduler at ``address``; InputError if it cannot be used."""
-    address = check_dask_address(address)
+def _distributed(what: str):
+    """The ``distributed`` module, or InputError saying how to install it (``what`` needs it)."""
     try:
         import distributed
     except ImportError:
-        raise InputError("--dask needs dask.distributed, which is not installed: pip install -e \".[cluster]\" "
+        raise InputError(f"{what} needs dask.distributed, which is not installed: pip install -e \".[cluster]\" "
                          "(or pip install \"dask[distributed]\")") from None
+    return distributed
+
+
+def dask_backend(address: str, timeout: float = 10.0) -> Backend:
+    """The workers of the ``dask.distributed`` scheduler at ``address``; InputError if it cannot be used."""
+    address = check_dask_address(address)
+    distributed = _distributed("--dask")
     import logging
 
     quiet = [logging.getLogger(n) for n in ("distributed", "distributed.comm", "distributed.client")]
@@ -317,12 +323,9 @@ def local_cluster(n_workers: int = 2, config: dict[str, Any] | None = None, **kw
     on the loopback interface only, no dashboard, the workers started under ``config`` (default
     :data:`DASK_COMPUTE_CONFIG`; ``{}`` for dask's defaults). ``kwargs`` go to ``LocalCluster``.
     Close it (or use it as a context manager) when done."""
-    try:
-        import dask
-        import distributed
-    except ImportError:
-        raise InputError("a LocalCluster needs dask.distributed, which is not installed: "
-                         "pip install -e \".[cluster]\" (or pip install \"dask[distributed]\")") from None
+    distributed = _distributed("a LocalCluster")
+    import dask
+
     opts = dict(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                 dashboard_address=None)
     opts.update(kwargs)

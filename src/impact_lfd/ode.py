@@ -301,6 +301,26 @@ def _eval(x: np.ndarray, u: np.ndarray | None, C: _Consts, want_jac: bool):
     return qdd, lam_N, lam_T, (delta, ddelta, on_shelf), dqdd
 
 
+def _side_push(sig: float, dx, dy, dvx, dvy, c, s, w, C: _Consts):
+    """:func:`_eval`'s contact of one end effector with its box side, the same operations: (R_AB ^B lambda_z
+    (2), its torque about the box centre), or None when it does not touch. ``dx, dy``, ``dvx, dvy``: the
+    effector's position and velocity relative to the box centre (world frame); ``sig`` +1 for EE 1
+    (4-6), -1 for EE 2 (4-7)."""
+    rbx, rby = c * dx + s * dy, -s * dx + c * dy                    # ^B p_z, (4-11)
+    dl = sig * rbx + C.hw
+    if not (dl > 0.0 and -C.hh <= rby <= C.hh):
+        return None
+    ex, ey = c * dvx + s * dvy, -s * dvx + c * dvy
+    vbx, vby = ex + w * rby, ey - w * rbx                           # ^B pd_z
+    arg = C.a * (sig * vbx)
+    lN = C.k * math.exp(EXP_CLIP if arg > EXP_CLIP else arg) * dl ** C.n    # (2-35), (4-4)
+    phi = C.kw * vby                                                # (2-36), (4-5)
+    phi = 1.0 if phi > 1.0 else (-1.0 if phi < -1.0 else phi)
+    lT = lN * C.mu * phi
+    Blx = sig * lN                                                  # (4-3)
+    return c * Blx - s * lT, s * Blx + c * lT, rbx * lT - rby * Blx
+
+
 def _qdd(xs: list, u, C: _Consts) -> list:
     """The accelerations of (4-2) alone, the integrator's right-hand side: :func:`_eval`'s ``qdd`` with the
     same operations in the same order (the same bits; ``tests/test_ode.py`` checks it), written out for the
@@ -311,43 +331,21 @@ def _qdd(xs: list, u, C: _Consts) -> list:
     k, a, n, mu, kw, hw, hh = C.k, C.a, C.n, C.mu, C.kw, C.hw, C.hh
     Fx = Fy = tau = 0.0
     F0 = F1 = F2 = F3 = 0.0
-    # end effector 1 (sig = +1): (4-3), (4-5), (4-6)
-    dx, dy = x1 - xb, y1 - yb
-    rbx, rby = c * dx + s * dy, -s * dx + c * dy
-    dl = rbx + hw
-    if dl > 0.0 and -hh <= rby <= hh:
-        ddx, ddy = vx1 - vxb, vy1 - vyb
-        ex, ey = c * ddx + s * ddy, -s * ddx + c * ddy
-        vbx, vby = ex + w * rby, ey - w * rbx
-        arg = a * vbx
-        lN = k * math.exp(EXP_CLIP if arg > EXP_CLIP else arg) * dl ** n    # (2-35), (4-4)
-        phi = kw * vby                                                      # (2-36), (4-5)
-        phi = 1.0 if phi > 1.0 else (-1.0 if phi < -1.0 else phi)
-        lT = lN * mu * phi
-        fx, fy = c * lN - s * lT, s * lN + c * lT
+    # the end effectors on the box's sides: (4-3), (4-5), (4-6) for EE 1 (sig +1), (4-7) for EE 2 (sig -1)
+    side = _side_push(1.0, x1 - xb, y1 - yb, vx1 - vxb, vy1 - vyb, c, s, w, C)
+    if side is not None:
+        fx, fy, dtau = side
         Fx += fx
         Fy += fy
-        tau += rbx * lT - rby * lN
+        tau += dtau
         F0 -= fx
         F1 -= fy
-    # end effector 2 (sig = -1): (4-7)
-    dx, dy = x2 - xb, y2 - yb
-    rbx, rby = c * dx + s * dy, -s * dx + c * dy
-    dl = -rbx + hw
-    if dl > 0.0 and -hh <= rby <= hh:
-        ddx, ddy = vx2 - vxb, vy2 - vyb
-        ex, ey = c * ddx + s * ddy, -s * ddx + c * ddy
-        vbx, vby = ex + w * rby, ey - w * rbx
-        arg = a * -vbx
-        lN = k * math.exp(EXP_CLIP if arg > EXP_CLIP else arg) * dl ** n    # (2-35), (4-4)
-        phi = kw * vby                                                      # (2-36), (4-5)
-        phi = 1.0 if phi > 1.0 else (-1.0 if phi < -1.0 else phi)
-        lT = lN * mu * phi
-        Blx = -lN
-        fx, fy = c * Blx - s * lT, s * Blx + c * lT
+    side = _side_push(-1.0, x2 - xb, y2 - yb, vx2 - vxb, vy2 - vyb, c, s, w, C)
+    if side is not None:
+        fx, fy, dtau = side
         Fx += fx
         Fy += fy
-        tau += rbx * lT - rby * Blx
+        tau += dtau
         F2 -= fx
         F3 -= fy
     # bottom corners p_3, p_4 on the floor or the shelf: (4-8), (4-9), (4-10)
