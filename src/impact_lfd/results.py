@@ -690,7 +690,6 @@ def scaling_full(d: dict[str, Any]) -> str:
     return _table(["controllers", "perturbations", "new runs", "wall [s]", "runs/min", "workers"], rows)
 
 
-#: table name -> renderer
 def floor_realtime_factor(b: dict[str, Any]) -> float | None:
     """The real-time factor of ``bench``'s RS run if each of its steps cost its floor: the lifting and
     free-motion steps their ``floor_us``, the impact-phase steps (feedforward, no QP) the bare physics."""
@@ -1213,6 +1212,7 @@ def dual_panda_slip(d: dict[str, Any]) -> str:
     return out + text + ".\n"
 
 
+#: table name -> renderer
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "validation": validation, "per-event": per_event, "ratios": ratios, "success": success,
     "normal-force": normal_force,
