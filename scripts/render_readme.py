@@ -29,6 +29,18 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 
 
+def _last_commit(path: Path) -> str | None:
+    """The short hash of the last commit that changed ``path`` (None outside a git checkout)."""
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "log", "-1", "--format=%h", "--", str(path)], cwd=ROOT, capture_output=True,
+                             text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return out or None
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--check", action="store_true", help="do not write; exit 1 if the README is out of date")
@@ -47,6 +59,8 @@ def main() -> int:
     ap.add_argument("--robustness", type=Path, nargs=2, metavar=("DEFAULT_DIR", "TIMING_DIR"),
                     help="the output directories of 'impact-lfd sweep --space default' and '--space timing'")
     ap.add_argument("--scaling", type=Path, help="the output of scripts/bench_sweep.py")
+    ap.add_argument("--sweep-1000", type=Path, metavar="DIR",
+                    help="the output directory of a fresh 'impact-lfd sweep --runs 500 --controllers rs,classical'")
     ap.add_argument("--dual-panda-sweep", type=Path, metavar="DIR",
                     help="the output directory of 'impact-lfd sweep --task dual_panda'")
     ap.add_argument("--dual-panda-ablation", type=Path, metavar="FILE",
@@ -101,7 +115,15 @@ def main() -> int:
                        results.slim_robustness(json.loads((d / "sweep.json").read_text()),
                                                json.loads((d / "analysis.json").read_text())))
     if args.scaling:
-        write_json(RESULTS / results.FILES["sweep_scaling"], json.loads(args.scaling.read_text()))
+        # the record replaced stays in the new one's "earlier" list (its headline numbers)
+        path = RESULTS / results.FILES["sweep_scaling"]
+        old = json.loads(path.read_text()) if path.exists() else None
+        write_json(path, results.with_earlier(json.loads(args.scaling.read_text()), old, _last_commit(path)))
+    if args.sweep_1000:
+        d = args.sweep_1000
+        write_json(RESULTS / results.FILES["sweep_1000"],
+                   results.slim_sweep_timed(json.loads((d / "sweep.json").read_text()),
+                                            json.loads((d / "analysis.json").read_text())))
     readme = (ROOT / "README.md").read_text()
     new = results.render(readme, results.load(RESULTS))
     if args.check:

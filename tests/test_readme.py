@@ -232,3 +232,36 @@ def test_dual_panda_slip_target_prose_matches_the_records():
     readme = (ROOT / "README.md").read_text()
     assert "with both, every RS run of the ten\nseeds slips less than 1 mm" in readme
     assert "(the row `w_moment 0`, whose largest slips are `disturbed` runs)" in readme
+
+
+def test_a_new_scaling_record_keeps_the_one_it_replaces():
+    """render_readme --scaling: the replaced record's headline goes to the new one's ``earlier`` list (oldest
+    first, its own earlier records before it), and the README sentence lists them."""
+    import json
+
+    old = json.loads((ROOT / "docs" / "results" / "sweep_scaling.json").read_text())
+    new = json.loads(json.dumps(old))
+    new.pop("earlier", None)
+    new["speedup_2_over_1"] = 9.99
+    out = results.with_earlier(new, old, "abc1234")
+    assert out["earlier"][:-1] == old.get("earlier", [])
+    last = out["earlier"][-1]
+    assert last["commit"] == "abc1234" and last["speedup_2_over_1"] == old["speedup_2_over_1"]
+    assert last["runs_per_min_2"] == old["runs_per_min"]["processes_2"]["median"]
+    txt = results._scaling_earlier(out)
+    assert f"The {len(out['earlier'])} earlier records" in txt and f"{old['speedup_2_over_1']:.2f}×" in txt
+    assert "above their median" in txt
+    assert results.with_earlier(new, None) == new and results._scaling_earlier(new) == ""
+
+
+def test_a_timed_sweep_is_one_fresh_invocation():
+    """The 1000-run timing record comes from a sweep into a fresh directory: a resumed one (two invocations)
+    would mix the wall times of two commands."""
+    import json
+
+    rec = json.loads((ROOT / "docs" / "results" / "sweep_1000.json").read_text())
+    sweep = {"space": rec["space"], "controllers": {c: {"success_rate": v} for c, v in rec["success_rate"].items()}}
+    analysis = {"invocations": [rec["invocation"]], "seed": rec["seed"], "model_sha256": rec["model_sha256"]}
+    assert results.slim_sweep_timed(sweep, analysis) == rec
+    with pytest.raises(ValueError, match="one invocation"):
+        results.slim_sweep_timed(sweep, {**analysis, "invocations": [rec["invocation"]] * 2})

@@ -57,6 +57,8 @@ FILES = {
     "sweep_default": "sweep_default.json",   # impact-lfd sweep --space default (slim sweep.json + analysis.json)
     "sweep_timing": "sweep_timing.json",     # impact-lfd sweep --space timing
     "sweep_scaling": "sweep_scaling.json",   # scripts/bench_sweep.py
+    # impact-lfd sweep SEED0_MODEL --runs 500 --controllers rs,classical --workers 2 (slim_sweep_timed)
+    "sweep_1000": "sweep_1000.json",
     "generalization": "generalization.json",  # scripts/generalization_map.py --model SEED0_MODEL --n 11
     # impact-lfd sweep --task dual_panda SEED0_MODEL --runs 50 --workers 1 (slim_dual_panda_sweep)
     "dual_panda_sweep": "dual_panda_sweep.json",
@@ -660,7 +662,39 @@ def scaling(d: dict[str, Any]) -> str:
         f"{s['speedup_2_over_1']:.2f}× one, {dask_txt}. "
         f"The 1-minute load average during the benchmark was {min(s['load_average_1min']):.1f}–"
         f"{max(s['load_average_1min']):.1f} (the benchmark's own 1 or 2 busy processes count towards it; "
-        f"above 2, other work shared the {s['cores']} cores).{_scaling_profile(s)}\n")
+        f"above 2, other work shared the {s['cores']} cores).{_scaling_profile(s)}{_scaling_earlier(s)}\n")
+
+
+def scaling_headline(s: dict[str, Any], commit: str | None = None) -> dict[str, Any]:
+    """The headline numbers of one ``bench_sweep`` record, kept in the next record's ``earlier`` list."""
+    r = s["runs_per_min"]
+    out = {"commit": commit, "runs_per_min_1": r["processes_1"]["median"], "runs_per_min_2": r["processes_2"]["median"],
+           "speedup_2_over_1": s["speedup_2_over_1"], "dask_over_local_2": s.get("dask_over_local_2"),
+           "dask_compute_over_local_2": s.get("dask_compute_over_local_2")}
+    load = s.get("load_average_1min") or []
+    out["load_average_1min"] = [min(load), max(load)] if load else None
+    return out
+
+
+def with_earlier(new: dict[str, Any], old: dict[str, Any] | None, commit: str | None = None) -> dict[str, Any]:
+    """``new`` with the record it replaces (and that one's earlier records) in ``earlier``, oldest first."""
+    out = dict(new)
+    if old is not None:
+        out["earlier"] = list(old.get("earlier") or []) + [scaling_headline(old, commit)]
+    return out
+
+
+def _scaling_earlier(s: dict[str, Any]) -> str:
+    """One sentence on the earlier records of the same benchmark (their 2-worker speed-ups), where kept."""
+    e = s.get("earlier") or []
+    if not e:
+        return ""
+    sp = [x["speedup_2_over_1"] for x in e]
+    med = statistics.median(sp)
+    where = "above" if s["speedup_2_over_1"] > med else "at or below"
+    return (f" The {len(e)} earlier records of this benchmark, on earlier code and at other loads of the shared "
+            f"machine, gave 2 local workers {', '.join(f'{x:.2f}×' for x in sp)} one (oldest first; `earlier` in "
+            f"`sweep_scaling.json`): this record is {where} their median, {med:.2f}×.")
 
 
 def _scaling_profile(s: dict[str, Any]) -> str:
@@ -688,6 +722,27 @@ def scaling_full(d: dict[str, Any]) -> str:
     rows = [[", ".join(i["controllers"]), str(i["runs"]), str(i["new_rows"]), f"{i['wall_s']:.0f}",
              f"{i['runs_per_min']:.0f}", f"{i['workers']} ({i['executor']})"] for i in inv]
     return _table(["controllers", "perturbations", "new runs", "wall [s]", "runs/min", "workers"], rows)
+
+
+def slim_sweep_timed(sweep: dict[str, Any], analysis: dict[str, Any]) -> dict[str, Any]:
+    """A fresh sweep's timing record: its one invocation (rows, wall time from the start of the executor to
+    the last row, runs/min, workers) and the success rates beside it."""
+    inv = analysis.get("invocations") or []
+    if len(inv) != 1:
+        raise ValueError(f"a timed sweep is one invocation into a fresh directory; this one has {len(inv)}")
+    return {"invocation": inv[0], "seed": analysis["seed"], "model_sha256": analysis["model_sha256"],
+            "space": sweep["space"],
+            "success_rate": {c: v["success_rate"] for c, v in sweep["controllers"].items()}}
+
+
+def sweep_1000(d: dict[str, Any]) -> str:
+    """The issue's 1000-run sweep, timed on its own: rows, wall time, runs/min."""
+    s = d["sweep_1000"]
+    i = s["invocation"]
+    rates = ", ".join(f"{c} {v:.1%}" for c, v in s["success_rate"].items())
+    return (f"A sweep of {i['new_rows']} runs ({i['runs']} perturbations of `{s['space']}` × "
+            f"{', '.join(i['controllers'])}, seed {s['seed']}) into a fresh directory took {i['wall_s'] / 60:.1f} min "
+            f"on {i['workers']} workers ({i['executor']}), {i['runs_per_min']:.0f} runs/min; success {rates}.\n")
 
 
 def floor_realtime_factor(b: dict[str, Any]) -> float | None:
@@ -1244,6 +1299,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "robustness-summary": robustness_summary,
     "scaling": scaling,
     "scaling-full": scaling_full,
+    "sweep-1000": sweep_1000,
     "generalization": generalization,
     "dual-panda-robustness": dual_panda_robustness,
     "dual-panda-ablation": dual_panda_ablation,
