@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -388,3 +389,23 @@ def test_bad_damping_impulse_choice_is_a_parameter_error():
 
     with pytest.raises(ParameterError, match="observer_damping_impulse = 'bogus'; use one of auto, position, velocity"):
         P.detector.replace(observer_damping_impulse="bogus")
+
+
+def test_the_noisy_observer_gain_is_the_one_chosen_on_held_out_seeds():
+    """``observer_gain_noisy`` is what scripts/observer_gain.py chose, by its rule, on seeds that detect-eval
+    does not score (docs/results/observer_gain.json)."""
+    import importlib.util
+
+    root = Path(__file__).resolve().parents[1]
+    rec = json.loads((root / "docs" / "results" / "observer_gain.json").read_text())
+    spec = importlib.util.spec_from_file_location("observer_gain", root / "scripts" / "observer_gain.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert not set(rec["held_out"]["seeds"]) & set(rec["eval"]["seeds"])
+    assert rec["eval"]["seeds"] == list(range(0, 20))
+    assert mod.choose(rec["held_out"]["scores"]) == rec["chosen"] == rec["default"]
+    assert P.detector.observer_gain_noisy == rec["chosen"]
+    # the rule: fewest missed + false on the held-out seeds, ties by the mean error
+    best = min(rec["held_out"]["scores"].values(), key=lambda s: s["missed"] + s["false"])
+    chosen = rec["held_out"]["scores"][f"{rec['chosen']:g}"]
+    assert chosen["missed"] + chosen["false"] == best["missed"] + best["false"]

@@ -31,6 +31,20 @@ def test_no_table_is_wider_than_nine_columns():
         assert header.count("|") - 1 <= 9, name
 
 
+def test_no_rendered_table_shows_a_raw_value():
+    """A missing value is rendered as a dash and a number with its unit's precision: no table shows Python's
+    None, nan or a float's full repr (a renderer that formats with the wrong helper shows them)."""
+    import re
+
+    data = results.load(ROOT / "docs" / "results")
+    raw = re.compile(r"\bNone\b|\bnan\b|\d\.\d{9,}")
+    for name, fn in results.TABLES.items():
+        if name == "bad-inputs":           # quotes commands and their messages verbatim ('nan' in a CSV)
+            continue
+        bad = raw.findall(fn(data))
+        assert not bad, (name, bad[:3])
+
+
 def test_an_unknown_marked_table_is_an_error():
     with pytest.raises(KeyError, match="unknown table 'nope'"):
         results.render("<!-- table: nope -->\n<!-- end table: nope -->\n", {})

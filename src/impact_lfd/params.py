@@ -488,7 +488,10 @@ class DetectorParams(_Validated):
             default (1e6 1/s, a = 0.999) is the one-step residual: a filter lags
             the end of a micro impact by ~1.5 ms per 1000 1/s (measured).
         observer_gain_noisy: the gain used when the sensors are noisy
-            (``sensor_noise_vel`` > 0) [1/s].
+            (``sensor_noise_vel`` > 0) [1/s]: chosen on held-out seeds (100..119)
+            with ``detect-eval``'s noise by ``scripts/observer_gain.py``
+            (``docs/results/observer_gain.json``); a lower gain averages the noise
+            but lags through the bounces that end an impact phase.
         observer_damping_impulse: how the observer takes the slide damping's
             impulse D int qd dt over a period: ``"position"`` -- D (q[n] - q[n-1]),
             exact; ``"velocity"`` -- the trapezoidal rule D dt (qd[n-1] + qd[n]) / 2;
@@ -533,7 +536,7 @@ class DetectorParams(_Validated):
     """
 
     observer_gain: float = 1e6
-    observer_gain_noisy: float = 200.0
+    observer_gain_noisy: float = 700.0
     observer_damping_impulse: str = "auto"
     ee_force_threshold: float = 1.0
     shelf_force_threshold: float = 1.0

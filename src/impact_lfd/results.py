@@ -59,6 +59,7 @@ FILES = {
     "sweep_scaling": "sweep_scaling.json",   # scripts/bench_sweep.py
     # impact-lfd sweep SEED0_MODEL --runs 500 --controllers rs,classical --workers 2 (slim_sweep_timed)
     "sweep_1000": "sweep_1000.json",
+    "observer_gain": "observer_gain.json",   # scripts/observer_gain.py --out
     "generalization": "generalization.json",  # scripts/generalization_map.py --model SEED0_MODEL --n 11
     # impact-lfd sweep --task dual_panda SEED0_MODEL --runs 50 --workers 1 (slim_dual_panda_sweep)
     "dual_panda_sweep": "dual_panda_sweep.json",
@@ -745,6 +746,58 @@ def sweep_1000(d: dict[str, Any]) -> str:
             f"on {i['workers']} workers ({i['executor']}), {i['runs_per_min']:.0f} runs/min; success {rates}.\n")
 
 
+def observer_gain(d: dict[str, Any]) -> str:
+    """``scripts/observer_gain.py``: the noisy observer's gain, chosen on held-out seeds, scored on both sets."""
+    g = d["observer_gain"]
+    rows = []
+    for k in (f"{x:g}" for x in g["gains"]):
+        h, e = g["held_out"]["scores"][k], g["eval"]["scores"][k]
+        mark = " (chosen)" if float(k) == g["chosen"] else ""
+        rows.append([f"{k}{mark}", str(h["missed"]), str(h["false"]), _f(_s_to_ms(h["mean_abs_error_s"]), ".2f"),
+                     _f(_s_to_ms(h["max_abs_error_s"]), ".0f"), str(e["missed"]), str(e["false"]),
+                     _f(_s_to_ms(e["mean_abs_error_s"]), ".2f"), _f(_s_to_ms(e["max_abs_error_s"]), ".0f")])
+    ho, ev = g["held_out"]["seeds"], g["eval"]["seeds"]
+    n = g["noise"]
+    events = g["eval"]["scores"][f"{g['chosen']:g}"]["events"]
+    return _table(["gain K [1/s]", "held out: missed", "false", "mean [ms]", "max [ms]", "evaluation: missed", "false",
+                   "mean [ms]", "max [ms]"], rows) + (
+        f"\nHeld-out seeds {ho[0]}–{ho[-1]}, evaluation seeds {ev[0]}–{ev[-1]} (`detect-eval`'s), "
+        f"{events} reference events each; noise std "
+        f"{n['pos_std_m'] * 1e3:g} mm on positions, {n['vel_std_mps'] * 1e3:g} mm/s on velocities; chosen "
+        f"{g['rule']}: K = {g['chosen']:g} 1/s (`observer_gain_noisy`, the default).{_gain_detail(g)}\n")
+
+
+def _gain_detail(g: dict[str, Any]) -> str:
+    """Which way the first gain's detections were off, and RS online with the noisy observer at both gains."""
+    first, chosen, last = f"{g['gains'][0]:g}", f"{g['chosen']:g}", f"{g['gains'][-1]:g}"
+    txt = ""
+    w = g["match_window_s"] * 1e3
+    for k in dict.fromkeys((first, last)):
+        be = g["eval"]["scores"][k]["by_event"]
+        if "early_beyond_window" not in be["placed"]:
+            continue
+        parts = []
+        for e in ("grasp_complete", "placed"):
+            b = be[e]
+            never = b["missed"] - b["early_beyond_window"] - b["late_beyond_window"]
+            parts.append(f"`{e}` {b['early_beyond_window']} early, {b['late_beyond_window']} late, {never} never")
+        txt += (f" At {k} 1/s on the evaluation seeds, detections more than {w:.0f} ms off or missing, of "
+                f"{be['placed']['events']} each: {'; '.join(parts)}.")
+    on = g.get("online_noisy") or {}
+    for k in dict.fromkeys((first, chosen)):
+        if k in on:
+            runs = on[k]
+            ok = sum(r["success"] for r in runs.values())
+            bad = "; ".join(f"`{sc}` ({r['failure']})" for sc, r in runs.items() if not r["success"])
+            txt += (f" RS driven online by the noisy observer (seed {g['online_seed']}) at {k} 1/s: "
+                    f"{ok} of {len(runs)} scenarios succeed" + (f"; failed: {bad}." if bad else "."))
+    return txt
+
+
+def _s_to_ms(x):
+    return None if x is None else 1e3 * x
+
+
 def floor_realtime_factor(b: dict[str, Any]) -> float | None:
     """The real-time factor of ``bench``'s RS run if each of its steps cost its floor: the lifting and
     free-motion steps their ``floor_us``, the impact-phase steps (feedforward, no QP) the bare physics."""
@@ -1300,6 +1353,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "scaling": scaling,
     "scaling-full": scaling_full,
     "sweep-1000": sweep_1000,
+    "observer-gain": observer_gain,
     "generalization": generalization,
     "dual-panda-robustness": dual_panda_robustness,
     "dual-panda-ablation": dual_panda_ablation,
