@@ -6,7 +6,8 @@
 With sensor noise the ``observer`` filters its momentum residual, r[n] = r[n-1] + a (f^[n] - r[n-1]) with
 a = K dt / (1 + K dt): a low gain K averages the velocity noise away, and lags. For each seed the script
 makes what ``detect-eval`` makes (the demonstrations, the learned model and RS in every scenario, all on
-the contact detector; cached as pickles in ``--logs``), then, for each gain, learns the observer's noisy
+the contact detector; cached as pickles in ``--logs``, which hold this code's runs: clear the folder after
+a change to the package), then, for each gain, learns the observer's noisy
 thresholds from the seed's demonstrations with that gain and runs the observer offline over every log
 with ``detect-eval``'s noise (the same noise seeds), scored as ``detect-eval`` scores (a detection more than
 ``match_window`` off is missed and false).

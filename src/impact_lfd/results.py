@@ -768,7 +768,8 @@ def observer_gain(d: dict[str, Any]) -> str:
 
 
 def _gain_detail(g: dict[str, Any]) -> str:
-    """Which way the first gain's detections were off, and RS online with the noisy observer at both gains."""
+    """How the first and the last gain's detections were off (early, late, never), and RS driven online by the
+    noisy observer at the first gain and the chosen one."""
     first, chosen, last = f"{g['gains'][0]:g}", f"{g['chosen']:g}", f"{g['gains'][-1]:g}"
     txt = ""
     w = g["match_window_s"] * 1e3
