@@ -60,6 +60,8 @@ FILES = {
     # impact-lfd sweep SEED0_MODEL --runs 500 --controllers rs,classical --workers 2 (slim_sweep_timed)
     "sweep_1000": "sweep_1000.json",
     "observer_gain": "observer_gain.json",   # scripts/observer_gain.py --out
+    # impact-lfd reproduce --detector observer [--sensor-noise 1e-4,1e-3] --no-video (slim_detector_run, each)
+    "detector_pipeline": "detector_pipeline.json",
     "generalization": "generalization.json",  # scripts/generalization_map.py --model SEED0_MODEL --n 11
     # impact-lfd sweep --task dual_panda SEED0_MODEL --runs 50 --workers 1 (slim_dual_panda_sweep)
     "dual_panda_sweep": "dual_panda_sweep.json",
@@ -795,6 +797,41 @@ def _gain_detail(g: dict[str, Any]) -> str:
     return txt
 
 
+def slim_detector_run(summary: dict[str, Any]) -> dict[str, Any]:
+    """A ``reproduce --detector ...`` run: its detector, sensor noise and observer gain, and each execution's
+    success, failure and events."""
+    dp = summary["params"]["detector"]
+    noise = [dp["sensor_noise_pos"], dp["sensor_noise_vel"]]
+    ex = {sc: {c: {"success": m.get("success"), "failure": m.get("failure"), "events": m.get("events")}
+               for c, m in d.items()} for sc, d in summary["executions"].items()}
+    return {"seed": summary["seed"], "detector": summary.get("detector"), "sensor_noise": noise,
+            "observer_gain_noisy": dp.get("observer_gain_noisy"), "complete": summary.get("complete"), "executions": ex}
+
+
+def detector_pipeline(d: dict[str, Any]) -> str:
+    """``reproduce --detector observer`` without and with sensor noise: RS in every scenario."""
+    out = []
+    for key in ("clean", "noisy"):
+        r = d["detector_pipeline"][key]
+        rs = {sc: v["rs"] for sc, v in r["executions"].items() if "rs" in v}
+        ok = sum(bool(m["success"]) for m in rs.values())
+        noise = ("no sensor noise" if not any(r["sensor_noise"]) else
+                 f"sensor noise {r['sensor_noise'][0] * 1e3:g} mm, {r['sensor_noise'][1] * 1e3:g} mm/s "
+                 f"(`--sensor-noise {r['sensor_noise'][0]:g},{r['sensor_noise'][1]:g}`, gain "
+                 f"{r['observer_gain_noisy']:g} 1/s)")
+        bad = []
+        for sc, m in rs.items():
+            if m["success"]:
+                continue
+            missing = [e for e, t in (m.get("events") or {}).items() if t is None]
+            why = re.sub(r"(\d+\.\d{3})\d+", r"\1", (m["failure"] or "").split(" (")[0])
+            bad.append(f"`{sc}` ({why}" + (f"; never detected: {', '.join(f'`{e}`' for e in missing)})" if missing
+                                          else ")"))
+        out.append(f"`reproduce --detector {r['detector']}`, seed {r['seed']}, {noise}: RS succeeds in {ok} of "
+                   f"{len(rs)} scenarios" + (f"; failed: {'; '.join(bad)}." if bad else "."))
+    return "\n\n".join(out) + "\n"
+
+
 def _s_to_ms(x):
     return None if x is None else 1e3 * x
 
@@ -1355,6 +1392,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "scaling-full": scaling_full,
     "sweep-1000": sweep_1000,
     "observer-gain": observer_gain,
+    "detector-pipeline": detector_pipeline,
     "generalization": generalization,
     "dual-panda-robustness": dual_panda_robustness,
     "dual-panda-ablation": dual_panda_ablation,
