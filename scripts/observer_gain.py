@@ -17,6 +17,11 @@ the fewest missed + false events, then the smallest mean timing error. The outpu
 scores on both seed sets (per event also how many detections were more than the window early or late),
 the rule, the choice, the package's default (a test checks that they agree), and RS driven online by the
 noisy observer on the first evaluation seed in every scenario at the first gain listed and the chosen one.
+
+``"hold"``: where no demonstrations are at hand (``execute``, ``sweep``, ``reproduce``) the observer uses
+the fixed thresholds, raised with noise by ``noise_sigmas`` standard deviations of the residual's noise; a
+contact already on stays on above the fixed threshold raised by ``hold_sigmas`` only. The same scores for
+each hold level (``--holds``; ``noise_sigmas`` is no hold), at the default gain, chosen by the same rule.
 """
 
 from __future__ import annotations
@@ -60,8 +65,9 @@ def _logs(seed: int, cache: Path):
     return d
 
 
-def seed_job(seed: int, gains: list[float], cache: str) -> dict:
-    """Worker: per gain, the (truth, detected) event pairs of every log of one seed, with noise."""
+def seed_job(seed: int, gains: list[float], cache: str, holds: list[float] = ()) -> dict:
+    """Worker: per gain (learned thresholds) and per hold level (the fixed thresholds, the default gain), the
+    (truth, detected) event pairs of every log of one seed, with noise."""
     from impact_lfd.detect_eval import _events, noisy_params
     from impact_lfd.detectors import MomentumObserver, detect_offline, learn_observer_thresholds
     from impact_lfd.executors import pin_blas
@@ -85,16 +91,26 @@ def seed_job(seed: int, gains: list[float], cache: str) -> dict:
             truth = _events(lg.events)
             pairs += [(e, truth[e], ev[e]) for e in EVENTS]
         out[str(K)] = pairs
-    return {"seed": seed, "pairs": out}
+    hold = {}
+    for k in holds:
+        p = Params()
+        p = p.replace(detector=p.detector.replace(hold_sigmas=k))
+        pairs = []
+        for j, lg in enumerate(logs):
+            ev = detect_offline(MomentumObserver(noisy_params(p, 1000 * seed + j)), lg)["events"]
+            truth = _events(lg.events)
+            pairs += [(e, truth[e], ev[e]) for e in EVENTS]
+        hold[str(k)] = pairs
+    return {"seed": seed, "pairs": out, "hold": hold}
 
 
-def _scores(rows: list[dict], gains: list[float], window: float, tol: float) -> dict:
+def _scores(rows: list[dict], gains: list[float], window: float, tol: float, field: str = "pairs") -> dict:
     from impact_lfd.detect_eval import _score
     from impact_lfd.log import EVENTS
 
     out = {}
     for K in gains:
-        pairs = [p for r in rows for p in r["pairs"][str(K)]]
+        pairs = [p for r in rows for p in r[field][str(K)]]
         s = _score([(t, d) for _, t, d in pairs], window)
         s["beyond_tolerance"] = sum(1 for _, t, d in pairs if t is not None and (d is None or abs(d - t) > tol + 1e-9))
         s["by_event"] = {}
@@ -121,6 +137,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--gains", default=",".join(f"{g:g}" for g in DEFAULT_GAINS))
+    ap.add_argument("--holds", default="4,3,2,1,0",
+                    help="hold levels (DetectorParams.hold_sigmas) to score with the fixed thresholds ('' for none)")
     ap.add_argument("--held-out", default="100..119")
     ap.add_argument("--eval", default="0..19")
     ap.add_argument("--logs", type=Path, default=None, help="cache of the seeds' logs (default: a temporary folder)")
@@ -131,6 +149,7 @@ def main(argv=None) -> int:
     from impact_lfd.params import Params
 
     gains = [float(g) for g in args.gains.split(",")]
+    holds = [float(k) for k in args.holds.split(",") if k]
     held, ev = _seeds(args.held_out), _seeds(args.eval)
     if set(held) & set(ev):
         print(f"observer_gain.py: the held-out seeds {held} and the evaluation seeds {ev} overlap", file=sys.stderr)
@@ -140,11 +159,17 @@ def main(argv=None) -> int:
         cache = args.logs or Path(tmp)
         cache.mkdir(parents=True, exist_ok=True)
         with ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn"), initializer=worker_init) as pool:
-            futs = {s: pool.submit(seed_job, s, gains, str(cache)) for s in held + ev}
+            futs = {s: pool.submit(seed_job, s, gains, str(cache), holds) for s in held + ev}
             rows = {s: f.result() for s, f in futs.items()}
     held_scores = _scores([rows[s] for s in held], gains, dp.match_window, dp.tolerance)
     eval_scores = _scores([rows[s] for s in ev], gains, dp.match_window, dp.tolerance)
     chosen = choose(held_scores)
+    hold = None
+    if holds:
+        hh = _scores([rows[s] for s in held], holds, dp.match_window, dp.tolerance, "hold")
+        he = _scores([rows[s] for s in ev], holds, dp.match_window, dp.tolerance, "hold")
+        hold = {"levels": holds, "held_out": hh, "eval": he, "chosen": choose(hh), "default": dp.hold_sigmas,
+                "gain": dp.observer_gain_noisy, "noise_sigmas": dp.noise_sigmas}
     # RS driven online by the noisy observer (detect-eval's online run) at the first gain listed and the chosen one
     from impact_lfd.detect_eval import online_job
     from impact_lfd.execution import SCENARIOS
@@ -161,11 +186,14 @@ def main(argv=None) -> int:
         "match_window_s": dp.match_window, "tolerance_s": dp.tolerance,
         "rule": "on the held-out seeds: fewest missed + false events, then the smallest mean abs error",
         "held_out": {"seeds": held, "scores": held_scores}, "eval": {"seeds": ev, "scores": eval_scores},
-        "chosen": chosen, "default": dp.observer_gain_noisy, "online_seed": ev[0], "online_noisy": online})
+        "chosen": chosen, "default": dp.observer_gain_noisy, "online_seed": ev[0], "online_noisy": online,
+        "hold": hold})
     h, e = held_scores[f"{chosen:g}"], eval_scores[f"{chosen:g}"]
     print(f"chosen observer_gain_noisy = {chosen:g} 1/s (held out: {h['missed']} missed, {h['false']} false; "
           f"evaluation: {e['missed']} missed, {e['false']} false, mean {e['mean_abs_error_s'] * 1e3:.2f} ms); "
-          f"the package's default is {dp.observer_gain_noisy:g}; wrote {args.out}")
+          f"the package's default is {dp.observer_gain_noisy:g}"
+          + ("" if hold is None else f"; chosen hold_sigmas = {hold['chosen']:g} (default {dp.hold_sigmas:g})")
+          + f"; wrote {args.out}")
     return 0
 
 

@@ -64,6 +64,8 @@ def main() -> int:
     ap.add_argument("--detector-runs", type=Path, nargs=2, metavar=("CLEAN_DIR", "NOISY_DIR"),
                     help="the outputs of 'impact-lfd reproduce --detector observer --no-video' without and with "
                          "--sensor-noise 1e-4,1e-3")
+    ap.add_argument("--detector-runs-earlier", type=Path, nargs="*", metavar="DIR", default=[],
+                    help="with --detector-runs: earlier noisy runs (other settings) kept beside them")
     ap.add_argument("--dual-panda-sweep", type=Path, metavar="DIR",
                     help="the output directory of 'impact-lfd sweep --task dual_panda'")
     ap.add_argument("--dual-panda-ablation", type=Path, metavar="FILE",
@@ -128,9 +130,11 @@ def main() -> int:
                    results.slim_sweep_timed(json.loads((d / "sweep.json").read_text()),
                                             json.loads((d / "analysis.json").read_text())))
     if args.detector_runs:
-        write_json(RESULTS / results.FILES["detector_pipeline"],
-                   {k: results.slim_detector_run(json.loads((d / "summary.json").read_text()))
-                    for k, d in zip(("clean", "noisy"), args.detector_runs, strict=True)})
+        rec = {k: results.slim_detector_run(json.loads((d / "summary.json").read_text()))
+               for k, d in zip(("clean", "noisy"), args.detector_runs, strict=True)}
+        rec["earlier"] = [results.slim_detector_run(json.loads((d / "summary.json").read_text()))
+                          for d in args.detector_runs_earlier]
+        write_json(RESULTS / results.FILES["detector_pipeline"], rec)
     readme = (ROOT / "README.md").read_text()
     new = results.render(readme, results.load(RESULTS))
     if args.check:

@@ -409,3 +409,62 @@ def test_the_noisy_observer_gain_is_the_one_chosen_on_held_out_seeds():
     best = min(rec["held_out"]["scores"].values(), key=lambda s: s["missed"] + s["false"])
     chosen = rec["held_out"]["scores"][f"{rec['chosen']:g}"]
     assert chosen["missed"] + chosen["false"] == best["missed"] + best["false"]
+    # the hold level of the fixed thresholds, chosen by the same rule on the same held-out seeds
+    hold = rec["hold"]
+    assert mod.choose(hold["held_out"]) == hold["chosen"] == hold["default"] == P.detector.hold_sigmas
+    assert hold["gain"] == P.detector.observer_gain_noisy and hold["noise_sigmas"] == P.detector.noise_sigmas
+
+
+class _Scripted(MomentumObserver):
+    """The observer's rules on scripted estimates: push (2,) and corner forces (2,) per sample."""
+
+    script: list = []
+
+    def estimates(self, q, qd, u):
+        self.push, self.corner_force = (np.array(x, dtype=float) for x in self.script[self._n])
+        self._n += 1
+        return self.push, self.corner_force
+
+    def _reset_state(self):
+        super()._reset_state()
+        self._n = 0
+
+
+def _place_with_dip(hold_sigmas: float) -> float:
+    """``placed`` from scripted estimates: both end effectors on, then both corners on (over the shelf) with
+    one corner dipping, for one sample in the middle of the Delta_im wait, to halfway between its hold level
+    and its start threshold; NaN if never."""
+    p = P.replace(detector=P.detector.replace(sensor_noise_pos=1e-4, sensor_noise_vel=1e-3, hold_sigmas=hold_sigmas))
+    det = _Scripted(p)
+    assert det.hold_corner < det.thr_corner or hold_sigmas >= p.detector.noise_sigmas
+    hi_ee, hi_c = 2 * det.thr_ee, 2 * det.thr_corner
+    dip = 0.5 * (det.hold_corner + det.thr_corner)
+    n_im = int(round(det.delta_im / DT))
+    script = [((0, 0), (0, 0))] * 5 + [((hi_ee, hi_ee), (0, 0))] * (n_im + 5) + [((hi_ee, hi_ee), (0, 0))] * 5
+    script += [((hi_ee, hi_ee), (hi_c, hi_c))] * (n_im // 2) + [((hi_ee, hi_ee), (hi_c, dip))]
+    script += [((hi_ee, hi_ee), (hi_c, hi_c))] * (n_im + 5)
+    det.script = script
+    q = np.zeros(7)
+    q[0], q[1] = P.model.x_shelf + P.model.w_b, 0.3            # the box over the shelf: both corners count
+    det.reset()
+    for n in range(len(script)):
+        det.observe(n * DT, q, np.zeros(7), None, np.zeros(4))
+    return det.events["placed"]
+
+
+def test_with_noise_a_held_contact_stays_on_down_to_its_hold_level():
+    """Fixed thresholds with noise: a corner already on that dips below its start threshold but not below its
+    hold level (``hold_sigmas``) stays on, so the Delta_im wait for ``placed`` does not restart; with the hold
+    at ``noise_sigmas`` (no hold) the same dip restarts it and ``placed`` comes later."""
+    held = _place_with_dip(P.detector.hold_sigmas)
+    unheld = _place_with_dip(P.detector.noise_sigmas)
+    assert math.isfinite(held) and math.isfinite(unheld)
+    assert unheld > held + 5 * DT
+
+
+def test_the_hold_leaves_learned_and_noise_free_thresholds_alone():
+    noisy = P.replace(detector=P.detector.replace(sensor_noise_pos=1e-4, sensor_noise_vel=1e-3))
+    for det in (MomentumObserver(P), MomentumObserver(noisy, thresholds=(3.0, 2.0)), MomentumObserver(P, (3.0, 2.0))):
+        assert (det.hold_ee, det.hold_corner) == (det.thr_ee, det.thr_corner)
+    det = MomentumObserver(noisy)
+    assert det.hold_ee < det.thr_ee and det.hold_corner < det.thr_corner

@@ -228,15 +228,22 @@ class MomentumObserver(KinematicDetector):
         self.damping_impulse = ("velocity" if self.noise[0] > 0 else "position") if mode == "auto" else mode
         if thresholds is not None:
             self.thr_ee, self.thr_corner = (float(x) for x in thresholds)
+            # learned thresholds: a contact is on above them, whether it was on before or not
+            self.hold_ee, self.hold_corner = self.thr_ee, self.thr_corner
         else:
             sv = self.noise[1]
             # std of the filtered residual for white velocity noise: m sqrt(2) sv / dt * sqrt(a / (2 - a))
             gain = math.sqrt(2.0) * sv / dt * math.sqrt(self.alpha / (2.0 - self.alpha))
             m_ee = max(self.mp.m_1, self.mp.m_2)
-            s = self.dp.noise_sigmas
-            self.thr_ee = float(self.dp.ee_force_threshold) + s * m_ee * gain
             # a corner's force: about the box's total vertical force (m_b and both end effectors' noise)
-            self.thr_corner = float(self.dp.shelf_force_threshold) + s * math.sqrt(self.mp.m_b**2 + 2 * m_ee**2) * gain
+            sig_ee, sig_c = m_ee * gain, math.sqrt(self.mp.m_b**2 + 2 * m_ee**2) * gain
+            s, h = self.dp.noise_sigmas, min(self.dp.hold_sigmas, self.dp.noise_sigmas)
+            self.thr_ee = float(self.dp.ee_force_threshold) + s * sig_ee
+            self.thr_corner = float(self.dp.shelf_force_threshold) + s * sig_c
+            # a contact already on stays on above the fixed threshold raised by hold_sigmas only (the same
+            # threshold without noise): a held corner that rings under the grip is not read as lifting off
+            self.hold_ee = float(self.dp.ee_force_threshold) + h * sig_ee
+            self.hold_corner = float(self.dp.shelf_force_threshold) + h * sig_c
         self.m = np.array([self.mp.m_1, self.mp.m_1, self.mp.m_2, self.mp.m_2])
         self.mg = self.m * np.array([0.0, -self.mp.g, 0.0, -self.mp.g])
         self.D = float(params.departures.ee_joint_damping)
@@ -247,6 +254,8 @@ class MomentumObserver(KinematicDetector):
         self.push = np.zeros(2)
         self.corner_force = np.zeros(2)
         self._pair = _PairRule(self.delta_im)
+        self._on_ee = np.zeros(2, dtype=bool)
+        self._on_c = np.zeros(2, dtype=bool)
 
     def residuals(self, q, qd, u):
         """Update and return (r_ee (4,), r_box (3,)) from one sample (first sample: zeros)."""
@@ -323,8 +332,9 @@ class MomentumObserver(KinematicDetector):
     def _step(self, t, q, qd, u) -> None:
         self.estimates(q, qd, u)
         over = self._corners(q)[:, 0] >= self.mp.x_shelf
-        on_ee = self.push > self.thr_ee
-        on_c = (self.corner_force > self.thr_corner) & over
+        on_ee = self.push > np.where(self._on_ee, self.hold_ee, self.thr_ee)
+        on_c = (self.corner_force > np.where(self._on_c, self.hold_corner, self.thr_corner)) & over
+        self._on_ee, self._on_c = on_ee, on_c
         m = self.mode
         if m == FREE:
             if on_ee.any():                                          # (4-25)

@@ -508,6 +508,12 @@ class DetectorParams(_Validated):
             this many standard deviations of the residual's noise (the robot knows
             its sensors' noise); learned thresholds see the noise in the
             demonstrations instead.
+        hold_sigmas: with sensor noise and the fixed thresholds, a contact that is
+            on stays on while its estimate exceeds the fixed threshold raised by
+            this many standard deviations only (at most ``noise_sigmas``; learned
+            thresholds have no such hold): chosen on held-out seeds by
+            ``scripts/observer_gain.py`` (``docs/results/observer_gain.json``,
+            ``"hold"``).
         observer_floor_margin: a learned observer threshold is at least this
             times the largest estimate the demonstrations show where the contact is
             known to be open (free motion, lifting over the shelf).
@@ -541,6 +547,7 @@ class DetectorParams(_Validated):
     ee_force_threshold: float = 1.0
     shelf_force_threshold: float = 1.0
     noise_sigmas: float = 4.0
+    hold_sigmas: float = 2.0
     observer_floor_margin: float = 1.5
     observer_learn_pad: float = 0.005
     jerk_margin: float = 1.5
@@ -558,8 +565,8 @@ class DetectorParams(_Validated):
     _positive = ("observer_gain", "observer_gain_noisy", "ee_force_threshold", "shelf_force_threshold", "jerk_margin",
                  "jerk_bound_ee", "observer_floor_margin",
                  "jerk_bound_corner", "match_window", "tolerance")
-    _nonneg = ("noise_sigmas", "sensor_noise_pos", "sensor_noise_vel", "sensor_noise_seed", "eval_noise_pos",
-               "eval_noise_vel", "observer_learn_pad")
+    _nonneg = ("noise_sigmas", "hold_sigmas", "sensor_noise_pos", "sensor_noise_vel", "sensor_noise_seed",
+               "eval_noise_pos", "eval_noise_vel", "observer_learn_pad")
 
     def validate(self) -> None:
         if self.observer_damping_impulse not in DAMPING_IMPULSES:

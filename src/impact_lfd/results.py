@@ -769,6 +769,25 @@ def observer_gain(d: dict[str, Any]) -> str:
         f"{g['rule']}: K = {g['chosen']:g} 1/s (`observer_gain_noisy`, the default).{_gain_detail(g)}\n")
 
 
+def observer_hold(d: dict[str, Any]) -> str:
+    """``scripts/observer_gain.py``'s hold study: the fixed thresholds with noise, a contact already on held
+    down to the fixed threshold raised by ``hold_sigmas`` standard deviations (``noise_sigmas``: no hold)."""
+    g = d["observer_gain"]["hold"]
+    rows = []
+    for x in g["levels"]:
+        k = f"{x:g}"
+        h, e = g["held_out"][k], g["eval"][k]
+        mark = " (chosen)" if x == g["chosen"] else (" (no hold)" if x >= g["noise_sigmas"] else "")
+        rows.append([f"{k}{mark}", str(h["missed"]), str(h["false"]), _f(_s_to_ms(h["mean_abs_error_s"]), ".2f"),
+                     _f(_s_to_ms(h["max_abs_error_s"]), ".0f"), str(e["missed"]), str(e["false"]),
+                     _f(_s_to_ms(e["mean_abs_error_s"]), ".2f"), _f(_s_to_ms(e["max_abs_error_s"]), ".0f")])
+    return _table(["hold_sigmas", "held out: missed", "false", "mean [ms]", "max [ms]", "evaluation: missed", "false",
+                   "mean [ms]", "max [ms]"], rows) + (
+        f"\nThe fixed thresholds at the default gain ({g['gain']:g} 1/s), raised by `noise_sigmas` = "
+        f"{g['noise_sigmas']:g} standard deviations to start a contact; the same seeds, noise and rule as the gain: "
+        f"`hold_sigmas` = {g['chosen']:g} (the default).\n")
+
+
 def _gain_detail(g: dict[str, Any]) -> str:
     """How the first and the last gain's detections were off (early, late, never), and RS driven online by the
     noisy observer at the first gain and the chosen one."""
@@ -805,20 +824,25 @@ def slim_detector_run(summary: dict[str, Any]) -> dict[str, Any]:
     ex = {sc: {c: {"success": m.get("success"), "failure": m.get("failure"), "events": m.get("events")}
                for c, m in d.items()} for sc, d in summary["executions"].items()}
     return {"seed": summary["seed"], "detector": summary.get("detector"), "sensor_noise": noise,
-            "observer_gain_noisy": dp.get("observer_gain_noisy"), "complete": summary.get("complete"), "executions": ex}
+            "observer_gain_noisy": dp.get("observer_gain_noisy"), "hold_sigmas": dp.get("hold_sigmas"),
+            "complete": summary.get("complete"), "executions": ex}
 
 
 def detector_pipeline(d: dict[str, Any]) -> str:
-    """``reproduce --detector observer`` without and with sensor noise: RS in every scenario."""
+    """``reproduce --detector observer`` without and with sensor noise: RS in every scenario (and the earlier
+    noisy runs kept beside them, with the settings they ran with)."""
     out = []
-    for key in ("clean", "noisy"):
-        r = d["detector_pipeline"][key]
+    dpl = d["detector_pipeline"]
+    runs = [(dpl["clean"], ""), (dpl["noisy"], "")]
+    runs += [(r, "earlier: ") for r in dpl.get("earlier", [])]
+    for r, tag in runs:
         rs = {sc: v["rs"] for sc, v in r["executions"].items() if "rs" in v}
         ok = sum(bool(m["success"]) for m in rs.values())
+        hold = "no hold" if r.get("hold_sigmas") is None else f"`hold_sigmas` {r['hold_sigmas']:g}"
         noise = ("no sensor noise" if not any(r["sensor_noise"]) else
                  f"sensor noise {r['sensor_noise'][0] * 1e3:g} mm, {r['sensor_noise'][1] * 1e3:g} mm/s "
                  f"(`--sensor-noise {r['sensor_noise'][0]:g},{r['sensor_noise'][1]:g}`, gain "
-                 f"{r['observer_gain_noisy']:g} 1/s)")
+                 f"{r['observer_gain_noisy']:g} 1/s, {hold})")
         bad = []
         for sc, m in rs.items():
             if m["success"]:
@@ -827,7 +851,7 @@ def detector_pipeline(d: dict[str, Any]) -> str:
             why = re.sub(r"(\d+\.\d{3})\d+", r"\1", (m["failure"] or "").split(" (")[0])
             bad.append(f"`{sc}` ({why}" + (f"; never detected: {', '.join(f'`{e}`' for e in missing)})" if missing
                                           else ")"))
-        out.append(f"`reproduce --detector {r['detector']}`, seed {r['seed']}, {noise}: RS succeeds in {ok} of "
+        out.append(f"{tag}`reproduce --detector {r['detector']}`, seed {r['seed']}, {noise}: RS succeeds in {ok} of "
                    f"{len(rs)} scenarios" + (f"; failed: {'; '.join(bad)}." if bad else "."))
     return "\n\n".join(out) + "\n"
 
@@ -1393,6 +1417,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "sweep-1000": sweep_1000,
     "observer-gain": observer_gain,
     "detector-pipeline": detector_pipeline,
+    "observer-hold": observer_hold,
     "generalization": generalization,
     "dual-panda-robustness": dual_panda_robustness,
     "dual-panda-ablation": dual_panda_ablation,
