@@ -214,7 +214,10 @@ class MomentumObserver(KinematicDetector):
     by :func:`learn_observer_thresholds`; without them ``ee_force_threshold`` and
     ``shelf_force_threshold``, raised with sensor noise by ``noise_sigmas``
     standard deviations of the residual's noise (from the known velocity noise
-    std).
+    std) to start a contact, and by ``hold_sigmas`` only to keep one that is on
+    (a hysteresis: the box rings on the shelf under the held grip, and a held
+    corner's estimate dips below the raised threshold). Learned thresholds, and
+    all thresholds without noise, start and keep a contact at the same level.
     """
 
     name = "observer"
