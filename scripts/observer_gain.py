@@ -49,15 +49,14 @@ def _logs(seed: int, cache: Path):
     if path.exists():
         with open(path, "rb") as f:
             return pickle.load(f)
-    from impact_lfd.demos import generate_demos, task_statistics
-    from impact_lfd.execution import SCENARIOS, run_execution
-    from impact_lfd.learning import learn
+    from impact_lfd.detect_eval import seed_logs
+    from impact_lfd.execution import SCENARIOS
     from impact_lfd.params import Params
 
-    p = Params()
-    demos = generate_demos(p.demo.n_demos, seed, p, "mujoco", progress=False)
-    model = learn(demos, p, provenance={"task": task_statistics(demos, p)})
-    d = {"demos": demos, "rs": [(sc, run_execution(model, sc, "rs", "mujoco", p)[0]) for sc in SCENARIOS]}
+    demos, rs, error = seed_logs(seed, Params(), SCENARIOS)
+    if error is not None:
+        raise RuntimeError(f"seed {seed}: {error}")
+    d = {"demos": demos, "rs": rs}
     tmp = path.with_suffix(".tmp")
     with open(tmp, "wb") as f:
         pickle.dump(d, f)

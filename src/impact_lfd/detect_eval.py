@@ -147,25 +147,35 @@ def _offline(logs, kinds, names, params, demos, seed) -> list[dict]:
     return runs, learned
 
 
-def seed_job(seed: int, params_dict: dict, scenarios: list[str], names: list[str]) -> dict[str, Any]:
-    """Worker: demonstrations and RS of one seed (contact detector), every kinematic detector offline on them."""
+def seed_logs(seed: int, params: Params, scenarios) -> tuple[list, list, str | None]:
+    """The reference runs of one seed, all on the contact detector: its demonstrations, and RS in each
+    scenario on the model learned from them. Returns (demos, [(scenario, log), ...], error): a learning or
+    execution error ends the RS runs (the ones done are kept) and is returned as one line."""
     from impact_lfd.demos import generate_demos, task_statistics
     from impact_lfd.errors import ImpactLfdError
     from impact_lfd.execution import run_execution
     from impact_lfd.learning import learn
 
-    params = Params.from_dict(params_dict)
-    row: dict[str, Any] = {"key": f"seed {seed}", "seed": seed}
     demos = generate_demos(params.demo.n_demos, seed, params, "mujoco", progress=False)
-    logs, kinds = list(demos), [("demo", f"demo {d}") for d in range(len(demos))]
+    rs: list = []
     try:
         model = learn(demos, params, provenance={"task": task_statistics(demos, params)})
         for sc in scenarios:
-            log, _ = run_execution(model, sc, "rs", "mujoco", params)
-            logs.append(log)
-            kinds.append(("rs", sc))
+            rs.append((sc, run_execution(model, sc, "rs", "mujoco", params)[0]))
     except ImpactLfdError as e:
-        row["error"] = f"{type(e).__name__}: {e}"
+        return demos, rs, f"{type(e).__name__}: {e}"
+    return demos, rs, None
+
+
+def seed_job(seed: int, params_dict: dict, scenarios: list[str], names: list[str]) -> dict[str, Any]:
+    """Worker: demonstrations and RS of one seed (contact detector), every kinematic detector offline on them."""
+    params = Params.from_dict(params_dict)
+    row: dict[str, Any] = {"key": f"seed {seed}", "seed": seed}
+    demos, rs, error = seed_logs(seed, params, scenarios)
+    logs = list(demos) + [lg for _, lg in rs]
+    kinds = [("demo", f"demo {d}") for d in range(len(demos))] + [("rs", sc) for sc, _ in rs]
+    if error is not None:
+        row["error"] = error
     row["runs"], learned = _offline(logs, kinds, names, params, demos, seed)
     for name, key in (("jerk", "jerk_bounds"), ("observer", "observer_thresholds")):
         if name in learned:

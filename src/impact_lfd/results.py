@@ -751,13 +751,8 @@ def sweep_1000(d: dict[str, Any]) -> str:
 def observer_gain(d: dict[str, Any]) -> str:
     """``scripts/observer_gain.py``: the noisy observer's gain, chosen on held-out seeds, scored on both sets."""
     g = d["observer_gain"]
-    rows = []
-    for k in (f"{x:g}" for x in g["gains"]):
-        h, e = g["held_out"]["scores"][k], g["eval"]["scores"][k]
-        mark = " (chosen)" if float(k) == g["chosen"] else ""
-        rows.append([f"{k}{mark}", str(h["missed"]), str(h["false"]), _f(_s_to_ms(h["mean_abs_error_s"]), ".2f"),
-                     _f(_s_to_ms(h["max_abs_error_s"]), ".0f"), str(e["missed"]), str(e["false"]),
-                     _f(_s_to_ms(e["mean_abs_error_s"]), ".2f"), _f(_s_to_ms(e["max_abs_error_s"]), ".0f")])
+    rows = [_held_eval_row(f"{x:g}" + (" (chosen)" if x == g["chosen"] else ""), g["held_out"]["scores"][f"{x:g}"],
+                           g["eval"]["scores"][f"{x:g}"]) for x in g["gains"]]
     ho, ev = g["held_out"]["seeds"], g["eval"]["seeds"]
     n = g["noise"]
     events = g["eval"]["scores"][f"{g['chosen']:g}"]["events"]
@@ -773,14 +768,9 @@ def observer_hold(d: dict[str, Any]) -> str:
     """``scripts/observer_gain.py``'s hold study: the fixed thresholds with noise, a contact already on held
     down to the fixed threshold raised by ``hold_sigmas`` standard deviations (``noise_sigmas``: no hold)."""
     g = d["observer_gain"]["hold"]
-    rows = []
-    for x in g["levels"]:
-        k = f"{x:g}"
-        h, e = g["held_out"][k], g["eval"][k]
-        mark = " (chosen)" if x == g["chosen"] else (" (no hold)" if x >= g["noise_sigmas"] else "")
-        rows.append([f"{k}{mark}", str(h["missed"]), str(h["false"]), _f(_s_to_ms(h["mean_abs_error_s"]), ".2f"),
-                     _f(_s_to_ms(h["max_abs_error_s"]), ".0f"), str(e["missed"]), str(e["false"]),
-                     _f(_s_to_ms(e["mean_abs_error_s"]), ".2f"), _f(_s_to_ms(e["max_abs_error_s"]), ".0f")])
+    rows = [_held_eval_row(f"{x:g}" + (" (chosen)" if x == g["chosen"] else (" (no hold)" if x >= g["noise_sigmas"]
+                                                                              else "")),
+                           g["held_out"][f"{x:g}"], g["eval"][f"{x:g}"]) for x in g["levels"]]
     return _table(["hold_sigmas", "held out: missed", "false", "mean [ms]", "max [ms]", "evaluation: missed", "false",
                    "mean [ms]", "max [ms]"], rows) + (
         f"\nThe fixed thresholds at the default gain ({g['gain']:g} 1/s), raised by `noise_sigmas` = "
@@ -854,6 +844,13 @@ def detector_pipeline(d: dict[str, Any]) -> str:
         out.append(f"{tag}`reproduce --detector {r['detector']}`, seed {r['seed']}, {noise}: RS succeeds in {ok} of "
                    f"{len(rs)} scenarios" + (f"; failed: {'; '.join(bad)}." if bad else "."))
     return "\n\n".join(out) + "\n"
+
+
+def _held_eval_row(label: str, h: dict[str, Any], e: dict[str, Any]) -> list[str]:
+    """One row of a held-out / evaluation table: missed, false, mean and max [ms] on each seed set."""
+    return [label] + [x for s in (h, e) for x in (str(s["missed"]), str(s["false"]),
+                                                  _f(_s_to_ms(s["mean_abs_error_s"]), ".2f"),
+                                                  _f(_s_to_ms(s["max_abs_error_s"]), ".0f"))]
 
 
 def _s_to_ms(x):
