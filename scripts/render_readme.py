@@ -126,9 +126,12 @@ def main() -> int:
         write_json(path, results.with_earlier(json.loads(args.scaling.read_text()), old, _last_commit(path)))
     if args.sweep_1000:
         d = args.sweep_1000
-        write_json(RESULTS / results.FILES["sweep_1000"],
-                   results.slim_sweep_timed(json.loads((d / "sweep.json").read_text()),
-                                            json.loads((d / "analysis.json").read_text())))
+        # the record replaced stays in the new one's "earlier" list (its headline numbers)
+        path = RESULTS / results.FILES["sweep_1000"]
+        old = json.loads(path.read_text()) if path.exists() else None
+        new = results.slim_sweep_timed(json.loads((d / "sweep.json").read_text()),
+                                       json.loads((d / "analysis.json").read_text()))
+        write_json(path, results.with_earlier(new, old, _last_commit(path), results.sweep_timed_headline))
     if args.detector_runs:
         rec = {k: results.slim_detector_run(json.loads((d / "summary.json").read_text()))
                for k, d in zip(("clean", "noisy"), args.detector_runs, strict=True)}

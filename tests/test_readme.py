@@ -276,6 +276,25 @@ def test_a_timed_sweep_is_one_fresh_invocation():
     rec = json.loads((ROOT / "docs" / "results" / "sweep_1000.json").read_text())
     sweep = {"space": rec["space"], "controllers": {c: {"success_rate": v} for c, v in rec["success_rate"].items()}}
     analysis = {"invocations": [rec["invocation"]], "seed": rec["seed"], "model_sha256": rec["model_sha256"]}
-    assert results.slim_sweep_timed(sweep, analysis) == rec
+    assert results.slim_sweep_timed(sweep, analysis) == {k: v for k, v in rec.items() if k != "earlier"}
     with pytest.raises(ValueError, match="one invocation"):
         results.slim_sweep_timed(sweep, {**analysis, "invocations": [rec["invocation"]] * 2})
+
+
+def test_a_new_timed_sweep_record_keeps_the_one_it_replaces():
+    """render_readme --sweep-1000: the replaced record's wall time and runs/min go to ``earlier``, and the
+    README sentence lists them after the new one."""
+    import json
+
+    old = json.loads((ROOT / "docs" / "results" / "sweep_1000.json").read_text())
+    new = {k: v for k, v in json.loads(json.dumps(old)).items() if k != "earlier"}
+    new["invocation"] = {**new["invocation"], "wall_s": 123.0, "runs_per_min": 487.8}
+    out = results.with_earlier(new, old, "abc1234", results.sweep_timed_headline)
+    assert out["earlier"][:-1] == old.get("earlier", [])
+    last = out["earlier"][-1]
+    assert last["commit"] == "abc1234" and last["wall_s"] == old["invocation"]["wall_s"]
+    txt = results.sweep_1000({"sweep_1000": out})
+    assert txt.startswith(f"A sweep of {new['invocation']['new_rows']} runs") and "took 2.0 min" in txt
+    assert f"{old['invocation']['wall_s'] / 60:.1f} min ({old['invocation']['runs_per_min']:.0f} runs/min, abc1234)" \
+        in txt
+    assert "earlier record" not in results.sweep_1000({"sweep_1000": new})

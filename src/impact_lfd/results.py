@@ -679,11 +679,15 @@ def scaling_headline(s: dict[str, Any], commit: str | None = None) -> dict[str, 
     return out
 
 
-def with_earlier(new: dict[str, Any], old: dict[str, Any] | None, commit: str | None = None) -> dict[str, Any]:
-    """``new`` with the record it replaces (and that one's earlier records) in ``earlier``, oldest first."""
+def with_earlier(new: dict[str, Any], old: dict[str, Any] | None, commit: str | None = None,
+                 headline=None) -> dict[str, Any]:
+    """``new`` with the record it replaces (and that one's earlier records) in ``earlier``, oldest first.
+
+    ``headline(old, commit)`` picks what is kept of the replaced record (default :func:`scaling_headline`).
+    """
     out = dict(new)
     if old is not None:
-        out["earlier"] = list(old.get("earlier") or []) + [scaling_headline(old, commit)]
+        out["earlier"] = list(old.get("earlier") or []) + [(headline or scaling_headline)(old, commit)]
     return out
 
 
@@ -738,14 +742,29 @@ def slim_sweep_timed(sweep: dict[str, Any], analysis: dict[str, Any]) -> dict[st
             "success_rate": {c: v["success_rate"] for c, v in sweep["controllers"].items()}}
 
 
+def sweep_timed_headline(s: dict[str, Any], commit: str | None = None) -> dict[str, Any]:
+    """The headline numbers of one timed-sweep record, kept in the next record's ``earlier`` list."""
+    i = s["invocation"]
+    return {"commit": commit, "new_rows": i["new_rows"], "wall_s": i["wall_s"], "runs_per_min": i["runs_per_min"],
+            "workers": i["workers"], "executor": i["executor"]}
+
+
 def sweep_1000(d: dict[str, Any]) -> str:
-    """The issue's 1000-run sweep, timed on its own: rows, wall time, runs/min."""
+    """The issue's 1000-run sweep, timed on its own: rows, wall time, runs/min (and the earlier records')."""
     s = d["sweep_1000"]
     i = s["invocation"]
     rates = ", ".join(f"{c} {v:.1%}" for c, v in s["success_rate"].items())
-    return (f"A sweep of {i['new_rows']} runs ({i['runs']} perturbations of `{s['space']}` × "
-            f"{', '.join(i['controllers'])}, seed {s['seed']}) into a fresh directory took {i['wall_s'] / 60:.1f} min "
-            f"on {i['workers']} workers ({i['executor']}), {i['runs_per_min']:.0f} runs/min; success {rates}.\n")
+    out = (f"A sweep of {i['new_rows']} runs ({i['runs']} perturbations of `{s['space']}` × "
+           f"{', '.join(i['controllers'])}, seed {s['seed']}) into a fresh directory took {i['wall_s'] / 60:.1f} min "
+           f"on {i['workers']} workers ({i['executor']}), {i['runs_per_min']:.0f} runs/min; success {rates}.")
+    e = s.get("earlier") or []
+    if e:
+        which = "The earlier record" if len(e) == 1 else f"The {len(e)} earlier records"
+        out += (f" {which} of the same sweep, on earlier code and at "
+                f"other loads of the shared machine (`earlier` in `sweep_1000.json`, oldest first): "
+                + ", ".join(f"{x['wall_s'] / 60:.1f} min ({x['runs_per_min']:.0f} runs/min, "
+                            f"{x['commit'] or 'uncommitted'})" for x in e) + ".")
+    return out + "\n"
 
 
 def observer_gain(d: dict[str, Any]) -> str:
