@@ -8,8 +8,10 @@ sample count is identical, and so is every bit of t, q, qd, u, the contact
 forces and the modes. Only the logged indentations, now from a scalar readout
 without numpy's fused multiply-add, may differ in the last bit (<= 1e-15 m).
 That holds on the MuJoCo of the record (``golden.RECORDED_MUJOCO``, which the test
-extra installs); on another MuJoCo the events must still be identical and the
-trajectories within ``golden.CROSS_VERSION_TOL``.
+extra installs) with the piqp build of the record (``golden.RECORDED_PIQP_BUILD``: piqp
+loads its AVX-512 build where the CPU has AVX-512F, else its AVX2 build). On another
+MuJoCo or another piqp build the events, successes and lengths must still be identical
+and the trajectories within ``golden.CROSS_VERSION_TOL`` / ``golden.CROSS_BUILD_TOL``.
 """
 
 import sys
@@ -33,13 +35,26 @@ def test_golden_logs_parity():
     assert len(rep) == len(meta) == 25
     import mujoco
 
-    exact = mujoco.__version__ == golden.RECORDED_MUJOCO
+    build = golden.piqp_build()
+    bounds = golden.tolerance(mujoco.__version__, build)
     for name, r in rep.items():
         assert r["same_length"] and r["events_equal"] and r["success_equal"], name
-        if exact:                 # the recorded engine: every bit
+        if bounds is None:        # the recorded engine and solver build: every bit
             for a in golden.BITWISE:
                 assert r["bitwise_arrays"][a], (name, a, r["per_array"][a])
             assert r["per_array"]["delta"] <= golden.DELTA_TOL, name
-        else:                     # another MuJoCo: the same events, the trajectories within its rounding
-            for a, tol in golden.CROSS_VERSION_TOL.items():
-                assert r["per_array"][a] <= tol, (name, a, r["per_array"][a], mujoco.__version__)
+        else:                     # another MuJoCo or piqp build: the same events, the trajectories within its rounding
+            for a, tol in bounds.items():
+                assert r["per_array"][a] <= tol, (name, a, r["per_array"][a], mujoco.__version__, build)
+
+
+def test_golden_bounds_follow_the_engine_and_the_solver_build():
+    """Every bit on the record's MuJoCo and piqp build; otherwise the larger bound of each difference."""
+    rec_mj, rec_b = golden.RECORDED_MUJOCO, golden.RECORDED_PIQP_BUILD
+    other_b = "avx2" if rec_b != "avx2" else "avx512f"
+    assert golden.tolerance(rec_mj, rec_b) is None
+    assert golden.tolerance("9.9.9", rec_b) == golden.CROSS_VERSION_TOL
+    assert golden.tolerance(rec_mj, other_b) == golden.CROSS_BUILD_TOL
+    both = golden.tolerance("9.9.9", other_b)
+    assert both["q"] == max(golden.CROSS_VERSION_TOL["q"], golden.CROSS_BUILD_TOL["q"]) and both["t"] == 0.0
+    assert golden.piqp_build() in ("avx512f", "avx2", "generic")

@@ -84,6 +84,9 @@ def _machine() -> dict[str, Any]:
         info["threads"] = max((p.get("num_threads", 1) for p in pools), default=1)
     except ImportError:
         info["blas"], info["threads"] = "unknown (threadpoolctl missing)", None
+    from impact_lfd.control.solvers import piqp_build
+
+    info["piqp_build"] = piqp_build()        # the AVX-512 and AVX2 builds time (and round) apart
     return info
 
 

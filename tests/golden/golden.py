@@ -41,6 +41,33 @@ RECORDED_MUJOCO = "4.0.1"
 #: delta 3.8e-9 m, with every event, success and length equal; the bounds are 5x those
 CROSS_VERSION_TOL = {"t": 0.0, "q": 1e-7, "qd": 3e-5, "u": 5e-4, "lambda_N": 2e-3, "lambda_T": 1e-3,
                      "delta": 2e-8, "mode": 0.0}
+#: the build of piqp the record was made with: piqp loads its AVX-512 build where the CPU has AVX-512F,
+#: else its AVX2 build (``piqp.instruction_set``). The record passed bit for bit on the machines of every
+#: stop up to stop 24 and fails on an AVX2-only machine, so it was made with the AVX-512 build
+RECORDED_PIQP_BUILD = "avx512f"
+#: with another piqp build the QP answers round differently (within the solver's tolerance) and the impacts
+#: amplify it: measured with the AVX2 build over the 25 logs (stop 25), q 3.3e-10 m on MuJoCo and 1.2e-7 m on
+#: the ODE plant, qd 2.2e-5 m/s, u 8.8e-5 N, lambda_N 4.1e-4 N, lambda_T 3.2e-4 N, delta 1.0e-8 m, with every
+#: event, success and length equal; the bounds are 5x those
+CROSS_BUILD_TOL = {"t": 0.0, "q": 6e-7, "qd": 1.1e-4, "u": 4.4e-4, "lambda_N": 2.1e-3, "lambda_T": 1.6e-3,
+                   "delta": 5e-8, "mode": 0.0}
+
+
+def piqp_build() -> str:
+    """The build of piqp this process runs (:func:`impact_lfd.control.solvers.piqp_build`)."""
+    from impact_lfd.control.solvers import piqp_build as build
+
+    return build()
+
+
+def tolerance(mujoco_version: str, build: str) -> dict[str, float] | None:
+    """The per-array bounds a rerun must meet: None (every bit) on the record's MuJoCo and piqp build, else
+    the larger of :data:`CROSS_VERSION_TOL` (another MuJoCo) and :data:`CROSS_BUILD_TOL` (another piqp build)."""
+    parts = ([CROSS_VERSION_TOL] if mujoco_version != RECORDED_MUJOCO else []) + \
+        ([CROSS_BUILD_TOL] if build != RECORDED_PIQP_BUILD else [])
+    if not parts:
+        return None
+    return {a: max(p[a] for p in parts) for a in ARRAYS}
 ARRAYS = ("t", "q", "qd", "u", "lambda_N", "lambda_T", "delta", "mode")
 
 
@@ -166,7 +193,18 @@ if __name__ == "__main__":
         for k, v in rep.items():
             pa = " ".join(f"{a}={x:.2g}" for a, x in v["per_array"].items() if a not in ("t", "mode"))
             print(f"{k:45s} bitwise={v['bitwise']!s:5s} events={v['events_equal']} success={v['success_equal']} {pa}")
-        bad = [k for k, v in rep.items() if not (v["events_equal"] and v["same_length"]
-                                                 and all(v["bitwise_arrays"][a] for a in BITWISE)
-                                                 and v["per_array"]["delta"] <= DELTA_TOL)]
-        print("PARITY OK" if not bad and len(rep) == len(meta) else f"PARITY FAILED: {bad or 'missing logs'}")
+        import mujoco
+
+        tol = tolerance(mujoco.__version__, piqp_build())
+        if tol is None:
+            bad = [k for k, v in rep.items() if not (v["events_equal"] and v["same_length"]
+                                                     and all(v["bitwise_arrays"][a] for a in BITWISE)
+                                                     and v["per_array"]["delta"] <= DELTA_TOL)]
+        else:
+            bad = [k for k, v in rep.items() if not (v["events_equal"] and v["same_length"] and v["success_equal"]
+                                                     and all(v["per_array"][a] <= tol[a] for a in tol))]
+        how = "bit for bit" if tol is None else (f"within the bounds for MuJoCo {mujoco.__version__}, piqp build "
+                                                  f"{piqp_build()} (the record: {RECORDED_MUJOCO}, "
+                                                  f"{RECORDED_PIQP_BUILD})")
+        print(f"PARITY OK ({how})" if not bad and len(rep) == len(meta) else
+              f"PARITY FAILED ({how}): {bad or 'missing logs'}")

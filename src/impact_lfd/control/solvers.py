@@ -28,7 +28,8 @@ import numpy as np
 
 from impact_lfd.errors import InputError, QPError
 
-__all__ = ["PiqpSolver", "DaqpSolver", "QpsolversSolver", "make_solver", "solver_names", "check_solution"]
+__all__ = ["PiqpSolver", "DaqpSolver", "QpsolversSolver", "make_solver", "solver_names", "check_solution",
+           "piqp_build"]
 
 #: accepted constraint violation, relative to 1 + max |rhs|
 TOL = 1e-6
@@ -184,6 +185,17 @@ class QpsolversSolver:
 
 
 _DIRECT = {"piqp": PiqpSolver, "daqp": DaqpSolver}
+
+
+def piqp_build() -> str:
+    """The build of piqp this process runs: ``avx512f``, ``avx2`` or ``generic``.
+
+    piqp loads its AVX-512 build where the CPU has AVX-512F, else its AVX2 build; the builds round the QP
+    answers differently (within the solver's tolerance), so a run's bits depend on it (``tests/golden``).
+    """
+    from piqp import instruction_set as isa
+
+    return "avx512f" if isa.avx512f else "avx2" if isa.avx2 else "generic"
 
 
 def solver_names() -> list[str]:
