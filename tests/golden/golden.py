@@ -43,7 +43,10 @@ CROSS_VERSION_TOL = {"t": 0.0, "q": 1e-7, "qd": 3e-5, "u": 5e-4, "lambda_N": 2e-
                      "delta": 2e-8, "mode": 0.0}
 #: the build of piqp the record was made with: piqp loads its AVX-512 build where the CPU has AVX-512F,
 #: else its AVX2 build (``piqp.instruction_set``). The record passed bit for bit on the machines of every
-#: stop up to stop 24 and fails on an AVX2-only machine, so it was made with the AVX-512 build
+#: stop up to stop 24 and fails on an AVX2-only machine, so it was made with the AVX-512 build. piqp's
+#: build alone moves the logs by as much (its generic build against its AVX2 build on one machine, RS
+#: nominal: q 5.8e-11 m on MuJoCo, 1.25e-7 m on the ODE plant); OpenBLAS and numpy also pick their kernels
+#: by the CPU, and the same AVX-512F check tells those machines apart
 RECORDED_PIQP_BUILD = "avx512f"
 #: with another piqp build the QP answers round differently (within the solver's tolerance) and the impacts
 #: amplify it: measured with the AVX2 build over the 25 logs (stop 25), q 3.3e-10 m on MuJoCo and 1.2e-7 m on
