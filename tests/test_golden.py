@@ -35,21 +35,40 @@ def test_golden_logs_parity():
     assert len(rep) == len(meta) == 25
     import mujoco
 
-    build = golden.piqp_build()
-    bounds = golden.tolerance(mujoco.__version__, build)
-    for name, r in rep.items():
-        assert r["same_length"] and r["events_equal"] and r["success_equal"], name
-        if bounds is None:        # the recorded engine and solver build: every bit
-            for a in golden.BITWISE:
-                assert r["bitwise_arrays"][a], (name, a, r["per_array"][a])
-            assert r["per_array"]["delta"] <= golden.DELTA_TOL, name
-        else:                     # another MuJoCo or piqp build: the same events, the trajectories within its rounding
-            for a, tol in bounds.items():
-                assert r["per_array"][a] <= tol, (name, a, r["per_array"][a], mujoco.__version__, build)
+    from impact_lfd.control.solvers import piqp_build
+
+    # on the recorded engine and solver build every bit; on another MuJoCo or piqp build the same events,
+    # the trajectories within its rounding
+    bounds = golden.tolerance(mujoco.__version__, piqp_build())
+    failures = golden.parity_failures(rep, bounds)
+    assert not failures, (mujoco.__version__, piqp_build(), failures)
+
+
+def _report(**per_array):
+    """One log's entry of ``golden.diff``'s report: equal everything, except the differences given."""
+    pa = {a: per_array.get(a, 0.0) for a in golden.ARRAYS}
+    return {"same_length": True, "events_equal": True, "success_equal": True, "per_array": pa,
+            "bitwise_arrays": {a: pa[a] == 0.0 for a in golden.ARRAYS}}
+
+
+def test_parity_failures_name_what_breaks_it():
+    """Bitwise mode rejects any difference of the bitwise arrays and delta beyond DELTA_TOL; bounded mode
+    rejects only a difference beyond its bound; both reject a changed event, success or length."""
+    assert golden.parity_failures({"a": _report(delta=1e-16)}, None) == []
+    assert golden.parity_failures({"a": _report(q=1e-18)}, None) == ["a: q not bit for bit (max diff 1e-18)"]
+    assert golden.parity_failures({"a": _report(delta=1e-12)}, None)[0].startswith("a: delta off by")
+    tol = golden.CROSS_BUILD_TOL
+    assert golden.parity_failures({"a": _report(q=tol["q"] / 2)}, tol) == []
+    assert golden.parity_failures({"a": _report(q=tol["q"] * 2)}, tol)[0].startswith("a: q off by")
+    moved = {**_report(), "events_equal": False}
+    assert golden.parity_failures({"a": moved}, tol) == ["a: not events_equal"]
+    assert golden.parity_failures({"a": moved}, None) == ["a: not events_equal"]
 
 
 def test_golden_bounds_follow_the_engine_and_the_solver_build():
     """Every bit on the record's MuJoCo and piqp build; otherwise the larger bound of each difference."""
+    from impact_lfd.control.solvers import piqp_build
+
     rec_mj, rec_b = golden.RECORDED_MUJOCO, golden.RECORDED_PIQP_BUILD
     other_b = "avx2" if rec_b != "avx2" else "avx512f"
     assert golden.tolerance(rec_mj, rec_b) is None
@@ -57,4 +76,4 @@ def test_golden_bounds_follow_the_engine_and_the_solver_build():
     assert golden.tolerance(rec_mj, other_b) == golden.CROSS_BUILD_TOL
     both = golden.tolerance("9.9.9", other_b)
     assert both["q"] == max(golden.CROSS_VERSION_TOL["q"], golden.CROSS_BUILD_TOL["q"]) and both["t"] == 0.0
-    assert golden.piqp_build() in ("avx512f", "avx2", "generic")
+    assert piqp_build() in ("avx512f", "avx2", "generic")

@@ -55,12 +55,7 @@ RECORDED_PIQP_BUILD = "avx512f"
 CROSS_BUILD_TOL = {"t": 0.0, "q": 6e-7, "qd": 1.1e-4, "u": 4.4e-4, "lambda_N": 2.1e-3, "lambda_T": 1.6e-3,
                    "delta": 5e-8, "mode": 0.0}
 
-
-def piqp_build() -> str:
-    """The build of piqp this process runs (:func:`impact_lfd.control.solvers.piqp_build`)."""
-    from impact_lfd.control.solvers import piqp_build as build
-
-    return build()
+ARRAYS = ("t", "q", "qd", "u", "lambda_N", "lambda_T", "delta", "mode")
 
 
 def tolerance(mujoco_version: str, build: str) -> dict[str, float] | None:
@@ -71,7 +66,28 @@ def tolerance(mujoco_version: str, build: str) -> dict[str, float] | None:
     if not parts:
         return None
     return {a: max(p[a] for p in parts) for a in ARRAYS}
-ARRAYS = ("t", "q", "qd", "u", "lambda_N", "lambda_T", "delta", "mode")
+
+
+def parity_failures(rep: dict, bounds: dict[str, float] | None) -> list[str]:
+    """What breaks parity in ``diff``'s report, one line per failure (empty: parity holds).
+
+    Always: the same length, events and success. With ``bounds`` None (see :func:`tolerance`) every bit of
+    :data:`BITWISE` and the indentations within :data:`DELTA_TOL`; otherwise each array within its bound.
+    """
+    out = []
+    for name, r in rep.items():
+        for key in ("same_length", "events_equal", "success_equal"):
+            if not r[key]:
+                out.append(f"{name}: not {key}")
+        if bounds is None:
+            out += [f"{name}: {a} not bit for bit (max diff {r['per_array'][a]:.3g})" for a in BITWISE
+                    if not r["bitwise_arrays"][a]]
+            if r["per_array"]["delta"] > DELTA_TOL:
+                out.append(f"{name}: delta off by {r['per_array']['delta']:.3g} > {DELTA_TOL:g}")
+        else:
+            out += [f"{name}: {a} off by {r['per_array'][a]:.3g} > {tol:g}" for a, tol in bounds.items()
+                    if r["per_array"][a] > tol]
+    return out
 
 
 def _digest(a: np.ndarray) -> str:
@@ -198,14 +214,10 @@ if __name__ == "__main__":
             print(f"{k:45s} bitwise={v['bitwise']!s:5s} events={v['events_equal']} success={v['success_equal']} {pa}")
         import mujoco
 
+        from impact_lfd.control.solvers import piqp_build
+
         tol = tolerance(mujoco.__version__, piqp_build())
-        if tol is None:
-            bad = [k for k, v in rep.items() if not (v["events_equal"] and v["same_length"]
-                                                     and all(v["bitwise_arrays"][a] for a in BITWISE)
-                                                     and v["per_array"]["delta"] <= DELTA_TOL)]
-        else:
-            bad = [k for k, v in rep.items() if not (v["events_equal"] and v["same_length"] and v["success_equal"]
-                                                     and all(v["per_array"][a] <= tol[a] for a in tol))]
+        bad = parity_failures(rep, tol)
         how = "bit for bit" if tol is None else (f"within the bounds for MuJoCo {mujoco.__version__}, piqp build "
                                                   f"{piqp_build()} (the record: {RECORDED_MUJOCO}, "
                                                   f"{RECORDED_PIQP_BUILD})")
