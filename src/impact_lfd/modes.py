@@ -166,16 +166,16 @@ class ModeTracker:
                 shape (2,) bool; None: both are.
         """
         t = float(t)
-        d = np.asarray(delta, dtype=float)
-        d1, d2 = float(d[_EE1]), float(d[_EE2])
+        d = np.asarray(delta, dtype=float).tolist()       # floats (the loop's arrays: one call each)
+        d1, d2 = d[_EE1], d[_EE2]
         if ee_alongside is not None:
             # an end effector above or below the box is in no contact, whatever its delta
-            al = np.asarray(ee_alongside, dtype=bool)
+            al = np.asarray(ee_alongside, dtype=bool).tolist()
             d1, d2 = (d1 if al[0] else min(d1, 0.0)), (d2 if al[1] else min(d2, 0.0))
-        sh = np.asarray(on_shelf, dtype=bool)
+        sh = np.asarray(on_shelf, dtype=bool).tolist()
         # shelf indentations: a corner on the floor counts as no shelf contact
-        d3 = float(d[_C3]) if sh[_C3] else 0.0
-        d4 = float(d[_C4]) if sh[_C4] else 0.0
+        d3 = d[_C3] if sh[_C3] else 0.0
+        d4 = d[_C4] if sh[_C4] else 0.0
         if math.isnan(self.t_mode_start):
             self.t_mode_start = t
             if self.mode == LIFT:                                    # started grasped

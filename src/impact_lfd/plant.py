@@ -26,6 +26,8 @@ from impact_lfd.params import Params
 from impact_lfd.state import BOX, NQ, THETA, Contacts, Plant, State, check_box_force, check_input
 
 _SKIP_VEL = mujoco.mjtStage.mjSTAGE_VEL
+#: the thesis's plane (x, y) in MuJoCo's world 3-D: its x and z
+_XZ = np.array([0, 2])
 
 
 def _selector(adr: np.ndarray) -> slice | np.ndarray:
@@ -119,7 +121,7 @@ class MujocoPlant(Plant):
     def step(self, u: np.ndarray, f_box: np.ndarray | None = None) -> None:
         d = self.data
         t_start = d.time
-        if not (type(u) is np.ndarray and u.shape == (4,) and math.isfinite(float(u.sum()))):
+        if not (type(u) is np.ndarray and u.shape == (4,) and math.isfinite(sum(u.tolist()))):
             u = check_input(u, d.time, d.qpos[self._qadr].copy(), d.qvel[self._vadr].copy())
         self._ctrl[:] = u if self._act_in_order else u[self._act_order]
         # the box joints are x_b, y_b (slides) and theta_b (hinge at the centre): qfrc_applied
@@ -142,10 +144,11 @@ class MujocoPlant(Plant):
         for _ in range(n):
             step(m, d)
         self._fresh = False
-        # one reduction per array: a NaN/Inf anywhere makes the sum non-finite
-        if not (math.isfinite(float(self._qpos.sum())) and math.isfinite(float(self._qvel.sum()))):
+        # a NaN/Inf anywhere makes the sum non-finite (Python's sum of the floats: numpy's reduction of a
+        # short array costs twice as much)
+        if not (math.isfinite(sum(self._qpos.tolist())) and math.isfinite(sum(self._qvel.tolist()))):
             raise SimulationDiverged("MuJoCo state became NaN/Inf", t=d.time)
-        if self._warnings.any():
+        if any(self._warnings.tolist()):
             # MuJoCo has reset the data (and its time) on a bad state: report the control period's start
             names = [mujoco.mjtWarning(i).name for i, k in enumerate(d.warning.number) if k]
             raise SimulationDiverged(f"MuJoCo warnings {names} (NaN, Inf or a huge value in the state or its "
@@ -190,7 +193,8 @@ class MujocoPlant(Plant):
             frames = con.frame.reshape(ncon, 3, 3)
             pos = None
             efc = d.efc_force
-            Rt = R_AB_step(q[THETA]).T
+            R = R_AB_step(q[THETA])
+            dot = np.dot
             box, ee1, ee2, surf = self._box_geom, self._ee_geoms[0], self._ee_geoms[1], self._surface_geoms
             for k in range(ncon):
                 g1, g2 = geom[k]
@@ -204,25 +208,29 @@ class MujocoPlant(Plant):
                     mujoco.mj_contactForce(m, d, k, f6)
                     f = f6[:3]
                 # force on the box in world 3-D: frame^T f; the thesis plane (x, y) is MuJoCo's (x, z).
-                # The 3 x 3 and 2 x 2 products stay numpy's (BLAS) so that the forces round as they
-                # always have: the demonstrations' force ramp starts from them.
-                F = frames[k].T @ f
-                Fa = np.array([F[0], F[2]])
+                # The 3 x 3 and 2 x 2 products stay BLAS's (f^T frame is the same dgemv as frame^T f, and
+                # np.dot skips matmul's dispatch) so that the forces round as they always have: the
+                # demonstrations' force ramp starts from them.
+                F = dot(f, frames[k])
+                Fa = F[_XZ]
                 if g1 == ee1:                        # (4-3): ^B lambda_1 = R^T F = [lambda_N1, lambda_T1]
-                    Fb = (Rt @ Fa).tolist()
+                    Fb = dot(Fa, R).tolist()        # R^T Fa
                     lam_N[0] += Fb[0]
                     lam_T[0] += Fb[1]
                 elif g1 == ee2:                      # (4-3): ^B lambda_2 = [-lambda_N2, lambda_T2]
-                    Fb = (Rt @ Fa).tolist()
+                    Fb = dot(Fa, R).tolist()        # R^T Fa
                     lam_N[1] += -Fb[0]
                     lam_T[1] += Fb[1]
                 elif g1 in surf:                     # (4-8): ^A lambda = [-lambda_T, lambda_N]
                     if pos is None:
                         pos = con.pos.tolist()
-                    pb = Rt @ np.array([pos[k][0] - q[0], pos[k][2] - q[1]])
-                    idx = 2 if pb[0] < 0 else 3
-                    lam_N[idx] += float(Fa[1])
-                    lam_T[idx] += float(-Fa[0])
+                        (r00, r01), _ = R.T.tolist()
+                    # the corner by the sign of the contact point's box-frame x, (R^T (p - o))_x, on floats:
+                    # only its sign is used, which the product's rounding (~1e-17 m) cannot flip but at 0
+                    idx = 2 if r00 * (pos[k][0] - q[0]) + r01 * (pos[k][2] - q[1]) < 0 else 3
+                    fx, fz = Fa.tolist()
+                    lam_N[idx] += fz
+                    lam_T[idx] += -fx
         # one allocation for the four float rows (each field a row view of it)
         rows = np.array((delta, delta_dot, lam_N, lam_T))
         return Contacts(delta=rows[0], delta_dot=rows[1], lambda_N=rows[2], lambda_T=rows[3],

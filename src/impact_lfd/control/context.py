@@ -22,7 +22,7 @@ import numpy as np
 
 from impact_lfd.kinematics import R_AB_step
 from impact_lfd.params import Params
-from impact_lfd.state import BOX, BOX_POS, EE, EE1, EE2, NQ, NU, THETA
+from impact_lfd.state import BOX, EE, NQ, NU, THETA
 
 __all__ = ["ControlContext", "PlanarModel", "contact_jacobian", "contact_jacobian_into", "smooth_step"]
 
@@ -48,8 +48,9 @@ def smooth_step(t: float, t0: float, delta: float) -> float:
 def contact_jacobian(q: np.ndarray, r: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """J_c of eq. (4-20) in the box frame with the signs of (4-3), and its loop points.
 
-    ``r`` (2, 2): the box-frame loop points ^B p_1, ^B p_2 (rows); default the
-    box-fixed points that coincide with the end effectors at q.
+    ``r`` (2, 2): the box-frame loop points ^B p_1, ^B p_2 (rows), or the tuple
+    ``(r1x, r1y, r2x, r2y)`` of floats; default the box-fixed points that
+    coincide with the end effectors at q.
 
     Returns:
         Jc: shape (4, 7), rows ``D_z R_AB^T (J_z1 - J_z2)`` for lambda_N1,
@@ -80,14 +81,16 @@ def contact_jacobian_into(Jc: np.ndarray, r_out: np.ndarray, q, r=None) -> None:
         d1x, d1y, d2x, d2y = x1 - xb, y1 - yb, x2 - xb, y2 - yb
         r1x, r1y = c * d1x + s * d1y, -s * d1x + c * d1y
         r2x, r2y = c * d2x + s * d2y, -s * d2x + c * d2y
+    elif type(r) is tuple:                  # the loop's case: (r1x, r1y, r2x, r2y) as floats
+        r1x, r1y, r2x, r2y = r
     else:
         (r1x, r1y), (r2x, r2y) = np.asarray(r, dtype=float).tolist()
     # columns x_b, y_b, theta_b, x_1, y_1, x_2, y_2: R^T (J_z1 - J_z2) = [R^T, S r_z, -R^T at EE z]
     # with S r = [-r_y, r_x]; the lambda_N2 row times -1 (D_2)
-    Jc.flat[_JC_NONZERO] = (c, s, -r1y, -c, -s,
+    Jc.put(_JC_NONZERO, (c, s, -r1y, -c, -s,
                             -s, c, r1x, s, -c,
                             -c, -s, r2y, c, s,
-                            -s, c, r2x, s, -c)
+                            -s, c, r2x, s, -c))
     r_out.flat[:] = (r1x, r1y, r2x, r2y)
 
 
@@ -116,7 +119,7 @@ class ControlContext:
     """
 
     __slots__ = ("t", "q", "qd", "M", "bias", "Jc", "r", "qd_loop", "loop_rhs", "t_grasp", "f_step",
-                 "contacts", "r_grasp", "_delta_st", "_robot", "_grasp_stale")
+                 "contacts", "_r_grasp", "_r_grasp_floats", "_delta_st", "_robot", "_grasp_stale")
 
     def __init__(self, nq: int, delta_st: float, robot=None):
         self.t = 0.0
@@ -131,11 +134,21 @@ class ControlContext:
         self.t_grasp = math.nan
         self.f_step = 0.0
         self.contacts = None
-        #: the loop points fixed at the first grasp step (``loop_point = "grasp"``); None before
         self.r_grasp = None
         self._delta_st = float(delta_st)
         self._robot = robot
         self._grasp_stale = True
+
+    @property
+    def r_grasp(self) -> np.ndarray | None:
+        """The loop points fixed at the first grasp step (``loop_point = "grasp"``), shape (2, 2); None before."""
+        return self._r_grasp
+
+    @r_grasp.setter
+    def r_grasp(self, r) -> None:
+        self._r_grasp = None if r is None else np.array(r, dtype=float).reshape(2, 2)
+        #: the same as the tuple (r1x, r1y, r2x, r2y) of floats that :func:`contact_jacobian_into` takes
+        self._r_grasp_floats = None if r is None else tuple(self._r_grasp.ravel().tolist())
 
     def grasp_terms(self) -> ControlContext:
         """Make ``Jc``, ``r``, ``qd_loop`` and ``loop_rhs`` current (computed at most once per step,
@@ -195,25 +208,27 @@ class PlanarModel:
 
     def update_grasp(self, ctx: ControlContext) -> None:
         """The grasp's contact kinematics at ctx.q, ctx.qd: J_c and r (4-20), the loop terms (4-19)."""
-        q, qd = ctx.q, ctx.qd
+        q = ctx.q
         ql_ = q.tolist()
+        qd = ctx.qd.tolist()
         if self.loop_at_grasp:
             # (4-19): "the location of the end effectors and their initial location on the box"
             if ctx.r_grasp is None:
                 ctx.r_grasp = contact_jacobian(q)[1]
-            contact_jacobian_into(ctx.Jc, ctx.r, ql_, ctx.r_grasp)
+            contact_jacobian_into(ctx.Jc, ctx.r, ql_, ctx._r_grasp_floats)
         else:
             contact_jacobian_into(ctx.Jc, ctx.r, ql_)
         (r1x, r1y), (r2x, r2y) = ctx.r.tolist()
-        w2 = float(qd[THETA]) ** 2             # pow, not w * w: they differ in the last bit at times
+        w2 = qd[THETA] ** 2                    # pow, not w * w: they differ in the last bit at times
         lr = ctx.loop_rhs
         lr[0], lr[1], lr[2], lr[3] = w2 * r1x, w2 * r1y, -w2 * r2x, w2 * r2y
-        ql = ctx.qd_loop
-        ql[...] = qd
-        # world velocities of the box-fixed loop points, v_b + theta_dot R_AB [-r_y, r_x]: both at once with
-        # the batched matmul, which rounds as kinematics.box_point_velocity does, bit for bit
+        # world velocities of the box-fixed loop points, v_b + theta_dot R_AB [-r_y, r_x]: both products at
+        # once with the batched matmul, which rounds as kinematics.box_point_velocity's does, bit for bit;
+        # the scaling and the sum on floats round as numpy's element-wise operations do
         W = self._W
         W[0, 0, 0], W[0, 1, 0], W[1, 0, 0], W[1, 1, 0] = -r1y, r1x, -r2y, r2x
-        V = qd[BOX_POS] + qd[THETA] * np.matmul(R_AB_step(float(q[THETA])), W)[:, :, 0]
-        ql[EE1] = V[0]
-        ql[EE2] = V[1]
+        (a1x, a1y), (a2x, a2y) = np.matmul(R_AB_step(ql_[THETA]), W)[:, :, 0].tolist()
+        vbx, vby, w = qd[0], qd[1], qd[THETA]
+        ql = ctx.qd_loop
+        ql[BOX] = qd[BOX]
+        ql[EE] = (vbx + w * a1x, vby + w * a1y, vbx + w * a2x, vby + w * a2y)

@@ -76,12 +76,14 @@ class PiqpSolver:
     name = "piqp"
 
     def __init__(self, check: bool = False, **settings: Any):
-        self.check = check
-        self.settings = settings
-
-    def solve(self, ws, ctx=None, mode=None) -> np.ndarray:
         import piqp
 
+        self.check = check
+        self.settings = settings
+        self._piqp = piqp
+
+    def solve(self, ws, ctx=None, mode=None) -> np.ndarray:
+        piqp = self._piqp
         s = ws.solver_state
         try:
             if s is None:
@@ -106,7 +108,7 @@ class PiqpSolver:
             raise _fail(f"{ws.mode_qp.name} QP: piqp raised {type(exc).__name__}: {exc}", ws, None, ctx, mode) \
                 from exc
         x = np.array(s.result.x)
-        if status != piqp.PIQP_SOLVED or not math.isfinite(x.sum()):
+        if status != piqp.PIQP_SOLVED or not math.isfinite(sum(x.tolist())):
             ws.solver_state = None
             check_solution(ws, x, status == piqp.PIQP_SOLVED, status, ctx, mode, s.result)
         if self.check:
@@ -154,7 +156,7 @@ class DaqpSolver:
             raise _fail(f"{ws.mode_qp.name} QP: daqp raised {type(exc).__name__}: {exc}", ws, None, ctx, mode) \
                 from exc
         x = np.asarray(x)
-        if exitflag <= 0 or not math.isfinite(x.sum()) or self.check:
+        if exitflag <= 0 or not math.isfinite(sum(x.tolist())) or self.check:
             check_solution(ws, x, exitflag > 0, exitflag, ctx, mode, info)
         return x
 

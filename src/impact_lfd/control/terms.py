@@ -346,10 +346,13 @@ class KinematicLoops(_Term):
     def write(self, ctx, out: Equality) -> None:
         ctx.grasp_terms()
         out.A[:, self._qdd] = ctx.Jc
-        b = out.b
-        b[...] = ctx.loop_rhs
         if self.kd:
-            b -= self.kd * (ctx.Jc @ ctx.qd)
+            # J_c qd stays BLAS's product (np.dot: matmul's result, without its dispatch); the scaling and the difference on floats round as
+            # numpy's element-wise operations do
+            kd = self.kd
+            out.b[...] = [r - kd * v for r, v in zip(ctx.loop_rhs.tolist(), np.dot(ctx.Jc, ctx.qd).tolist(), strict=True)]
+        else:
+            out.b[...] = ctx.loop_rhs
 
 
 class FrictionCone(_Term):

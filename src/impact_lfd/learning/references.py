@@ -85,8 +85,12 @@ class LearnedReference:
         raise LearningError(f"mode i = {i!r}; learned references exist for i = 0 and 1")
 
     def _get(self, t, i, which: str, table):
-        m = self._mode(i)
-        idx = table[0] if i == 0 else table[1]
+        if i == 0:
+            m, idx = self._ev[0], table[0]
+        elif i == 1:
+            m, idx = self._ev[1], table[1]
+        else:
+            m = self._mode(i)                       # raises
         if type(t) is float or np.ndim(t) == 0:
             m.at(float(t))
             return (m.mean if which == "mean" else m.vel)[idx].copy()
