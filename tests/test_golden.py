@@ -7,10 +7,10 @@ three controllers in the 6 scenarios on MuJoCo and 2 runs on the ODE plant
 sample count is identical, and so is every bit of t, q, qd, u, the contact
 forces and the modes. Only the logged indentations, now from a scalar readout
 without numpy's fused multiply-add, may differ in the last bit (<= 1e-15 m).
-That holds on the MuJoCo of the record (``golden.RECORDED_MUJOCO``, which the test
-extra installs) with the piqp build of the record (``golden.RECORDED_PIQP_BUILD``: piqp
-loads its AVX-512 build where the CPU has AVX-512F, else its AVX2 build). On another
-MuJoCo or another piqp build the events, successes and lengths must still be identical
+That holds on the MuJoCo of the records (``golden.RECORDED_MUJOCO``, which the test
+extra installs) with a piqp build that has a record (``golden.RECORDS``: piqp loads its
+AVX-512 build where the CPU has AVX-512F, else its AVX2 build; the AVX2 record also names
+its OpenBLAS core). Otherwise the events, successes and lengths must still be identical
 and the trajectories within ``golden.CROSS_VERSION_TOL`` / ``golden.CROSS_BUILD_TOL``.
 """
 
@@ -22,26 +22,34 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent / "golden"))
 import golden  # noqa: E402
 
-RENAME = {"classical": "classical_interim", "classical_no_interim": "classical"}
-
 
 @pytest.mark.slow
 def test_golden_logs_parity():
-    from impact_lfd.execution import SCENARIOS
-
-    logs = golden.run_all(["rs", "classical_interim", "classical"], list(SCENARIOS))
-    rep = golden.diff(logs, rename=RENAME)
-    meta, _ = golden.load()
-    assert len(rep) == len(meta) == 25
     import mujoco
 
     from impact_lfd.control.solvers import piqp_build
+    from impact_lfd.execution import SCENARIOS
 
-    # on the recorded engine and solver build every bit; on another MuJoCo or piqp build the same events,
-    # the trajectories within its rounding
-    bounds = golden.tolerance(mujoco.__version__, piqp_build())
+    path = golden.record_path(piqp_build())
+    logs = golden.run_all(list(golden.CONTROLLERS), list(SCENARIOS))
+    rep = golden.diff(logs, path, rename=golden.RENAME)
+    meta, _ = golden.load(path)
+    assert len(rep) == len(meta) == 25
+    # with the record's engine, solver build and BLAS core every bit; otherwise the same events and the
+    # trajectories within its rounding
+    bounds = golden.tolerance(mujoco.__version__, piqp_build(), golden.blas_core())
     failures = golden.parity_failures(rep, bounds)
-    assert not failures, (mujoco.__version__, piqp_build(), failures)
+    assert not failures, (mujoco.__version__, piqp_build(), golden.blas_core(), path.name, failures)
+
+
+def test_the_records_agree_on_every_event():
+    """The records of the two piqp builds hold the same logs with the same events, successes and lengths."""
+    a, _ = golden.load(golden.HERE / golden.RECORDS["avx512f"][0])
+    b, _ = golden.load(golden.HERE / golden.RECORDS["avx2"][0])
+    assert set(a) == set(b) and len(a) == 25
+    for k in a:
+        assert (a[k]["events"], a[k]["success"], a[k]["n"], a[k]["first_ee"]) == \
+            (b[k]["events"], b[k]["success"], b[k]["n"], b[k]["first_ee"]), k
 
 
 def _report(**per_array):
@@ -66,14 +74,19 @@ def test_parity_failures_name_what_breaks_it():
 
 
 def test_golden_bounds_follow_the_engine_and_the_solver_build():
-    """Every bit on the record's MuJoCo and piqp build; otherwise the larger bound of each difference."""
+    """Every bit on the record's MuJoCo with a recorded piqp build (and its OpenBLAS core where the record names
+    one); otherwise the larger bound of each difference."""
     from impact_lfd.control.solvers import piqp_build
 
-    rec_mj, rec_b = golden.RECORDED_MUJOCO, golden.RECORDED_PIQP_BUILD
-    other_b = "avx2" if rec_b != "avx2" else "avx512f"
-    assert golden.tolerance(rec_mj, rec_b) is None
-    assert golden.tolerance("9.9.9", rec_b) == golden.CROSS_VERSION_TOL
-    assert golden.tolerance(rec_mj, other_b) == golden.CROSS_BUILD_TOL
-    both = golden.tolerance("9.9.9", other_b)
+    mj = golden.RECORDED_MUJOCO
+    assert golden.tolerance(mj, "avx512f") is None and golden.tolerance(mj, "avx512f", "SkylakeX") is None
+    core = golden.RECORDS["avx2"][1]
+    assert golden.tolerance(mj, "avx2", core) is None
+    assert golden.tolerance(mj, "avx2", "Zen") == golden.CROSS_BUILD_TOL         # another BLAS core
+    assert golden.tolerance(mj, "generic") == golden.CROSS_BUILD_TOL             # a build without a record
+    assert golden.tolerance("9.9.9", "avx512f") == golden.CROSS_VERSION_TOL
+    both = golden.tolerance("9.9.9", "generic")
     assert both["q"] == max(golden.CROSS_VERSION_TOL["q"], golden.CROSS_BUILD_TOL["q"]) and both["t"] == 0.0
+    assert golden.record_path("avx2").name == "seed0_avx2.npz"
+    assert golden.record_path("generic") == golden.record_path("avx512f") == golden.DEFAULT
     assert piqp_build() in ("avx512f", "avx2", "generic")

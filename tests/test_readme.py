@@ -295,6 +295,22 @@ def test_a_new_timed_sweep_record_keeps_the_one_it_replaces():
     assert last["commit"] == "abc1234" and last["wall_s"] == old["invocation"]["wall_s"]
     txt = results.sweep_1000({"sweep_1000": out})
     assert txt.startswith(f"A sweep of {new['invocation']['new_rows']} runs") and "took 2.0 min" in txt
-    assert f"{old['invocation']['wall_s'] / 60:.1f} min ({old['invocation']['runs_per_min']:.0f} runs/min, abc1234)" \
-        in txt
+    assert (f"{old['invocation']['wall_s'] / 60:.1f} min ({old['invocation']['runs_per_min']:.0f} runs/min, abc1234"
+            f"{results._loop_phase(old['invocation'])})") in txt
     assert "earlier record" not in results.sweep_1000({"sweep_1000": new})
+
+
+def test_a_timed_sweep_states_the_machines_phase():
+    """A sweep measures the fixed Python loop before and after (the machine's speed drifts); the README
+    sentence gives both beside the committed bench run's, and an earlier record keeps its own."""
+    rec = {"invocation": {"new_rows": 4, "runs": 2, "controllers": ["rs", "classical"], "wall_s": 60.0,
+                          "runs_per_min": 4.0, "workers": 2, "executor": "processes", "python_loop_ms": [21.5, 24.25]},
+           "space": "default", "seed": 0, "success_rate": {"rs": 1.0, "classical": 0.5}}
+    txt = results.sweep_1000({"sweep_1000": rec, "bench": {"machine": {"python_loop_ms": [17.4, 17.3]}}})
+    assert "took 21.5 ms before the sweep and 24.2 ms after it (the committed bench run: 17.4 ms)" in txt
+    head = results.sweep_timed_headline(rec, "abc1234")
+    assert head["python_loop_ms"] == [21.5, 24.25]
+    assert results._loop_phase(head) == "; Python loop 21.5 -> 24.2 ms"
+    assert results._loop_phase({"wall_s": 1.0}) == ""
+    assert "machine's phase" not in results.sweep_1000({"sweep_1000": {**rec, "invocation": {
+        k: v for k, v in rec["invocation"].items() if k != "python_loop_ms"}}})

@@ -745,8 +745,23 @@ def slim_sweep_timed(sweep: dict[str, Any], analysis: dict[str, Any]) -> dict[st
 def sweep_timed_headline(s: dict[str, Any], commit: str | None = None) -> dict[str, Any]:
     """The headline numbers of one timed-sweep record, kept in the next record's ``earlier`` list."""
     i = s["invocation"]
-    return {"commit": commit, "new_rows": i["new_rows"], "wall_s": i["wall_s"], "runs_per_min": i["runs_per_min"],
-            "workers": i["workers"], "executor": i["executor"]}
+    out = {"commit": commit, "new_rows": i["new_rows"], "wall_s": i["wall_s"], "runs_per_min": i["runs_per_min"],
+           "workers": i["workers"], "executor": i["executor"]}
+    if i.get("python_loop_ms"):
+        out["python_loop_ms"] = i["python_loop_ms"]
+    return out
+
+
+def _bench_loop(d: dict[str, Any]) -> str:
+    """The fixed Python loop's time at the start of the committed bench run, for comparison."""
+    pl = (d.get("bench") or {}).get("machine", {}).get("python_loop_ms")
+    return f"{pl[0]:.1f} ms" if pl else "not measured"
+
+
+def _loop_phase(x: dict[str, Any]) -> str:
+    """`` (the fixed Python loop A -> B ms)`` of a timed record that measured it, else ``""``."""
+    ms = x.get("python_loop_ms")
+    return f"; Python loop {ms[0]:.1f} -> {ms[-1]:.1f} ms" if ms else ""
 
 
 def sweep_1000(d: dict[str, Any]) -> str:
@@ -757,13 +772,17 @@ def sweep_1000(d: dict[str, Any]) -> str:
     out = (f"A sweep of {i['new_rows']} runs ({i['runs']} perturbations of `{s['space']}` × "
            f"{', '.join(i['controllers'])}, seed {s['seed']}) into a fresh directory took {i['wall_s'] / 60:.1f} min "
            f"on {i['workers']} workers ({i['executor']}), {i['runs_per_min']:.0f} runs/min; success {rates}.")
+    if i.get("python_loop_ms"):
+        a, b = i["python_loop_ms"][0], i["python_loop_ms"][-1]
+        out += (f" The machine's phase: a fixed pure-Python loop (`bench.python_loop_ms`) took {a:.1f} ms before the "
+                f"sweep and {b:.1f} ms after it (the committed bench run: {_bench_loop(d)}).")
     e = s.get("earlier") or []
     if e:
         which = "The earlier record" if len(e) == 1 else f"The {len(e)} earlier records"
         out += (f" {which} of the same sweep, on earlier code and at other loads, or on other machines, of "
                 f"this 2-core kind (`earlier` in `sweep_1000.json`, oldest first): "
                 + ", ".join(f"{x['wall_s'] / 60:.1f} min ({x['runs_per_min']:.0f} runs/min, "
-                            f"{x['commit'] or 'uncommitted'})" for x in e) + ".")
+                            f"{x['commit'] or 'uncommitted'}{_loop_phase(x)})" for x in e) + ".")
     return out + "\n"
 
 

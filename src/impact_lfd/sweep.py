@@ -382,6 +382,10 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=None
     rows = {}
     for r in read_rows(rows_path):
         rows.setdefault(_key(r), r)
+    from impact_lfd.bench import python_loop_ms
+
+    # the machine's phase (its speed drifts with other tenants' load): a fixed Python loop, before and after
+    loop_ms = [python_loop_ms(3)]
     t_all = time.perf_counter()
     own = backend is None
     if own:
@@ -435,9 +439,11 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=None
     if rpm is None and history:
         rpm = history[-1]["runs_per_min"]
     wall = time.perf_counter() - t_all
+    loop_ms.append(python_loop_ms(3))
     if n_new:
         history.append({"new_rows": n_new, "wall_s": wall, "runs_per_min": rpm, "workers": backend.workers,
-                        "executor": backend.kind, "controllers": list(controllers), "runs": runs})
+                        "executor": backend.kind, "controllers": list(controllers), "runs": runs,
+                        "python_loop_ms": loop_ms})
     mine = [rows[k] for k in sorted(rows) if k[0] < runs and k[1] in controllers]
     summary = summarize(mine, runs, space, controllers, rpm, backend.workers, backend.kind)
     analysis = analyze(mine, runs, space, controllers, cal)

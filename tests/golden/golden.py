@@ -12,8 +12,9 @@ on the ODE plant), then stores per log:
 ``compare(path)`` reruns the same and reports, per log, whether it is
 bit-identical, else the largest absolute difference on the stored samples.
 
-Run ``python tests/golden/golden.py record`` before a refactor and
-``python tests/golden/golden.py compare`` after it.
+Run ``python tests/golden/golden.py compare`` after a refactor: it compares with the record of this
+machine's piqp build (:data:`RECORDS`), every bit where the build and the OpenBLAS core are the record's.
+``python tests/golden/golden.py record [PATH]`` makes a record (before a change, for a build without one).
 """
 
 from __future__ import annotations
@@ -41,13 +42,17 @@ RECORDED_MUJOCO = "4.0.1"
 #: delta 3.8e-9 m, with every event, success and length equal; the bounds are 5x those
 CROSS_VERSION_TOL = {"t": 0.0, "q": 1e-7, "qd": 3e-5, "u": 5e-4, "lambda_N": 2e-3, "lambda_T": 1e-3,
                      "delta": 2e-8, "mode": 0.0}
-#: the build of piqp the record was made with: piqp loads its AVX-512 build where the CPU has AVX-512F,
-#: else its AVX2 build (``piqp.instruction_set``). The record passed bit for bit on the machines of every
-#: stop up to stop 24 and fails on an AVX2-only machine, so it was made with the AVX-512 build. piqp's
+#: the build of piqp the first record (``seed0.npz``) was made with: piqp loads its AVX-512 build where the CPU
+#: has AVX-512F, else its AVX2 build (``piqp.instruction_set``). The record passed bit for bit on the machines of
+#: every stop up to stop 24 and fails on an AVX2-only machine, so it was made with the AVX-512 build. piqp's
 #: build alone moves the logs by as much (its generic build against its AVX2 build on one machine, RS
 #: nominal: q 5.8e-11 m on MuJoCo, 1.25e-7 m on the ODE plant); OpenBLAS and numpy also pick their kernels
 #: by the CPU, and the same AVX-512F check tells those machines apart
 RECORDED_PIQP_BUILD = "avx512f"
+#: the records, per piqp build: (file, the OpenBLAS core it was made with, None where not recorded). The
+#: AVX2 record was made in stop 26 on an AVX2-only AMD EPYC (OpenBLAS 0.3.31 'Haswell' kernels) by commit
+#: 8e630f1, before that stop's speed-ups; its events, successes and lengths equal the AVX-512 record's
+RECORDS = {"avx512f": ("seed0.npz", None), "avx2": ("seed0_avx2.npz", "Haswell")}
 #: with another piqp build the QP answers round differently (within the solver's tolerance) and the impacts
 #: amplify it: measured with the AVX2 build over the 25 logs (stop 25), q 3.3e-10 m on MuJoCo and 1.2e-7 m on
 #: the ODE plant, qd 2.2e-5 m/s, u 8.8e-5 N, lambda_N 4.1e-4 N, lambda_T 3.2e-4 N, delta 1.0e-8 m, with every
@@ -58,11 +63,30 @@ CROSS_BUILD_TOL = {"t": 0.0, "q": 6e-7, "qd": 1.1e-4, "u": 4.4e-4, "lambda_N": 2
 ARRAYS = ("t", "q", "qd", "u", "lambda_N", "lambda_T", "delta", "mode")
 
 
-def tolerance(mujoco_version: str, build: str) -> dict[str, float] | None:
-    """The per-array bounds a rerun must meet: None (every bit) on the record's MuJoCo and piqp build, else
-    the larger of :data:`CROSS_VERSION_TOL` (another MuJoCo) and :data:`CROSS_BUILD_TOL` (another piqp build)."""
+def record_path(build: str) -> Path:
+    """The record to compare with under piqp ``build``: its own where there is one, else the first."""
+    return HERE / RECORDS.get(build, RECORDS[RECORDED_PIQP_BUILD])[0]
+
+
+def blas_core() -> str | None:
+    """The OpenBLAS core this process runs (threadpoolctl's ``architecture``, e.g. 'Haswell'), or None."""
+    from threadpoolctl import threadpool_info
+
+    cores = {p.get("architecture") for p in threadpool_info() if p.get("internal_api") == "openblas"}
+    return cores.pop() if len(cores) == 1 else None
+
+
+def tolerance(mujoco_version: str, build: str, core: str | None = None) -> dict[str, float] | None:
+    """The per-array bounds a rerun must meet against :func:`record_path`'s record.
+
+    None (every bit) on the record's MuJoCo with a piqp build that has its own record (and, where the record
+    names one, the same OpenBLAS ``core``); else the larger of :data:`CROSS_VERSION_TOL` (another MuJoCo) and
+    :data:`CROSS_BUILD_TOL` (another piqp build or BLAS core).
+    """
+    rec = RECORDS.get(build)
+    same_build = rec is not None and (rec[1] is None or rec[1] == core)
     parts = ([CROSS_VERSION_TOL] if mujoco_version != RECORDED_MUJOCO else []) + \
-        ([CROSS_BUILD_TOL] if build != RECORDED_PIQP_BUILD else [])
+        ([CROSS_BUILD_TOL] if not same_build else [])
     if not parts:
         return None
     return {a: max(p[a] for p in parts) for a in ARRAYS}
@@ -139,11 +163,27 @@ def summarize(logs) -> tuple[dict, dict[str, np.ndarray]]:
     return meta, arrays
 
 
-def record(path=DEFAULT, controllers=("rs", "classical", "classical_no_interim"), scenarios=None):
+#: the controllers a record holds, in its order (the ODE plant runs the first two)
+CONTROLLERS = ("rs", "classical_interim", "classical")
+#: the names the records store -> today's (the controllers were renamed after the first record)
+RENAME = {"classical": "classical_interim", "classical_no_interim": "classical"}
+
+
+def _stored(name: str) -> str:
+    """A log's name under the records' controller names."""
+    back = {v: k for k, v in RENAME.items()}
+    parts = name.split("/")
+    if len(parts) == 3:
+        parts[1] = back.get(parts[1], parts[1])
+    return "/".join(parts)
+
+
+def record(path, scenarios=None):
+    """Run :data:`CONTROLLERS` and store their logs in ``path`` under the records' names."""
     from impact_lfd.execution import SCENARIOS
 
-    logs = run_all(list(controllers), list(scenarios or SCENARIOS))
-    meta, arrays = summarize(logs)
+    logs = run_all(list(CONTROLLERS), list(scenarios or SCENARIOS))
+    meta, arrays = summarize({_stored(k): v for k, v in logs.items()})
     np.savez_compressed(path, __meta__=np.array(json.dumps(meta)), **arrays)
     return meta
 
@@ -197,29 +237,28 @@ if __name__ == "__main__":
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     cmd = sys.argv[1] if len(sys.argv) > 1 else "compare"
+    import mujoco
+
+    from impact_lfd.control.solvers import piqp_build
+
+    path = Path(sys.argv[2]) if len(sys.argv) > 2 else record_path(piqp_build())
     if cmd == "record":
-        meta = record()
-        print(f"recorded {len(meta)} logs to {DEFAULT}")
+        # a new record of a build is made BEFORE a change, on the code the last record passed with
+        meta = record(path)
+        print(f"recorded {len(meta)} logs to {path} (piqp build {piqp_build()}, OpenBLAS core {blas_core()}); "
+              "add the build to RECORDS")
     else:
         from impact_lfd.execution import SCENARIOS
 
-        names = json.loads(sys.argv[2]) if len(sys.argv) > 2 else {}
-        meta, _ = load()
-        order = ["rs", "classical", "classical_no_interim"]
-        ctls = sorted({k.split("/")[1] for k in meta if "/" in k}, key=order.index)
-        ctls = [names.get(c, c) for c in ctls]
-        rep = diff(run_all(ctls, list(SCENARIOS)), rename=names)
+        meta, _ = load(path)
+        rep = diff(run_all(list(CONTROLLERS), list(SCENARIOS)), path, rename=RENAME)
         for k, v in rep.items():
             pa = " ".join(f"{a}={x:.2g}" for a, x in v["per_array"].items() if a not in ("t", "mode"))
             print(f"{k:45s} bitwise={v['bitwise']!s:5s} events={v['events_equal']} success={v['success_equal']} {pa}")
-        import mujoco
-
-        from impact_lfd.control.solvers import piqp_build
-
-        tol = tolerance(mujoco.__version__, piqp_build())
+        tol = tolerance(mujoco.__version__, piqp_build(), blas_core())
         bad = parity_failures(rep, tol)
-        how = "bit for bit" if tol is None else (f"within the bounds for MuJoCo {mujoco.__version__}, piqp build "
-                                                  f"{piqp_build()} (the record: {RECORDED_MUJOCO}, "
-                                                  f"{RECORDED_PIQP_BUILD})")
+        how = f"against {path.name}: " + ("bit for bit" if tol is None else (
+            f"within the bounds for MuJoCo {mujoco.__version__}, piqp build {piqp_build()}, OpenBLAS core "
+            f"{blas_core()} (the records: MuJoCo {RECORDED_MUJOCO}, {RECORDS})"))
         print(f"PARITY OK ({how})" if not bad and len(rep) == len(meta) else
               f"PARITY FAILED ({how}): {bad or 'missing logs'}")

@@ -347,10 +347,10 @@ class KinematicLoops(_Term):
         ctx.grasp_terms()
         out.A[:, self._qdd] = ctx.Jc
         if self.kd:
-            # J_c qd stays BLAS's product (np.dot: matmul's result, without its dispatch); the scaling and the difference on floats round as
-            # numpy's element-wise operations do
-            kd = self.kd
-            out.b[...] = [r - kd * v for r, v in zip(ctx.loop_rhs.tolist(), np.dot(ctx.Jc, ctx.qd).tolist(), strict=True)]
+            # J_c qd stays BLAS's product (np.dot: matmul's result, without its dispatch); the scaling and
+            # the difference on floats round as numpy's element-wise operations do
+            kd, jq = self.kd, np.dot(ctx.Jc, ctx.qd).tolist()
+            out.b[...] = [r - kd * v for r, v in zip(ctx.loop_rhs.tolist(), jq, strict=True)]
         else:
             out.b[...] = ctx.loop_rhs
 
