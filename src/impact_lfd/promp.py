@@ -618,8 +618,25 @@ class ScalarEvaluator:
             self.promp.check_domain(t)              # raises with the full message
         self._compute(t)
         if len(self._memo) < MEMO_MAX:
-            self._memo[t] = (self.mean.copy(), self.vel.copy())
+            m, v = self.mean.copy(), self.vel.copy()
+            m.setflags(write=False)
+            v.setflags(write=False)
+            self._memo[t] = (m, v)
         return self.mean, self.vel
+
+    def evaluate_shared(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`evaluate`, but the two arrays are read-only and never overwritten (the memo's own where
+        the memo holds t): no copy on a memo hit."""
+        hit = self._memo.get(t) if MEMO_MAX else None
+        if hit is not None:
+            return hit
+        mean, vel = self.evaluate(t)
+        hit = self._memo.get(t) if MEMO_MAX else None
+        if hit is None:                             # the memo is full: copies of the buffers
+            hit = (mean.copy(), vel.copy())
+            hit[0].setflags(write=False)
+            hit[1].setflags(write=False)
+        return hit
 
     def _compute(self, t: float) -> None:
         d, e = self._d, self._e

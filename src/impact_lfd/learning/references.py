@@ -34,9 +34,10 @@ class _ModeEval:
         self.vel = self.ev.vel
 
     def at(self, t: float) -> None:
+        """Make ``mean`` and ``vel`` the values at t (read-only arrays, shared with the ProMP's memo)."""
         if t != self.t:
             self.t = math.nan                      # stays invalid if evaluate raises
-            self.ev.evaluate(t)
+            self.mean, self.vel = self.ev.evaluate_shared(t)
             self.t = t
 
 
