@@ -314,3 +314,33 @@ def test_a_timed_sweep_states_the_machines_phase():
     assert results._loop_phase({"wall_s": 1.0}) == ""
     assert "machine's phase" not in results.sweep_1000({"sweep_1000": {**rec, "invocation": {
         k: v for k, v in rec["invocation"].items() if k != "python_loop_ms"}}})
+
+
+def test_the_ab_record_ratios_come_from_its_rounds():
+    """bench_ab.json's head / base ratios are the medians of its rounds' own ratios, and the README table shows
+    them beside both commits."""
+    import json
+    import statistics
+
+    a = json.loads((ROOT / "docs" / "results" / "bench_ab.json").read_text())
+    for key in ("rollout_s", "free_motion_us", "lifting_us"):
+        ratios = [r["head"][key] / r["base"][key] for r in a["rollout_rounds"]]
+        assert a["median_ratio"][key] == statistics.median(ratios)
+    if a["sweep_rounds"]:
+        ratios = [r["head"]["run_wall_sum_s"] / r["base"]["run_wall_sum_s"] for r in a["sweep_rounds"]]
+        assert a["median_ratio"]["sweep_run_wall"] == statistics.median(ratios)
+    txt = results.speed_ab({"bench_ab": a})
+    assert f"| {a['base']} (base) |" in txt and f"{a['median_ratio']['lifting_us']:.3f}" in txt
+
+
+def test_bench_ab_refuses_an_unknown_commit(tmp_path, capsys):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_ab", ROOT / "scripts" / "bench_ab.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main(["--base", "no-such-commit", "--out", str(tmp_path / "ab.json")]) == 2
+    assert "is not a commit of this repository" in capsys.readouterr().err
+    assert mod.main(["--base", "HEAD", "--out", str(tmp_path / "ab.txt")]) == 2
+    assert "must end in .json" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())

@@ -36,6 +36,7 @@ FILES = {
     "seeds_alt": "seed_sweep_alt.json",      # scripts/seed_sweep.py --seeds 20 --set ... (params_changed)
     "ablation": "ablation.json",             # impact-lfd ablate --seeds 0..19
     "bench": "bench.json",                   # impact-lfd bench --out docs/results/bench.json (full, quiet machine)
+    "bench_ab": "bench_ab.json",             # python scripts/bench_ab.py --base COMMIT (interleaved A/B)
     "detect": "detect.json",                 # slim detect.json of impact-lfd detect-eval --seeds 0..19
     "main_job": "main_job.json",             # the wall times of a fresh `impact-lfd reproduce` (with videos)
     "promp_acceleration": "reproduce_seed0_promp.json",  # slim summary of reproduce --ref-acceleration promp
@@ -740,6 +741,36 @@ def slim_sweep_timed(sweep: dict[str, Any], analysis: dict[str, Any]) -> dict[st
     return {"invocation": inv[0], "seed": analysis["seed"], "model_sha256": analysis["model_sha256"],
             "space": sweep["space"],
             "success_rate": {c: v["success_rate"] for c, v in sweep["controllers"].items()}}
+
+
+def speed_ab(d: dict[str, Any]) -> str:
+    """``scripts/bench_ab.py``: the loop of one commit against an earlier one's, taking turns in one run."""
+    a = d["bench_ab"]
+    rr, sw = a["rollout_rounds"], a.get("sweep_rounds") or []
+
+    def med(rows, side, key):
+        return statistics.median(r[side][key] for r in rows)
+
+    head = a["head"] + (" with changes" if a.get("head_dirty") else "")
+    out = [f"| measured (medians over the rounds) | {a['base']} (base) | {head} | head / base (median of the "
+           "rounds' ratios) |", "| --- | --- | --- | --- |"]
+    for key, label, scale, unit in (("rollout_s", "RS rollout, nominal", 1.0, "s"),
+                                    ("free_motion_us", "free-motion step", 1.0, "µs"),
+                                    ("lifting_us", "lifting step", 1.0, "µs")):
+        fmt = ".3f" if unit == "s" else ".0f"
+        out.append(f"| {label} [{unit}] | {format(scale * med(rr, 'base', key), fmt)} | "
+                   f"{format(scale * med(rr, 'head', key), fmt)} | {a['median_ratio'][key]:.3f} |")
+    if sw:
+        out.append(f"| a sweep's runs, summed ({a['sweep_runs']} runs, 1 worker) [s] | "
+                   f"{med(sw, 'base', 'run_wall_sum_s'):.1f} | {med(sw, 'head', 'run_wall_sum_s'):.1f} | "
+                   f"{a['median_ratio']['sweep_run_wall']:.3f} |")
+    pl = a["machine"].get("python_loop_ms") or [None, None]
+    out.append("")
+    out.append(f"{len(rr)} rollout rounds ({a['repeats']} timed rollouts per process, the minimum of each) and "
+               f"{len(sw)} sweep rounds, base then head in each; {a['machine']['cpu']}, piqp build "
+               f"{a['machine'].get('piqp_build')}; the fixed Python loop took {_f(pl[0], '.1f')} ms at the start and "
+               f"{_f(pl[-1], '.1f')} ms at the end (`scripts/bench_ab.py`, `bench_ab.json`).")
+    return "\n".join(out) + "\n"
 
 
 def sweep_timed_headline(s: dict[str, Any], commit: str | None = None) -> dict[str, Any]:
@@ -1450,6 +1481,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "scaling": scaling,
     "scaling-full": scaling_full,
     "sweep-1000": sweep_1000,
+    "speed-ab": speed_ab,
     "observer-gain": observer_gain,
     "detector-pipeline": detector_pipeline,
     "observer-hold": observer_hold,
