@@ -431,6 +431,11 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=None
                     rows[_key(row)] = row
                     n_new += 1
                     t_last = time.perf_counter()
+        # with every job done and the workers idle (after their shutdown they may still be exiting); not
+        # counted in the wall time
+        t_loop = time.perf_counter()
+        loop_ms.append(python_loop_ms(3))
+        t_all += time.perf_counter() - t_loop
     finally:
         if own:
             backend.shutdown()
@@ -439,11 +444,10 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=None
     if rpm is None and history:
         rpm = history[-1]["runs_per_min"]
     wall = time.perf_counter() - t_all
-    loop_ms.append(python_loop_ms(3))
     if n_new:
         history.append({"new_rows": n_new, "wall_s": wall, "runs_per_min": rpm, "workers": backend.workers,
                         "executor": backend.kind, "controllers": list(controllers), "runs": runs,
-                        "python_loop_ms": loop_ms})
+                        "python_loop_ms": loop_ms if len(loop_ms) == 2 else None})
     mine = [rows[k] for k in sorted(rows) if k[0] < runs and k[1] in controllers]
     summary = summarize(mine, runs, space, controllers, rpm, backend.workers, backend.kind)
     analysis = analyze(mine, runs, space, controllers, cal)
