@@ -149,7 +149,11 @@ def test_a_run_that_raises_is_a_row_and_the_sweep_finishes(model_file, tmp_path)
         assert rows[(i, "boom")]["error"] == "RuntimeError: boom" and rows[(i, "boom")]["success"] is False
         assert rows[(i, "rs")]["error"] is None and rows[(i, "rs")]["metrics"]["success"] is not None
     assert s["controllers"]["boom"] == {"runs": 2, "success_rate": 0.0, "ci95": wilson(0, 2)}
-    assert json.loads((tmp_path / "analysis.json").read_text())["errors"] == {"rs": 0, "boom": 2}
+    analysis = json.loads((tmp_path / "analysis.json").read_text())
+    assert analysis["errors"] == {"rs": 0, "boom": 2}
+    # the invocation records the machine's phase: the fixed Python loop's time before and after [ms]
+    (inv,) = analysis["invocations"]
+    assert inv["new_rows"] == 4 and len(inv["python_loop_ms"]) == 2 and all(x > 0 for x in inv["python_loop_ms"])
 
 
 def test_a_perturbation_that_raises_in_a_worker_is_a_row(model_file, tmp_path):

@@ -17,6 +17,8 @@ Outputs in ``DIR``::
     sweep.json           success rates with Wilson 95 % intervals, bins over the mismatch, runs/min
     analysis.json        the intervals of all-success, the peak velocity error ratios, per-knob bins,
                          the timing calibration and its error, every invocation's rows, wall time, runs/min
+                         and the machine's phase (``python_loop_ms``: a fixed Python loop's time [ms] before
+                         the jobs and after the last, :func:`impact_lfd.bench.python_loop_ms`)
     sweep_config.json    model hash, seed and space: a rerun must match it
     calibration.json     the timing calibration (spaces with mismatch_ms)
     figures/*.png        success and peak velocity error against the mismatch; success against each knob
