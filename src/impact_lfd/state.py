@@ -86,6 +86,13 @@ class Contacts:
         on = np.asarray(self.delta[:2]) > 0.0
         return on if self.ee_alongside is None else on & np.asarray(self.ee_alongside, dtype=bool)
 
+    def both_ee_touching(self) -> bool:
+        """``all(ee_touching())`` on floats (the control loop asks it every step until the grasp)."""
+        d1, d2 = np.asarray(self.delta[:2], dtype=float).tolist()
+        if not (d1 > 0.0 and d2 > 0.0):
+            return False
+        return self.ee_alongside is None or all(np.asarray(self.ee_alongside, dtype=bool).tolist())
+
 
 def check_box_force(f_box, t: float) -> np.ndarray:
     """``f_box`` of ``Plant.step`` as a finite (3,) array [N, N, N m]; raises SimulationDiverged."""

@@ -97,19 +97,23 @@ class SpreadReference:
     def __init__(self, learned, acceleration: str = "zero"):
         self.learned = learned
         self.promp_acceleration = _check_acceleration(acceleration)
+        # (q_ref, qd_ref) in one call where the references offer it (read-only views, no copies)
+        self._pair = getattr(learned, "ref_pair", None)
 
     def reset(self) -> None:
         pass
 
-    def ee(self, ctx):
+    def _refs(self, t: float, i: int):
         r = self.learned
-        acc = r.qdd_ref(ctx.t, 0) if self.promp_acceleration else _Z4
-        return r.q_ref(ctx.t, 0), r.qd_ref(ctx.t, 0), acc
+        return self._pair(t, i) if self._pair is not None else (r.q_ref(t, i), r.qd_ref(t, i))
+
+    def ee(self, ctx):
+        acc = self.learned.qdd_ref(ctx.t, 0) if self.promp_acceleration else _Z4
+        return (*self._refs(ctx.t, 0), acc)
 
     def box(self, ctx):
-        r = self.learned
-        acc = r.qdd_ref(ctx.t, 1) if self.promp_acceleration else _Z3
-        return r.q_ref(ctx.t, 1), r.qd_ref(ctx.t, 1), acc
+        acc = self.learned.qdd_ref(ctx.t, 1) if self.promp_acceleration else _Z3
+        return (*self._refs(ctx.t, 1), acc)
 
     def force(self, ctx):
         return self.learned.lambda_ref(ctx.t, 1)
@@ -152,13 +156,18 @@ class TimeIndexedReference:
             return zero
         return self.classical.qdd_ref(t)[sl]
 
+    def _refs(self, t: float):
+        c = self.classical
+        pair = getattr(c, "ref_pair", None)      # one call, no copies, where the reference offers it
+        return pair(t) if pair is not None else (c.q_ref(t), c.qd_ref(t))
+
     def ee(self, ctx):
-        tt = self._t(ctx.t)
-        return self.classical.q_ref(tt)[EE], self.classical.qd_ref(tt)[EE], self._acc(ctx.t, EE, _Z4)
+        q, qd = self._refs(self._t(ctx.t))
+        return q[EE], qd[EE], self._acc(ctx.t, EE, _Z4)
 
     def box(self, ctx):
-        tt = self._t(ctx.t)
-        return self.classical.q_ref(tt)[BOX], self.classical.qd_ref(tt)[BOX], self._acc(ctx.t, BOX, _Z3)
+        q, qd = self._refs(self._t(ctx.t))
+        return q[BOX], qd[BOX], self._acc(ctx.t, BOX, _Z3)
 
     def force(self, ctx):
         return self.classical.lambda_ref(self._t(ctx.t))
@@ -284,7 +293,7 @@ class NoImpactPhases:
     def action(self, mode, ctx, detector):
         if mode == DONE:
             return HOLD, None
-        if math.isnan(self.t_latch) and ctx.contacts is not None and bool(np.all(ctx.contacts.ee_touching())):
+        if math.isnan(self.t_latch) and ctx.contacts is not None and ctx.contacts.both_ee_touching():
             self.t_latch = float(ctx.t)
         if mode in (FREE, IMPACT1) and math.isnan(self.t_latch):
             return QP_EE, 0

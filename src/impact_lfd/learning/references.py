@@ -98,6 +98,18 @@ class LearnedReference:
         arr = m.promp.mean(t) if which == "mean" else m.promp.velocity(t)
         return arr[:, idx]
 
+    def ref_pair(self, t: float, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(q_ref(t, i), qd_ref(t, i))`` at a scalar t, as read-only views (no copies; the control loop's
+        path): valid until the ProMP's memo is cleared, the same values as the copies."""
+        if i == 0:
+            m, idx = self._ev[0], self._q[0]
+        elif i == 1:
+            m, idx = self._ev[1], self._q[1]
+        else:
+            self._mode(i)                           # raises
+        m.at(float(t))
+        return m.mean[idx], m.vel[idx]
+
     def q_ref(self, t, i: int) -> np.ndarray:
         return self._get(t, i, "mean", self._q)
 
@@ -146,6 +158,12 @@ class ClassicalReference:
             return (self._ev.mean if which == "mean" else self._ev.vel)[idx].copy()
         arr = self.promp.mean(t) if which == "mean" else self.promp.velocity(t)
         return arr[:, idx]
+
+    def ref_pair(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(q_ref(t), qd_ref(t))`` at a scalar t, as read-only arrays (views where the signals are in
+        order; the control loop's path): the same values as the copies."""
+        self._ev.at(float(t))
+        return self._ev.mean[self._q], self._ev.vel[self._q]
 
     def q_ref(self, t) -> np.ndarray:
         return self._get(t, "mean", self._q)
