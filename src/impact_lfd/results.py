@@ -810,7 +810,7 @@ def sweep_1000(d: dict[str, Any]) -> str:
     e = s.get("earlier") or []
     if e:
         which = "The earlier record" if len(e) == 1 else f"The {len(e)} earlier records"
-        out += (f" {which} of the same sweep, on earlier code and at other loads, or on other machines, of "
+        out += (f" {which} of the same sweep, on this code or earlier code, at other loads or on other machines of "
                 f"this 2-core kind (`earlier` in `sweep_1000.json`, oldest first): "
                 + ", ".join(f"{x['wall_s'] / 60:.1f} min ({x['runs_per_min']:.0f} runs/min, "
                             f"{x['commit'] or 'uncommitted'}{_loop_phase(x)})" for x in e) + ".")
