@@ -108,7 +108,7 @@ def main(argv=None) -> int:
     from impact_lfd import _blas
 
     _blas.pin_env()
-    from impact_lfd.bench import _machine, python_loop_ms
+    from impact_lfd.bench import machine_info, python_loop_ms
 
     with tempfile.TemporaryDirectory(prefix="bench_ab_") as td:
         tmp = Path(td)
@@ -143,7 +143,7 @@ def main(argv=None) -> int:
            "rollout_rounds": rounds, "sweep_rounds": sweeps, "sweep_runs": 2 * a.sweep_runs,
            "median_ratio": {k: statistics.median(_ratios(rounds, k))
                             for k in ("rollout_s", "free_motion_us", "lifting_us")},
-           "machine": {**_machine(), "python_loop_ms": loop}}
+           "machine": {**machine_info(), "python_loop_ms": loop}}
     if sweeps:
         rec["median_ratio"]["sweep_run_wall"] = statistics.median(_ratios(sweeps, "run_wall_sum_s"))
     from impact_lfd.io import write_json

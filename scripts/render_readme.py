@@ -59,6 +59,8 @@ def main() -> int:
     ap.add_argument("--robustness", type=Path, nargs=2, metavar=("DEFAULT_DIR", "TIMING_DIR"),
                     help="the output directories of 'impact-lfd sweep --space default' and '--space timing'")
     ap.add_argument("--scaling", type=Path, help="the output of scripts/bench_sweep.py")
+    ap.add_argument("--bench", type=Path, metavar="FILE.json",
+                    help="a new 'impact-lfd bench' record (the one it replaces is kept in its 'earlier')")
     ap.add_argument("--sweep-1000", type=Path, metavar="DIR",
                     help="the output directory of a fresh 'impact-lfd sweep --runs 500 --controllers rs,classical'")
     ap.add_argument("--detector-runs", type=Path, nargs=2, metavar=("CLEAN_DIR", "NOISY_DIR"),
@@ -124,6 +126,11 @@ def main() -> int:
         path = RESULTS / results.FILES["sweep_scaling"]
         old = json.loads(path.read_text()) if path.exists() else None
         write_json(path, results.with_earlier(json.loads(args.scaling.read_text()), old, _last_commit(path)))
+    if args.bench:
+        path = RESULTS / results.FILES["bench"]
+        old = json.loads(path.read_text()) if path.exists() else None
+        write_json(path, results.with_earlier(json.loads(args.bench.read_text()), old, _last_commit(path),
+                                              results.bench_headline))
     if args.sweep_1000:
         d = args.sweep_1000
         # the record replaced stays in the new one's "earlier" list (its headline numbers)

@@ -316,6 +316,24 @@ def test_a_timed_sweep_states_the_machines_phase():
         k: v for k, v in rec["invocation"].items() if k != "python_loop_ms"}}})
 
 
+def test_a_new_bench_record_keeps_the_one_it_replaces():
+    """render_readme --bench: the replaced bench.json's headline goes to ``earlier`` with its commit, and the
+    speed sentence names it beside the new record's machine."""
+    import json
+
+    old = json.loads((ROOT / "docs" / "results" / "bench.json").read_text())
+    new = {**old, "machine": {**old["machine"], "piqp_build": "avx512f", "python_loop_ms": [7.0, 7.5]}}
+    new.pop("earlier", None)
+    out = results.with_earlier(new, old, "abc1234", results.bench_headline)
+    last = out["earlier"][-1]
+    assert last["commit"] == "abc1234" and last["step_over_floor"] == old["step_over_floor"]
+    assert last["reproduce_no_video_s"] == old["reproduce_no_video_s"]
+    txt = results.speed({"bench": out})
+    assert "piqp build avx512f" in txt and "abc1234" in txt
+    assert f"lifting {old['step_over_floor']['lifting']:.2f}× its floor" in txt
+    assert "earlier" not in results.speed({"bench": new})
+
+
 def test_the_ab_record_ratios_come_from_its_rounds():
     """bench_ab.json's head / base ratios are the medians of its rounds' own ratios, and the README table shows
     them beside both commits."""

@@ -154,6 +154,10 @@ def test_a_run_that_raises_is_a_row_and_the_sweep_finishes(model_file, tmp_path)
     # the invocation records the machine's phase: the fixed Python loop's time before and after [ms]
     (inv,) = analysis["invocations"]
     assert inv["new_rows"] == 4 and len(inv["python_loop_ms"]) == 2 and all(x > 0 for x in inv["python_loop_ms"])
+    # and the machine it ran on (piqp's AVX-512 and AVX2 builds time apart)
+    from impact_lfd.control.solvers import piqp_build
+
+    assert inv["machine"]["piqp_build"] == piqp_build() and inv["machine"]["cores"] >= 1
 
 
 def test_a_perturbation_that_raises_in_a_worker_is_a_row(model_file, tmp_path):

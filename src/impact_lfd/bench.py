@@ -65,7 +65,8 @@ def python_loop_ms(repeats: int = 5) -> float:
     return 1e3 * _median(ts)
 
 
-def _machine() -> dict[str, Any]:
+def machine_info() -> dict[str, Any]:
+    """The machine a timing ran on: CPU, cores, Python, BLAS and its threads, piqp's build (AVX-512 or AVX2)."""
     info: dict[str, Any] = {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
                             "python": platform.python_version()}
     try:
@@ -316,7 +317,7 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
         "learn_s": _median(learn_s),
         "solver": solver,
         "repeats": reps,
-        "machine": _machine(),
+        "machine": machine_info(),
     }
     # the 1-minute load average at the start and after the step timing: medians taken on a loaded
     # machine are upper bounds (ratios measured in this run stay side by side)

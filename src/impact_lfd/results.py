@@ -778,8 +778,9 @@ def sweep_timed_headline(s: dict[str, Any], commit: str | None = None) -> dict[s
     i = s["invocation"]
     out = {"commit": commit, "new_rows": i["new_rows"], "wall_s": i["wall_s"], "runs_per_min": i["runs_per_min"],
            "workers": i["workers"], "executor": i["executor"]}
-    if i.get("python_loop_ms"):
-        out["python_loop_ms"] = i["python_loop_ms"]
+    for k in ("python_loop_ms", "machine"):
+        if i.get(k):
+            out[k] = i[k]
     return out
 
 
@@ -790,9 +791,11 @@ def _bench_loop(d: dict[str, Any]) -> str:
 
 
 def _loop_phase(x: dict[str, Any]) -> str:
-    """`` (the fixed Python loop A -> B ms)`` of a timed record that measured it, else ``""``."""
+    """``; Python loop A -> B ms`` (and ``; piqp build B``) of a timed record that measured them, else ``""``."""
     ms = x.get("python_loop_ms")
-    return f"; Python loop {ms[0]:.1f} -> {ms[-1]:.1f} ms" if ms else ""
+    out = f"; Python loop {ms[0]:.1f} -> {ms[-1]:.1f} ms" if ms else ""
+    build = (x.get("machine") or {}).get("piqp_build")
+    return out + (f"; piqp build {build}" if build else "")
 
 
 def sweep_1000(d: dict[str, Any]) -> str:
@@ -807,6 +810,10 @@ def sweep_1000(d: dict[str, Any]) -> str:
         a, b = i["python_loop_ms"][0], i["python_loop_ms"][-1]
         out += (f" The machine's phase: a fixed pure-Python loop (`bench.python_loop_ms`) took {a:.1f} ms before the "
                 f"sweep and {b:.1f} ms after it (the committed bench run: {_bench_loop(d)}).")
+    m = i.get("machine") or {}
+    if m.get("piqp_build"):
+        out += (f" The machine: {m.get('cpu', 'CPU unknown')}, {m.get('cores', '?')} cores, piqp build "
+                f"{m['piqp_build']} (the builds for AVX-512 and AVX2 CPUs time apart).")
     e = s.get("earlier") or []
     if e:
         which = "The earlier record" if len(e) == 1 else f"The {len(e)} earlier records"
@@ -942,6 +949,38 @@ def floor_realtime_factor(b: dict[str, Any]) -> float | None:
     return b["simulated_s"] / cost_s
 
 
+def bench_headline(b: dict[str, Any], commit: str | None = None) -> dict[str, Any]:
+    """The headline numbers of one ``bench.json`` record, kept in the next record's ``earlier`` list."""
+    m = b.get("machine") or {}
+    out = {"commit": commit, "step_over_floor": b.get("step_over_floor"),
+           "realtime_factor_mujoco": b.get("realtime_factor_mujoco"),
+           "reproduce_no_video_s": b.get("reproduce_no_video_s"), "python_loop_ms": m.get("python_loop_ms"),
+           "piqp_build": m.get("piqp_build")}
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def _bench_earlier(b: dict[str, Any]) -> str:
+    """One sentence on the earlier ``bench.json`` records (their headline numbers), where kept."""
+    e = b.get("earlier") or []
+    if not e:
+        return ""
+
+    def one(x):
+        r = x.get("step_over_floor") or {}
+        bits = [f"lifting {r['lifting']:.2f}× its floor" if "lifting" in r else None,
+                f"RS {x['realtime_factor_mujoco']:.1f}× real time" if "realtime_factor_mujoco" in x else None,
+                f"`reproduce --no-video` {x['reproduce_no_video_s']:.1f} s" if "reproduce_no_video_s" in x else None]
+        where = [x.get("commit") or "uncommitted"]
+        if x.get("python_loop_ms"):
+            where.append(f"Python loop {x['python_loop_ms'][0]:.1f} ms")
+        if x.get("piqp_build"):
+            where.append(f"piqp build {x['piqp_build']}")
+        return ", ".join(x for x in bits if x) + f" ({'; '.join(where)})"
+
+    which = "The record it replaced" if len(e) == 1 else f"The {len(e)} records it replaced, oldest first"
+    return f" {which} (`earlier` in `bench.json`): " + "; ".join(one(x) for x in e) + "."
+
+
 def speed(d: dict[str, Any]) -> str:
     """``impact-lfd bench``: a control step against its floor measured in the same run, and whole runs."""
     b = d["bench"]
@@ -971,7 +1010,8 @@ def speed(d: dict[str, Any]) -> str:
                + ", ".join(f"{x:.2f}" for x in w["speedup_repeats"]) + ")")
             + "; "
             f"`reproduce --no-video` {rep_s}. Solver {b['solver']}; {b['machine']['cpu']}, "
-            f"{b['machine']['cores']} cores, BLAS threads {b['machine']['threads']}")
+            f"{b['machine']['cores']} cores, BLAS threads {b['machine']['threads']}"
+            + (f", piqp build {b['machine']['piqp_build']}" if b["machine"].get("piqp_build") else ""))
     la = b["machine"].get("loadavg_1min")
     if la and None not in la:
         out += f"; 1-minute load average {la[0]:.1f} at the start, {la[1]:.1f} after the step timing"
@@ -985,7 +1025,7 @@ def speed(d: dict[str, Any]) -> str:
                 f"{_f(b['floor_parts_us']['lifting']['physics'], '.0f')} µs for the steps of the impact phases, "
                 f"which apply the feedforward), the same run would be {_f(fl_rt, '.1f')}× real time: 10× real "
                 f"time needs the whole run within {_f(fl_rt / 10, '.2f')}× its floor")
-    return out + ".\n"
+    return out + "." + _bench_earlier(b) + "\n"
 
 
 def scenarios(d: dict[str, Any]) -> str:

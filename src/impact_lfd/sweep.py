@@ -18,7 +18,8 @@ Outputs in ``DIR``::
     analysis.json        the intervals of all-success, the peak velocity error ratios, per-knob bins,
                          the timing calibration and its error, every invocation's rows, wall time, runs/min
                          and the machine's phase (``python_loop_ms``: a fixed Python loop's time [ms] before
-                         the jobs and after the last, :func:`impact_lfd.bench.python_loop_ms`)
+                         the jobs and after the last, :func:`impact_lfd.bench.python_loop_ms`) and its
+                         ``machine`` (CPU, cores, piqp's build: :func:`impact_lfd.bench.machine_info`)
     sweep_config.json    model hash, seed and space: a rerun must match it
     calibration.json     the timing calibration (spaces with mismatch_ms)
     figures/*.png        success and peak velocity error against the mismatch; success against each knob
@@ -384,7 +385,7 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=None
     rows = {}
     for r in read_rows(rows_path):
         rows.setdefault(_key(r), r)
-    from impact_lfd.bench import python_loop_ms
+    from impact_lfd.bench import machine_info, python_loop_ms
 
     # the machine's phase (its speed drifts with other tenants' load): a fixed Python loop, before and after
     loop_ms = [python_loop_ms(3)]
@@ -447,9 +448,12 @@ def sweep(model, runs: int, seed: int, out, *, space="default", controllers=None
         rpm = history[-1]["runs_per_min"]
     wall = time.perf_counter() - t_all
     if n_new:
+        info = machine_info()
         history.append({"new_rows": n_new, "wall_s": wall, "runs_per_min": rpm, "workers": backend.workers,
                         "executor": backend.kind, "controllers": list(controllers), "runs": runs,
-                        "python_loop_ms": loop_ms if len(loop_ms) == 2 else None})
+                        "python_loop_ms": loop_ms if len(loop_ms) == 2 else None,
+                        # this process's machine (a dask cluster's workers may run on others)
+                        "machine": {k: info[k] for k in ("cpu", "cores", "piqp_build") if k in info}})
     mine = [rows[k] for k in sorted(rows) if k[0] < runs and k[1] in controllers]
     summary = summarize(mine, runs, space, controllers, rpm, backend.workers, backend.kind)
     analysis = analyze(mine, runs, space, controllers, cal)
