@@ -325,6 +325,7 @@ def plot(res: dict[str, Any], path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from impact_lfd import figstyle  # the project's style and PNG settings, before the figure is made
     from impact_lfd.registry import DETECTORS
 
     names = list(res["detectors"])
@@ -352,7 +353,7 @@ def plot(res: dict[str, Any], path) -> Path:
     fig.suptitle(f"impact detection without contact sensing, seeds {res['seeds'][0]}..{res['seeds'][-1]}")
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=120)
+    figstyle.save(fig, path.parent, path.name)
     plt.close(fig)
     return path
 

@@ -26,6 +26,9 @@ matplotlib.style.use(STYLE)
 
 #: the resolution of every saved figure (tests lower it)
 DPI = 120
+#: zlib level of the PNGs: 1 gives the same pixels as matplotlib's default 6, in files about 8 % larger, and
+#: saves about 6 % of a figure's time (the 31 figures of a reproduction: 10.30 s against 10.94 s, one process)
+PNG_COMPRESS_LEVEL = 1
 #: the impact events in order, their colours and their labels
 EVENTS = ("first_ee_contact", "grasp_complete", "first_shelf_contact", "placed")
 EVENT_COLORS = {"first_ee_contact": "tab:green", "grasp_complete": "tab:purple",
@@ -46,7 +49,8 @@ def save(fig: Figure, out_dir, name: str) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     p = out_dir / name
-    fig.savefig(p, dpi=DPI)
+    png = p.suffix.lower() == ".png"
+    fig.savefig(p, dpi=DPI, **({"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if png else {}))
     return p
 
 
