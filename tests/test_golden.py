@@ -8,10 +8,11 @@ sample count is identical, and so is every bit of t, q, qd, u, the contact
 forces and the modes. Only the logged indentations, now from a scalar readout
 without numpy's fused multiply-add, may differ in the last bit (<= 1e-15 m).
 That holds on the MuJoCo of the records (``golden.RECORDED_MUJOCO``, which the test
-extra installs) with a piqp build that has a record (``golden.RECORDS``: piqp loads its
-AVX-512 build where the CPU has AVX-512F, else its AVX2 build; the AVX2 record also names
-its OpenBLAS core). Otherwise the events, successes and lengths must still be identical
-and the trajectories within ``golden.CROSS_VERSION_TOL`` / ``golden.CROSS_BUILD_TOL``.
+extra installs) with a piqp build and OpenBLAS core that have a record (``golden.RECORDS``:
+piqp loads its AVX-512 build where the CPU has AVX-512F, else its AVX2 build; OpenBLAS picks
+its kernels by the CPU too; the first record's core was not recorded). Otherwise the events,
+successes and lengths must still be identical and the trajectories within
+``golden.CROSS_VERSION_TOL`` / ``golden.CROSS_BUILD_TOL``.
 """
 
 import sys
@@ -30,7 +31,7 @@ def test_golden_logs_parity():
     from impact_lfd.control.solvers import piqp_build
     from impact_lfd.execution import SCENARIOS
 
-    path = golden.record_path(piqp_build())
+    path = golden.record_path(piqp_build(), golden.blas_core())
     logs = golden.run_all(list(golden.CONTROLLERS), list(SCENARIOS))
     rep = golden.diff(logs, path, rename=golden.RENAME)
     meta, _ = golden.load(path)
@@ -43,13 +44,16 @@ def test_golden_logs_parity():
 
 
 def test_the_records_agree_on_every_event():
-    """The records of the two piqp builds hold the same logs with the same events, successes and lengths."""
-    a, _ = golden.load(golden.HERE / golden.RECORDS["avx512f"][0])
-    b, _ = golden.load(golden.HERE / golden.RECORDS["avx2"][0])
-    assert set(a) == set(b) and len(a) == 25
-    for k in a:
-        assert (a[k]["events"], a[k]["success"], a[k]["n"], a[k]["first_ee"]) == \
-            (b[k]["events"], b[k]["success"], b[k]["n"], b[k]["first_ee"]), k
+    """The records of every piqp build and BLAS core hold the same logs with the same events, successes and
+    lengths."""
+    a, _ = golden.load(golden.HERE / golden.RECORDS[0][2])
+    assert len(golden.RECORDS) >= 3 and len(a) == 25
+    for _, _, name in golden.RECORDS[1:]:
+        b, _ = golden.load(golden.HERE / name)
+        assert set(a) == set(b), name
+        for k in a:
+            assert (a[k]["events"], a[k]["success"], a[k]["n"], a[k]["first_ee"]) == \
+                (b[k]["events"], b[k]["success"], b[k]["n"], b[k]["first_ee"]), (name, k)
 
 
 def _report(**per_array):
@@ -80,8 +84,10 @@ def test_golden_bounds_follow_the_engine_and_the_solver_build():
 
     mj = golden.RECORDED_MUJOCO
     assert golden.tolerance(mj, "avx512f") is None and golden.tolerance(mj, "avx512f", "SkylakeX") is None
-    core = golden.RECORDS["avx2"][1]
-    assert golden.tolerance(mj, "avx2", core) is None
+    assert golden.tolerance(mj, "avx2", "Haswell") is None
+    assert golden.tolerance(mj, "avx512f", "Haswell") is None                  # its own record
+    assert golden.record_path("avx512f", "Haswell").name == "seed0_avx512f_haswell.npz"
+    assert golden.record_path("avx512f", "SkylakeX") == golden.record_path("avx512f") == golden.DEFAULT
     assert golden.tolerance(mj, "avx2", "Zen") == golden.CROSS_BUILD_TOL         # another BLAS core
     assert golden.tolerance(mj, "generic") == golden.CROSS_BUILD_TOL             # a build without a record
     assert golden.tolerance("9.9.9", "avx512f") == golden.CROSS_VERSION_TOL

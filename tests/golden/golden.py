@@ -13,7 +13,7 @@ on the ODE plant), then stores per log:
 bit-identical, else the largest absolute difference on the stored samples.
 
 Run ``python tests/golden/golden.py compare`` after a refactor: it compares with the record of this
-machine's piqp build (:data:`RECORDS`), every bit where the build and the OpenBLAS core are the record's.
+machine's piqp build and OpenBLAS core (:data:`RECORDS`), every bit where both are the record's.
 ``python tests/golden/golden.py record [PATH]`` makes a record (before a change, for a build without one).
 """
 
@@ -49,10 +49,15 @@ CROSS_VERSION_TOL = {"t": 0.0, "q": 1e-7, "qd": 3e-5, "u": 5e-4, "lambda_N": 2e-
 #: nominal: q 5.8e-11 m on MuJoCo, 1.25e-7 m on the ODE plant); OpenBLAS and numpy also pick their kernels
 #: by the CPU, and the same AVX-512F check tells those machines apart
 RECORDED_PIQP_BUILD = "avx512f"
-#: the records, per piqp build: (file, the OpenBLAS core it was made with, None where not recorded). The
+#: the records, as (piqp build, the OpenBLAS core it was made with or None where not recorded, file). The
 #: AVX2 record was made in stop 26 on an AVX2-only AMD EPYC (OpenBLAS 0.3.31 'Haswell' kernels) by commit
-#: 8e630f1, before that stop's speed-ups; its events, successes and lengths equal the AVX-512 record's
-RECORDS = {"avx512f": ("seed0.npz", None), "avx2": ("seed0_avx2.npz", "Haswell")}
+#: 8e630f1, before that stop's speed-ups. The AVX-512 'Haswell' record was made in stop 27, by the same commit,
+#: on an AMD EPYC with AVX-512F (piqp's AVX-512 build) where OpenBLAS runs its 'Haswell' kernels: there
+#: every log differs from the first record, at the same events (demo0: the same q, qd and u, lambda_T off by
+#: 3.6e-15 N, delta by 1.1e-16 m), on 8e630f1 as on later commits, so the first record's BLAS core (not
+#: recorded) is another. Every record holds the same events, successes and lengths
+RECORDS = (("avx512f", None, "seed0.npz"), ("avx2", "Haswell", "seed0_avx2.npz"),
+           ("avx512f", "Haswell", "seed0_avx512f_haswell.npz"))
 #: with another piqp build the QP answers round differently (within the solver's tolerance) and the impacts
 #: amplify it: measured with the AVX2 build over the 25 logs (stop 25), q 3.3e-10 m on MuJoCo and 1.2e-7 m on
 #: the ODE plant, qd 2.2e-5 m/s, u 8.8e-5 N, lambda_N 4.1e-4 N, lambda_T 3.2e-4 N, delta 1.0e-8 m, with every
@@ -63,9 +68,21 @@ CROSS_BUILD_TOL = {"t": 0.0, "q": 6e-7, "qd": 1.1e-4, "u": 4.4e-4, "lambda_N": 2
 ARRAYS = ("t", "q", "qd", "u", "lambda_N", "lambda_T", "delta", "mode")
 
 
-def record_path(build: str) -> Path:
-    """The record to compare with under piqp ``build``: its own where there is one, else the first."""
-    return HERE / RECORDS.get(build, RECORDS[RECORDED_PIQP_BUILD])[0]
+def record_for(build: str, core: str | None = None) -> tuple[str, str | None, str]:
+    """The record to compare with under piqp ``build`` and OpenBLAS ``core``: the one made with both; else the
+    build's record whose core was not recorded; else any of the build's; else the first (``seed0.npz``)."""
+    for match in (lambda r: r[0] == build and r[1] == core and core is not None,
+                  lambda r: r[0] == build and r[1] is None,
+                  lambda r: r[0] == build):
+        for r in RECORDS:
+            if match(r):
+                return r
+    return RECORDS[0]
+
+
+def record_path(build: str, core: str | None = None) -> Path:
+    """The file of :func:`record_for`'s record."""
+    return HERE / record_for(build, core)[2]
 
 
 def blas_core() -> str | None:
@@ -79,12 +96,12 @@ def blas_core() -> str | None:
 def tolerance(mujoco_version: str, build: str, core: str | None = None) -> dict[str, float] | None:
     """The per-array bounds a rerun must meet against :func:`record_path`'s record.
 
-    None (every bit) on the record's MuJoCo with a piqp build that has its own record (and, where the record
-    names one, the same OpenBLAS ``core``); else the larger of :data:`CROSS_VERSION_TOL` (another MuJoCo) and
-    :data:`CROSS_BUILD_TOL` (another piqp build or BLAS core).
+    None (every bit) on the record's MuJoCo where :func:`record_for`'s record was made with the same piqp build
+    (and, where the record names one, the same OpenBLAS ``core``); else the larger of :data:`CROSS_VERSION_TOL`
+    (another MuJoCo) and :data:`CROSS_BUILD_TOL` (another piqp build or BLAS core).
     """
-    rec = RECORDS.get(build)
-    same_build = rec is not None and (rec[1] is None or rec[1] == core)
+    rec = record_for(build, core)
+    same_build = rec[0] == build and (rec[1] is None or rec[1] == core)
     parts = ([CROSS_VERSION_TOL] if mujoco_version != RECORDED_MUJOCO else []) + \
         ([CROSS_BUILD_TOL] if not same_build else [])
     if not parts:
@@ -241,12 +258,12 @@ if __name__ == "__main__":
 
     from impact_lfd.control.solvers import piqp_build
 
-    path = Path(sys.argv[2]) if len(sys.argv) > 2 else record_path(piqp_build())
+    path = Path(sys.argv[2]) if len(sys.argv) > 2 else record_path(piqp_build(), blas_core())
     if cmd == "record":
         # a new record of a build is made BEFORE a change, on the code the last record passed with
         meta = record(path)
         print(f"recorded {len(meta)} logs to {path} (piqp build {piqp_build()}, OpenBLAS core {blas_core()}); "
-              "add the build to RECORDS")
+              "add (build, core, file) to RECORDS")
     else:
         from impact_lfd.execution import SCENARIOS
 
