@@ -342,13 +342,13 @@ def plot(res: dict[str, Any], path) -> Path:
             ax.bar(x + (i - (len(names) - 1) / 2) * w, mx, w, color=color, alpha=0.35)
             ax.bar(x + (i - (len(names) - 1) / 2) * w, mean, w, color=color,
                    label=f"{n} (missed {d['missed']}, false {d['false']})")
-        ax.axhline(3, color="k", lw=0.8, ls="--")
-        ax.axhline(10, color="k", lw=0.8, ls=":")
+        ax.axhline(3, color="k", lw=0.8, ls="--", label="mean target, 3 ms")
+        ax.axhline(10, color="k", lw=0.8, ls=":", label="max target, 10 ms")
         ax.set_xticks(x, [e.replace("_", "\n") for e in EVENTS])
         ax.set_yscale("log")
         ax.set_title(f"{'no sensor noise' if noise == 'clean' else 'sensor noise'} "
                      f"(solid: mean, light: max |error|)", fontsize=9)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=2)  # below: the bars stay clear
     axes[0].set_ylabel("timing error vs contact-derived event [ms]")
     fig.suptitle(f"impact detection without contact sensing, seeds {res['seeds'][0]}..{res['seeds'][-1]}")
     fig.tight_layout()
