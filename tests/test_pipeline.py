@@ -37,6 +37,9 @@ def test_reproduce_writes_summary_report_figures(tmp_path, monkeypatch):
     for k in KEYS:
         assert k in disk, k
     assert disk["complete"] is True and not disk["stages_failed"]
+    from impact_lfd.control.solvers import piqp_build
+
+    assert disk["machine"]["piqp_build"] == piqp_build() and disk["machine"]["cores"] >= 1
     assert len(disk["demos"]) == 5 and all("events" in d for d in disk["demos"])
     assert set(disk["executions"]) == set(scen)
     for sc in scen:
@@ -52,6 +55,7 @@ def test_reproduce_writes_summary_report_figures(tmp_path, monkeypatch):
         assert disk["wall_time_s"][st] >= 0
     assert s["seed"] == 0
     report = (out / "report.md").read_text()
+    assert f"piqp build {piqp_build()}" in report
     for sc in scen:
         assert sc in report
     figs = {p.name for p in (out / "figures").glob("*.png")}

@@ -66,7 +66,8 @@ def python_loop_ms(repeats: int = 5) -> float:
 
 
 def machine_info() -> dict[str, Any]:
-    """The machine a timing ran on: CPU, cores, Python, BLAS and its threads, piqp's build (AVX-512 or AVX2)."""
+    """The machine a run was made on: CPU, cores, Python, BLAS (its threads and OpenBLAS's kernels) and piqp's
+    build (AVX-512 or AVX2); the last two set the last bits of a run and its speed."""
     info: dict[str, Any] = {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
                             "python": platform.python_version()}
     try:
@@ -83,6 +84,9 @@ def machine_info() -> dict[str, Any]:
         pools = threadpool_info()
         info["blas"] = ", ".join(sorted({f"{p.get('internal_api')} {p.get('version')}" for p in pools}))
         info["threads"] = max((p.get("num_threads", 1) for p in pools), default=1)
+        # OpenBLAS picks its kernels by the CPU ('Haswell', 'SkylakeX', ...): they round the products apart
+        info["blas_core"] = ", ".join(sorted({str(p.get("architecture")) for p in pools
+                                              if p.get("internal_api") == "openblas"})) or None
     except ImportError:
         info["blas"], info["threads"] = "unknown (threadpoolctl missing)", None
     from impact_lfd.control.solvers import piqp_build

@@ -226,6 +226,7 @@ class _Run:
     """
 
     def __init__(self, out: Path, seed: int, params, progress: bool, detector: str = "contact", cache=None):
+        from impact_lfd.bench import machine_info
         from impact_lfd.io import package_version
 
         self.out, self.seed, self.params, self.progress = out, seed, params, progress
@@ -234,7 +235,9 @@ class _Run:
         self.summary: dict[str, Any] = {"complete": False, "seed": seed, "package_version": package_version(),
                                         "params": params.to_dict(), "out_dir": str(out), "stages_failed": {},
                                         "wall_time_s": {}, "detector": detector,
-                                        "cache": {"dir": str(cache.root)} if cache else {"dir": None}}
+                                        "cache": {"dir": str(cache.root)} if cache else {"dir": None},
+                                        # the machine (its piqp build and BLAS kernels set a run's last bits)
+                                        "machine": machine_info()}
         self.logs: dict[tuple[str, str, str], Any] = {}
         self.errors: dict[tuple[str, str, str], Any] = {}
         self.demo_logs: list = []

@@ -122,6 +122,10 @@ def header_section(summary: dict[str, Any]) -> list[str]:
          f"seed {summary.get('seed')}, impact-lfd {summary.get('package_version')}, variant "
          f"`{summary.get('params', {}).get('departures', {}).get('name', '?')}`; "
          f"{'complete' if summary.get('complete') else 'INCOMPLETE'} run.\n"]
+    m = summary.get("machine")
+    if m:   # the piqp build and OpenBLAS kernels set a run's last bits (the events stay), and its times
+        L.append(f"Machine: {m.get('cpu', '?')}, {m.get('cores', '?')} cores, Python {m.get('python', '?')}, "
+                 f"piqp build {m.get('piqp_build', '?')}, OpenBLAS kernels {m.get('blas_core') or '?'}.\n")
     det = summary.get("detector", "contact")
     if det != "contact":
         dp = summary.get("params", {}).get("detector", {})
