@@ -334,6 +334,10 @@ def test_a_new_bench_record_keeps_the_one_it_replaces():
     assert "piqp build avx512f" in txt and "abc1234" in txt
     assert f"lifting {old['step_over_floor']['lifting']:.2f}× its floor" in txt
     assert "earlier" not in results.speed({"bench": new})
+    job = json.loads((ROOT / "docs" / "results" / "main_job.json").read_text())
+    intro = results.what_you_get({"bench": out, "main_job": job})
+    assert f"{old['reproduce_no_video_s']:.0f} s in the earlier records" in intro
+    assert "earlier records" not in results.what_you_get({"bench": new, "main_job": job})
 
 
 def test_the_ab_record_ratios_come_from_its_rounds():

@@ -1046,6 +1046,12 @@ def scenarios(d: dict[str, Any]) -> str:
                    "RS's first contacts of EE 1, EE 2 vs nominal [ms]"], rows)
 
 
+def _earlier_reproduce(b: dict[str, Any]) -> str:
+    """``; N s, M s in the earlier records`` of ``bench.json`` (this shared machine's speed moves), or ``""``."""
+    xs = [x["reproduce_no_video_s"] for x in b.get("earlier") or [] if x.get("reproduce_no_video_s")]
+    return "; " + ", ".join(f"{x:.0f} s" for x in xs) + " in the earlier records, oldest first" if xs else ""
+
+
 def what_you_get(d: dict[str, Any]) -> str:
     """The README's opening list: what the main job writes, and how long it takes (``bench.json``)."""
     b, job = d["bench"], d["main_job"]
@@ -1054,7 +1060,8 @@ def what_you_get(d: dict[str, Any]) -> str:
             f"({job['videos']} videos, {job['cores']} cores, software OpenGL; the videos "
             f"{job['videos_s']:.0f} s of it)" + ("" if not rep else
             f"; without the videos, `reproduce --no-video` takes {rep:.0f} s (the median of "
-            f"{len(b.get('reproduce_no_video_runs_s') or [])} runs of `impact-lfd bench`)") + ".")
+            f"{len(b.get('reproduce_no_video_runs_s') or [])} runs of `impact-lfd bench`"
+            + _earlier_reproduce(b) + ")") + ".")
     return ("- `summary.json`, `report.md` and a self-contained `report.html`: RS against both baselines in "
             "six scenarios, the departures from the thesis, every figure of chapters 3, 4 and Appendix C "
             "with its caption\n"
