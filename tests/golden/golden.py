@@ -42,14 +42,13 @@ RECORDED_MUJOCO = "4.0.1"
 #: delta 3.8e-9 m, with every event, success and length equal; the bounds are 5x those
 CROSS_VERSION_TOL = {"t": 0.0, "q": 1e-7, "qd": 3e-5, "u": 5e-4, "lambda_N": 2e-3, "lambda_T": 1e-3,
                      "delta": 2e-8, "mode": 0.0}
-#: the build of piqp the first record (``seed0.npz``) was made with: piqp loads its AVX-512 build where the CPU
-#: has AVX-512F, else its AVX2 build (``piqp.instruction_set``). The record passed bit for bit on the machines of
-#: every stop up to stop 24 and fails on an AVX2-only machine, so it was made with the AVX-512 build. piqp's
-#: build alone moves the logs by as much (its generic build against its AVX2 build on one machine, RS
-#: nominal: q 5.8e-11 m on MuJoCo, 1.25e-7 m on the ODE plant); OpenBLAS and numpy also pick their kernels
-#: by the CPU, and the same AVX-512F check tells those machines apart
-RECORDED_PIQP_BUILD = "avx512f"
-#: the records, as (piqp build, the OpenBLAS core it was made with or None where not recorded, file). The
+#: the records, as (piqp build, BLAS core, file). piqp loads its AVX-512 build where the CPU has AVX-512F, else
+#: its AVX2 build (``piqp.instruction_set``). The first record (``seed0.npz``) passed bit for bit on the
+#: machines of every stop up to stop 24 and fails on an AVX2-only machine, so it was made with the AVX-512
+#: build. piqp's build alone moves the logs by as much (its generic build against its AVX2 build on one
+#: machine, RS nominal: q 5.8e-11 m on MuJoCo, 1.25e-7 m on the ODE plant); OpenBLAS and numpy also pick their
+#: kernels by the CPU.
+#: The BLAS core is the OpenBLAS kernels a record was made with, None where not recorded. The
 #: AVX2 record was made in stop 26 on an AVX2-only AMD EPYC (OpenBLAS 0.3.31 'Haswell' kernels) by commit
 #: 8e630f1, before that stop's speed-ups. The AVX-512 'Haswell' record was made in stop 27, by the same commit,
 #: on an AMD EPYC with AVX-512F (piqp's AVX-512 build) where OpenBLAS runs its 'Haswell' kernels: there
