@@ -25,7 +25,14 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
+if __name__ == "__main__":
+    # one BLAS thread, as the command line and the tests run, set before numpy and scipy load their
+    # OpenBLAS: a second thread rounds the products apart, and no log then has its record's bits
+    from impact_lfd._blas import pin_env
+
+    pin_env()
+
+import numpy as np  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 DEFAULT = HERE / "seed0.npz"
@@ -249,9 +256,6 @@ def diff(logs, path=DEFAULT, rename=None):
 
 
 if __name__ == "__main__":
-    import os
-
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     cmd = sys.argv[1] if len(sys.argv) > 1 else "compare"
     import mujoco
 
