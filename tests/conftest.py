@@ -1,8 +1,15 @@
 """Shared fixtures: the seed-0 demonstrations and the model learned from them (built once per session)."""
 
-import pytest
+# one BLAS thread before numpy or scipy load their OpenBLAS (this module is imported before any test
+# module): the limit below reaches only the libraries loaded when the session starts, and a test file run
+# on its own loads scipy's later (the ODE plant's LU then rounds with two threads)
+from impact_lfd._blas import pin_env
 
-from impact_lfd.params import Params
+pin_env()
+
+import pytest  # noqa: E402
+
+from impact_lfd.params import Params  # noqa: E402
 
 
 @pytest.fixture(scope="session", autouse=True)
