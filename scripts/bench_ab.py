@@ -8,10 +8,11 @@ The base commit is checked out into a temporary ``git worktree``; each measureme
 process that imports one of the two ``src/`` trees (``PYTHONPATH``), with BLAS pinned to one thread:
 
 * ``rollout``: the seed-0 model (made once, by this checkout, and read by both) executes
-  ``nominal`` with RS: one warm-up rollout, then ``--repeats`` timed ones; per process the
-  minimum rollout wall time and the minimum over the repeats of the per-mode step medians
-  (free motion, lifting; only each step's total timed). The minimum is the run least hit by
-  the neighbours' load.
+  ``nominal`` with RS: one warm-up rollout, then ``--repeats`` timed cold ones (the ProMP memo
+  cleared before each, as for a model's first execution: ``cold_*``) and ``--repeats`` warm
+  ones; per process the minimum rollout wall time and the minimum over the repeats of the
+  per-mode step medians (free motion, lifting; only each step's total timed). The minimum is
+  the run least hit by the neighbours' load.
 * ``sweep``: ``impact-lfd sweep MODEL --runs N --controllers rs,classical --workers 1`` into a
   fresh directory: the sum over its rows of each run's ``wall_s`` (what a sweep worker spends
   per run, as the 1000-run sweep's does) and the command's wall time.
@@ -43,17 +44,24 @@ from impact_lfd.control.controllers import StepTimer
 from impact_lfd.execution import run_execution
 from impact_lfd.learning import LearnedModel
 from impact_lfd.log import FREE, LIFT
+from impact_lfd.promp import clear_memo
 model = LearnedModel.load(sys.argv[1])
 run_execution(model, "nominal", "rs")
-ts, fm, lf = [], [], []
-for _ in range(int(sys.argv[2])):
-    tm = StepTimer(parts=False)
-    t0 = time.perf_counter()
-    run_execution(model, "nominal", "rs", timer=tm)
-    ts.append(time.perf_counter() - t0)
-    fm.append(tm.by_mode(FREE)["median"])
-    lf.append(tm.by_mode(LIFT)["median"])
-print(json.dumps({"rollout_s": min(ts), "free_motion_us": 1e6 * min(fm), "lifting_us": 1e6 * min(lf)}))
+out = {}
+for kind in ("cold", "warm"):
+    ts, fm, lf = [], [], []
+    for _ in range(int(sys.argv[2])):
+        if kind == "cold":
+            clear_memo()                    # a model's first execution (bench's cold run)
+        tm = StepTimer(parts=False)
+        t0 = time.perf_counter()
+        run_execution(model, "nominal", "rs", timer=tm)
+        ts.append(time.perf_counter() - t0)
+        fm.append(tm.by_mode(FREE)["median"])
+        lf.append(tm.by_mode(LIFT)["median"])
+    pre = "" if kind == "warm" else "cold_"
+    out.update({pre + "rollout_s": min(ts), pre + "free_motion_us": 1e6 * min(fm), pre + "lifting_us": 1e6 * min(lf)})
+print(json.dumps(out))
 """
 
 
@@ -129,8 +137,9 @@ def main(argv=None) -> int:
             for k in range(a.rounds):
                 r = {v: _rollout(srcs[v], model, a.repeats) for v in ("base", "head")}
                 rounds.append(r)
-                print(f"bench_ab: rollout round {k + 1}/{a.rounds}: base {r['base']['rollout_s']:.3f} s, "
-                      f"head {r['head']['rollout_s']:.3f} s", file=sys.stderr)
+                print(f"bench_ab: rollout round {k + 1}/{a.rounds}: base {r['base']['rollout_s']:.3f} s "
+                      f"(cold {r['base']['cold_rollout_s']:.3f} s), head {r['head']['rollout_s']:.3f} s "
+                      f"(cold {r['head']['cold_rollout_s']:.3f} s)", file=sys.stderr)
             for k in range(a.sweep_rounds):
                 r = {v: _sweep(srcs[v], model, a.sweep_runs, tmp, f"{v}{k}") for v in ("base", "head")}
                 sweeps.append(r)
@@ -142,7 +151,8 @@ def main(argv=None) -> int:
     rec = {"base": base_c, "head": head_c, "head_dirty": dirty, "repeats": a.repeats,
            "rollout_rounds": rounds, "sweep_rounds": sweeps, "sweep_runs": 2 * a.sweep_runs,
            "median_ratio": {k: statistics.median(_ratios(rounds, k))
-                            for k in ("rollout_s", "free_motion_us", "lifting_us")},
+                            for k in ("rollout_s", "free_motion_us", "lifting_us", "cold_rollout_s",
+                                      "cold_free_motion_us", "cold_lifting_us")},
            "machine": {**machine_info(), "python_loop_ms": loop}}
     if sweeps:
         rec["median_ratio"]["sweep_run_wall"] = statistics.median(_ratios(sweeps, "run_wall_sum_s"))

@@ -546,3 +546,54 @@ def test_contact_jacobian_into_fills_what_contact_jacobian_returns(seed):
     contact_jacobian_into(Jc, r, q.tolist(), rg)
     J1, r1 = Q.contact_jacobian(q, rg)
     assert Jc.tobytes() == J1.tobytes() and r.tobytes() == r1.tobytes()
+
+
+@pytest.mark.parametrize("name", ["rs", "classical"])
+def test_the_plant_clock_lets_references_evaluate_ahead_at_the_same_bytes(seed0_model, name, monkeypatch):
+    """The rollout hands the plant's ``sample_times`` to the controller's references: from a cleared ProMP
+    memo the log is the one without a clock, bit for bit; the clock named every sample time the log holds,
+    the references evaluated in batches, and the rollout took the clock back at the end."""
+    from impact_lfd import promp
+    from impact_lfd.control.controllers import Controller
+    from impact_lfd.execution import make_controller, scenario_setup
+    from impact_lfd.plant import MujocoPlant
+    from impact_lfd.rollout import rollout
+
+    p = Params()
+    setup = scenario_setup("nominal", seed0_model.provenance["task"], seed0_model.reference(), p)
+    ctrl = make_controller(name, seed0_model, p)
+    promp.clear_memo()
+    batches = []
+    monkeypatch.setattr(promp.ScalarEvaluator, "_compute_rows", lambda self, T, f=promp.ScalarEvaluator._compute_rows:
+                        (batches.append(len(T)), f(self, T))[1])
+    plant = MujocoPlant(p)
+    a = rollout(plant, ctrl, p, setup.q0)
+    assert a.success == (name == "rs")                         # the textbook tracker peaks and fails (fig. 2-1a)
+    assert len(batches) > 10 and max(batches) == promp.PREFETCH
+    assert plant.sample_times(0.0, len(a.t)) == a.t.tolist()
+    refs = ctrl.reference.learned._ev if name == "rs" else (ctrl.reference.classical._ev,)
+    assert all(m.ev.clock is None for m in refs)
+    promp.clear_memo()
+    monkeypatch.setattr(Controller, "set_clock", lambda self, clock: None)
+    n = len(batches)
+    b = rollout(MujocoPlant(p), make_controller(name, seed0_model, p), p, setup.q0)
+    assert len(batches) == n                                   # no clock: no batch
+    for k in a.ARRAYS:
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+    assert a.events == b.events
+
+
+def test_the_ode_plant_clock_reads_as_its_steps():
+    from impact_lfd.ode import OdePlant
+    from impact_lfd.state import State
+
+    p = Params()
+    plant = OdePlant(p)
+    q0 = np.array([0.0, p.model.h_b / 2, 0.0, -0.3, 0.2, 0.3, 0.2])
+    plant.reset(State(q0, np.zeros(7), 0.25))
+    want = plant.sample_times(0.25, 6)
+    got = [plant.state.t]
+    for _ in range(5):
+        plant.step(np.zeros(4))
+        got.append(plant.state.t)
+    assert got == want

@@ -309,6 +309,94 @@ def test_the_memo_gives_the_bytes_the_computation_gives(monkeypatch):
     assert calls[-1] == ts[3] and len(calls) == len(ts) + 1
 
 
+def _clock(dt):
+    def clock(t, n):
+        out = [t]
+        for _ in range(n - 1):
+            t = t + dt
+            out.append(t)
+        return out
+    return clock
+
+
+def test_evaluating_ahead_on_a_clock_gives_the_bytes_of_lone_evaluations(monkeypatch):
+    """With a clock, a memo miss evaluates the next PREFETCH sample times in one batch: each time gets the
+    bytes a lone evaluation gives, the batch covers the times the clock names (inside the domain only),
+    and the later times are memo hits."""
+    import impact_lfd.promp as P
+
+    for Z in (50, 200):
+        p, _ = _promp(t_bw=0.0, t_fw=2.0, Z=Z, h=H, D=3)
+        ts = _clock(1e-3)(0.0, 2001)
+        monkeypatch.setattr(P, "MEMO_MAX", 0)
+        lone = p.evaluator()
+        want = [tuple(x.copy() for x in lone.evaluate(t)) for t in ts]
+        monkeypatch.setattr(P, "MEMO_MAX", 50_000)
+        P.clear_memo()
+        ev = p.evaluator()
+        ev.set_clock(_clock(1e-3))
+        computed = []
+        monkeypatch.setattr(P.ScalarEvaluator, "_compute", lambda self, t, f=P.ScalarEvaluator._compute,
+                            log=computed: (log.append(t), f(self, t))[1])
+        for t, (m, v) in zip(ts, want, strict=True):
+            got = ev.evaluate(t)
+            assert got[0].tobytes() == m.tobytes() and got[1].tobytes() == v.tobytes(), t
+        assert computed == [] and ev.clock is not None           # all from the batches, the clock kept
+        assert len(P._MEMO[p]) == len([t for t in ts if t <= p.t_fw + 1e-9])
+        monkeypatch.undo()
+
+
+def test_a_wrong_clock_is_dropped_and_changes_no_value():
+    """A clock whose times the caller does not ask at: the first miss inside its batch's span drops it;
+    every value is still the lone evaluation's (a clock costs time, never a value)."""
+    import impact_lfd.promp as P
+
+    p, _ = _promp(t_bw=0.0, t_fw=2.0, Z=200, h=H, D=3)
+    P.clear_memo()
+    ref = p.evaluator()
+    ts = [0.1 + 1e-3 * k + 1e-7 for k in range(50)]               # off the clock's grid below
+    want = [tuple(x.copy() for x in ref.evaluate(t)) for t in ts]
+    P.clear_memo()
+    ev = p.evaluator()
+    ev.set_clock(_clock(1e-3))
+    ev.evaluate(0.1)                                              # on the clock: a batch from 0.1
+    assert ev.clock is not None
+    for t, (m, v) in zip(ts, want, strict=True):
+        got = ev.evaluate(t)
+        assert got[0].tobytes() == m.tobytes() and got[1].tobytes() == v.tobytes()
+    assert ev.clock is None
+    # a clock set again (the next rollout) starts afresh: a cleared memo, asked inside the last batch's span
+    P.clear_memo()
+    ev.set_clock(_clock(1e-3))
+    ev.evaluate(0.1)
+    P.clear_memo()
+    ev.set_clock(_clock(1e-3))
+    ev.evaluate(0.105)
+    assert ev.clock is not None and len(P._MEMO[p]) == P.PREFETCH
+    none = p.evaluator()                                          # a plant that cannot say: no clock
+    none.set_clock(lambda t, n: None)
+    np.testing.assert_array_equal(none.evaluate(0.37)[0], ref.evaluate(0.37)[0])
+    assert none.clock is None
+
+
+def test_the_shift_on_floats_is_the_array_minimum():
+    """_compute's shift, found on floats at the centres around t, is e.min() of (t - c)^2 to the bit: at
+    random times, at the centres and one ulp either side of them, and at the ends of the domain."""
+    p, _ = _promp(t_bw=0.0, t_fw=2.0, Z=200, h=H, D=3)
+    ev = p.evaluator()
+    c = p.centres
+    rng = np.random.default_rng(5)
+    ts = np.concatenate([rng.uniform(0.0, 2.0, 5000), c, np.nextafter(c, -1.0), np.nextafter(c, 3.0), [0.0, 2.0]])
+    for t in ts.tolist():
+        d = t - c
+        e = d * d
+        assert ev._min_sq(t, e) == float(e.min())
+    # centres that do not ascend fall back to the reduction
+    q = ProMP(p.mean_w[::-1], None, c[::-1], p.h, p.t_bw, p.t_fw, p.names, weights=p.weights[:, ::-1])
+    assert q.evaluator()._cl is None
+    np.testing.assert_allclose(q.evaluator().evaluate(0.3)[0], p.mean(0.3), rtol=1e-12, atol=1e-12)
+
+
 def test_arrays_round_trip_exactly():
     p, _ = _promp()
     arrays, info = p.to_arrays("x_")

@@ -774,6 +774,15 @@ class OdePlant(Plant):
         self._period = None
         self._h_last = None
 
+    def sample_times(self, t: float, n: int) -> list[float]:
+        """:meth:`Plant.sample_times`: :meth:`step` advances its clock by ``sim.dt``."""
+        dt = self.params.sim.dt
+        out = [t]
+        for _ in range(n - 1):
+            t = t + dt
+            out.append(t)
+        return out
+
     @property
     def state(self) -> State:
         x = self._require()

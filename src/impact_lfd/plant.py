@@ -30,6 +30,17 @@ _SKIP_VEL = mujoco.mjtStage.mjSTAGE_VEL
 _XZ = np.array([0, 2])
 
 
+def _frozen_bools(*flags: bool) -> np.ndarray:
+    a = np.array(flags, dtype=bool)
+    a.setflags(write=False)
+    return a
+
+
+#: the readout's ``on_shelf`` and ``ee_alongside`` for each pair of flags (read-only, shared by every readout)
+_ON_SHELF = {(a, b): _frozen_bools(False, False, a, b) for a in (False, True) for b in (False, True)}
+_ALONGSIDE = {(a, b): _frozen_bools(a, b) for a in (False, True) for b in (False, True)}
+
+
 def _selector(adr: np.ndarray) -> slice | np.ndarray:
     """``adr`` as a slice when it is one consecutive run (a plain copy, cheaper than fancy indexing), else itself."""
     a = np.asarray(adr)
@@ -154,6 +165,17 @@ class MujocoPlant(Plant):
             raise SimulationDiverged(f"MuJoCo warnings {names} (NaN, Inf or a huge value in the state or its "
                                      "acceleration) in the control period starting at", t=t_start)
 
+    def sample_times(self, t: float, n: int) -> list[float]:
+        """:meth:`Plant.sample_times`: each MuJoCo step adds ``opt.timestep`` to ``d.time`` (``mj_advance``),
+        ``sim.mj_substeps`` of them per control period; the same additions on floats."""
+        h, k = float(self.model.opt.timestep), self._substeps
+        out = [t]
+        for _ in range(n - 1):
+            for _ in range(k):
+                t += h
+            out.append(t)
+        return out
+
     @property
     def state(self) -> State:
         d = self.data
@@ -234,4 +256,4 @@ class MujocoPlant(Plant):
         # one allocation for the four float rows (each field a row view of it)
         rows = np.array((delta, delta_dot, lam_N, lam_T))
         return Contacts(delta=rows[0], delta_dot=rows[1], lambda_N=rows[2], lambda_T=rows[3],
-                        on_shelf=np.array([False, False, on3, on4]), ee_alongside=np.array([al1, al2]))
+                        on_shelf=_ON_SHELF[on3, on4], ee_alongside=_ALONGSIDE[al1, al2])

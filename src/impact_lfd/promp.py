@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 import warnings
 import weakref
+from bisect import bisect_left
 from collections.abc import Sequence
 
 import numpy as np
@@ -578,11 +579,16 @@ def _domain_tol(t_bw: float, t_fw: float) -> tuple[float, float]:
 _MEMO: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 #: entries kept per ProMP (about 0.3 kB each); beyond it new times are computed and not stored (0: no memo)
 MEMO_MAX = 50_000
+#: times an evaluator with a clock evaluates at once on a memo miss (the sample and the next ones the clock
+#: announces), in one batch of array operations that gives each time the bytes of a lone evaluation
+PREFETCH = 32
 
 
 def clear_memo() -> None:
-    """Forget every ProMP's memo of evaluated times (the benchmark times cold executions with it)."""
-    _MEMO.clear()
+    """Forget every ProMP's memo of evaluated times (the benchmark times cold executions with it), also for
+    the evaluators that exist already (each holds its ProMP's memo)."""
+    for memo in list(_MEMO.values()):
+        memo.clear()                                # in place: every evaluator of a ProMP holds its memo
 
 
 class ScalarEvaluator:
@@ -592,12 +598,24 @@ class ScalarEvaluator:
     overwritten by the next call (copy them to keep them). Every evaluator of
     one ProMP shares a memo of the times it has evaluated (:data:`_MEMO`): a
     time seen before is copied from it, the same bytes the computation gives.
+
+    ``clock`` (:meth:`set_clock`): None, or a callable ``clock(t, n)`` that returns the n sample
+    times from t on (t first) at which the caller will ask next, exactly as
+    its clock will read them (a plant's ``sample_times``; the rollout sets it).
+    A memo miss then evaluates t and the next :data:`PREFETCH` - 1 of those
+    times in one batch and memoizes them: the same bytes, in about half the
+    time per sample. A miss at a time the clock's last batch spanned but did
+    not name means the clock is wrong, and it is dropped.
     """
 
     def __init__(self, promp: ProMP):
         self.promp = promp
         self._memo = _MEMO.setdefault(promp, {})
         self._c = promp.centres.copy()
+        # the centres as floats where they ascend (rbf_centres' always do): the smallest (t - c)^2 is then at
+        # one of the two centres around t, and _compute finds it on floats instead of an array reduction
+        cl = self._c.tolist()
+        self._cl = cl if all(a <= b for a, b in zip(cl[:-1], cl[1:], strict=True)) else None
         self._W = np.ascontiguousarray(promp.mean_w)
         self._inv2h = 1.0 / (2.0 * promp.h)
         self._invh = 1.0 / promp.h
@@ -607,6 +625,12 @@ class ScalarEvaluator:
         self._e = np.empty(Z)
         self.mean = np.empty(Q)
         self.vel = np.empty(Q)
+        self.set_clock(None)
+
+    def set_clock(self, clock) -> None:
+        """Evaluate ahead on ``clock`` (see the class docstring), or not (None)."""
+        self.clock = clock
+        self._span = (math.inf, -math.inf)          # (first, last) time of the clock's last batch
 
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         hit = self._memo.get(t) if MEMO_MAX else None
@@ -616,6 +640,12 @@ class ScalarEvaluator:
             return self.mean, self.vel
         if not (self._lo <= t <= self._hi):
             self.promp.check_domain(t)              # raises with the full message
+        if self.clock is not None and len(self._memo) < MEMO_MAX:
+            hit = self._ahead(t)
+            if hit is not None:
+                self.mean[:] = hit[0]
+                self.vel[:] = hit[1]
+                return self.mean, self.vel
         self._compute(t)
         if len(self._memo) < MEMO_MAX:
             m, v = self.mean.copy(), self.vel.copy()
@@ -638,11 +668,71 @@ class ScalarEvaluator:
             hit[1].setflags(write=False)
         return hit
 
+    def _ahead(self, t: float):
+        """Evaluate and memoize t and the clock's next times in one batch; the memo's entry of t, or None."""
+        first, last = self._span
+        if first < t <= last:                       # inside the last batch's span, yet not in it: a wrong clock
+            self.clock = None
+            return None
+        lo, hi, memo = self._lo, self._hi, self._memo
+        ahead = self.clock(t, PREFETCH)
+        times = [] if ahead is None else [s for s in ahead if lo <= s <= hi and s not in memo]
+        if not times or times[0] != t:
+            self.clock = None
+            return None
+        times = times[:MEMO_MAX - len(memo)]
+        self._span = (t, times[-1])
+        means, vels = self._compute_rows(np.array(times))
+        means.setflags(write=False)
+        vels.setflags(write=False)
+        for k, s in enumerate(times):
+            memo[s] = (means[k], vels[k])
+        return memo.get(t)
+
+    def _compute_rows(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_compute` at each time of T (n,), rows (n, Q) of the means and the velocities, each row
+        the bytes :meth:`_compute` gives: the element-wise operations and the row reductions round as on
+        one row, and each product stays one vector-matrix ``np.dot`` (a matrix product rounds otherwise)."""
+        W, dot = self._W, np.dot
+        D = T[:, None] - self._c[None, :]          # t - c
+        E = D * D
+        E -= E.min(axis=1, keepdims=True)           # shift by the largest exponent
+        E *= -self._inv2h
+        np.exp(E, out=E)
+        E *= (1.0 / E.sum(axis=1))[:, None]         # phi
+        n = len(T)
+        means, vels, g = np.empty((n, W.shape[1])), np.empty((n, W.shape[1])), np.empty(n)
+        for k in range(n):
+            dot(E[k], W, out=means[k])
+            g[k] = dot(E[k], D[k])                  # sum_z phi_z (t - c_z)
+        np.subtract(g[:, None], D, out=D)
+        D *= E
+        D *= self._invh                             # dphi
+        for k in range(n):
+            dot(D[k], W, out=vels[k])
+        return means, vels
+
+    def _min_sq(self, t: float, e: np.ndarray) -> float:
+        """``e.min()`` of ``e = (t - c)^2``, the same float: (t - c) and its square round monotonically, so
+        over ascending centres the smallest square is at the last centre <= t or the first >= t."""
+        cl = self._cl
+        if cl is None:
+            return float(e.min())
+        k = bisect_left(cl, t)
+        if k == 0:
+            d = t - cl[0]
+            return d * d
+        a = t - cl[k - 1]
+        if k == len(cl):
+            return a * a
+        b = t - cl[k]
+        return min(a * a, b * b)
+
     def _compute(self, t: float) -> None:
         d, e = self._d, self._e
         np.subtract(t, self._c, out=d)              # t - c
         np.multiply(d, d, out=e)
-        np.subtract(e, e.min(), out=e)              # shift by the largest exponent
+        np.subtract(e, self._min_sq(t, e), out=e)   # shift by the largest exponent
         np.multiply(e, -self._inv2h, out=e)
         np.exp(e, out=e)
         e *= 1.0 / e.sum()                          # phi

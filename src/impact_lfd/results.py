@@ -754,9 +754,17 @@ def speed_ab(d: dict[str, Any]) -> str:
     head = a["head"] + (" with changes" if a.get("head_dirty") else "")
     out = [f"| measured (medians over the rounds) | {a['base']} (base) | {head} | head / base (median of the "
            "rounds' ratios) |", "| --- | --- | --- | --- |"]
-    for key, label, scale, unit in (("rollout_s", "RS rollout, nominal", 1.0, "s"),
-                                    ("free_motion_us", "free-motion step", 1.0, "µs"),
-                                    ("lifting_us", "lifting step", 1.0, "µs")):
+    cold = "cold_rollout_s" in rr[0]["head"]          # records since the cold rows have both
+    warm = ", warm" if cold else ""
+    rows = (("cold_rollout_s", "RS rollout, nominal, cold (a model's first execution)", 1.0, "s"),
+            ("cold_free_motion_us", "free-motion step, cold", 1.0, "µs"),
+            ("cold_lifting_us", "lifting step, cold", 1.0, "µs"),
+            ("rollout_s", "RS rollout, nominal" + (", warm (run again)" if cold else ""), 1.0, "s"),
+            ("free_motion_us", "free-motion step" + warm, 1.0, "µs"),
+            ("lifting_us", "lifting step" + warm, 1.0, "µs"))
+    for key, label, scale, unit in rows:
+        if key not in a["median_ratio"]:
+            continue
         fmt = ".3f" if unit == "s" else ".0f"
         out.append(f"| {label} [{unit}] | {format(scale * med(rr, 'base', key), fmt)} | "
                    f"{format(scale * med(rr, 'head', key), fmt)} | {a['median_ratio'][key]:.3f} |")
@@ -766,7 +774,9 @@ def speed_ab(d: dict[str, Any]) -> str:
                    f"{a['median_ratio']['sweep_run_wall']:.3f} |")
     pl = a["machine"].get("python_loop_ms") or [None, None]
     out.append("")
-    out.append(f"{len(rr)} rollout rounds ({a['repeats']} timed rollouts per process, the minimum of each) and "
+    each = ", cold and then warm (the ProMP memo cleared before each cold one)" if cold else ""
+    out.append(f"{len(rr)} rollout rounds ({a['repeats']} timed rollouts per process{each}, "
+               "the minimum of each) and "
                f"{len(sw)} sweep rounds, base then head in each; {a['machine']['cpu']}, piqp build "
                f"{a['machine'].get('piqp_build')}; the fixed Python loop took {_f(pl[0], '.1f')} ms at the start and "
                f"{_f(pl[-1], '.1f')} ms at the end (`scripts/bench_ab.py`, `bench_ab.json`).")

@@ -112,6 +112,8 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
     detector = DETECTORS.get("contact")(params) if detector is None else detector
     detector.reset()
     controller.reset()
+    # the plant's clock lets time-indexed references evaluate the coming samples in batches (same bytes)
+    set_clock = getattr(controller, "set_clock", None) if hasattr(plant, "sample_times") else None
     parts = timer is not None and getattr(timer, "time_parts", True)
     controller.timer = timer if parts else None
     robot = getattr(controller, "robot", None)
@@ -128,6 +130,8 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
     pc = time.perf_counter
     u = None
     n = 0
+    if set_clock is not None:
+        set_clock(plant.sample_times)
     try:
         for n in range(n_max):
             q, qd = B.Q[n], B.QD[n]
@@ -178,6 +182,9 @@ def rollout(plant: Plant, controller, params: Params, q0: np.ndarray, qd0: np.nd
     except ImpactLfdError as e:
         failure = f"{type(e).__name__}: {e}"
         n += 1  # keep the sample whose step failed
+    finally:
+        if set_clock is not None:
+            set_clock(None)
     B.U[n - 1] = np.where(np.isnan(B.U[n - 1]), controller.last_u, B.U[n - 1])
     log = B.log(n, detector)
     log.meta = dict(meta or {})

@@ -152,3 +152,10 @@ class Plant:
 
     def contacts(self) -> Contacts:
         raise NotImplementedError
+
+    def sample_times(self, t: float, n: int) -> list[float] | None:
+        """The times of the n samples from t on (t first) as this plant's clock will read them, one
+        control period apart, or None where the plant cannot say. Time-indexed references evaluate
+        ahead at them in batches (:class:`impact_lfd.promp.ScalarEvaluator`): a wrong answer costs
+        time, never a value."""
+        return None

@@ -73,6 +73,13 @@ def _per_time(fn, t, task):
     return np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
 
 
+def _set_clock(reference, clock) -> None:
+    """Hand the plant's clock (``Plant.sample_times``, or None) to a learned reference that evaluates ahead."""
+    set_clock = getattr(reference, "set_clock", None)
+    if set_clock is not None:
+        set_clock(clock)
+
+
 def _check_acceleration(kind: str) -> bool:
     """True for ``"promp"`` (the ProMP mean's second derivative), False for ``"zero"`` (4-30)."""
     from impact_lfd.params import REF_ACCELERATIONS
@@ -102,6 +109,9 @@ class SpreadReference:
 
     def reset(self) -> None:
         pass
+
+    def set_clock(self, clock) -> None:
+        _set_clock(self.learned, clock)
 
     def _refs(self, t: float, i: int):
         r = self.learned
@@ -144,6 +154,9 @@ class TimeIndexedReference:
 
     def reset(self) -> None:
         pass
+
+    def set_clock(self, clock) -> None:
+        _set_clock(self.classical, clock)
 
     def _t(self, t):
         if type(t) is float:
@@ -397,6 +410,11 @@ class Controller:
 
     def new_context(self):
         return self.robot.new_context()
+
+    def set_clock(self, clock) -> None:
+        """The plant's clock (``Plant.sample_times``) for the step times to come, or None (the rollout sets and
+        clears it): a reference provider that evaluates ahead in batches uses it; nothing else changes."""
+        _set_clock(self.reference, clock)
 
     def __call__(self, ctx, detector, mode=None) -> np.ndarray:
         """The input u (4,) [N] at ``ctx`` in the detector's mode."""

@@ -78,6 +78,12 @@ class LearnedReference:
         """``(t_bw[i], t_fw[i])`` [s]."""
         return self._mode(i).promp.domain
 
+    def set_clock(self, clock) -> None:
+        """The sample times the scalar evaluations will come at (a plant's ``sample_times``), or None: see
+        :class:`~impact_lfd.promp.ScalarEvaluator`."""
+        for m in self._ev:
+            m.ev.set_clock(clock)
+
     def _mode(self, i) -> _ModeEval:
         if i == 0:
             return self._ev[0]
@@ -151,6 +157,10 @@ class ClassicalReference:
     @property
     def domain(self) -> tuple[float, float]:
         return self.promp.domain
+
+    def set_clock(self, clock) -> None:
+        """As :meth:`LearnedReference.set_clock`."""
+        self._ev.ev.set_clock(clock)
 
     def _get(self, t, which, idx):
         if type(t) is float or np.ndim(t) == 0:
