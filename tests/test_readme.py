@@ -158,17 +158,18 @@ def test_prose_claims_hold_in_the_committed_results():
 
 
 def test_bench_prose_matches_the_committed_bench():
-    """The README says the lifting step is above 2x its floor and a first RS execution below 10x real time, and
-    that a warm one reached 10x in the committed run but not in the earlier runs it names."""
+    """The README says the lifting step is within 2x its floor and a first RS execution above 10x real time, in
+    the committed run and the two before it, and that the earlier records before those did not reach both."""
     import json
 
     readme = (ROOT / "README.md").read_text()
     bench = json.loads((ROOT / "docs" / "results" / "bench.json").read_text())
-    assert "A lifting step is\nstill above 2× its floor, and a first RS execution below 10× real time" in readme
-    assert bench["step_over_floor"]["lifting"] > 2.0 and bench["realtime_factor_mujoco"] < 10.0
-    assert "a later\none of the same model reached it in the committed run, but not in the two runs before it" in readme
-    assert bench["realtime_factor_mujoco_warm"] >= 10.0
-    assert all(e["realtime_factor_mujoco_warm"] < 10.0 for e in bench["earlier"][-2:])
+    assert "In the committed run a lifting step is\nwithin 2× its floor and a first RS execution above 10× real time" \
+        in readme
+    runs = [bench, *bench["earlier"][-2:]]
+    assert all(r["step_over_floor"]["lifting"] <= 2.0 and r["realtime_factor_mujoco"] >= 10.0 for r in runs)
+    assert all(e["step_over_floor"]["lifting"] > 2.0 and e["realtime_factor_mujoco"] < 10.0
+               for e in bench["earlier"][:-2])
 
 
 def test_stiffer_dual_panda_contact_prose_matches_its_record():
