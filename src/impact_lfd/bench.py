@@ -23,7 +23,9 @@ that ratios are side by side:
 * ``workers``: executions per second with 1 and 2 spawned worker processes, taking turns 3 times
   (once with ``--quick``); ``speedup_2_over_1`` is the median of the repeats' own ratios;
 * ``reproduce_no_video_s``: ``impact-lfd reproduce --no-video --no-cache`` as a
-  subprocess, every stage run afresh (skipped with ``--quick``).
+  subprocess, every stage run afresh (skipped with ``--quick``); ``reproduce_no_video_cpu_s`` the
+  CPU time (user + system) of each run, its worker processes included: over the cores, the least
+  wall time the run could take.
 """
 
 from __future__ import annotations
@@ -208,6 +210,17 @@ def _throughput(model_path: str, solver: str, n_jobs: int, repeats: int = 1) -> 
             "speedup_2_over_1": _median(ratios), "speedup_repeats": ratios, "jobs": n_jobs}
 
 
+def _children_cpu_s() -> float | None:
+    """User + system CPU time of the finished child processes (and theirs, once waited for) [s]; None where
+    the platform does not say (Windows)."""
+    try:
+        import resource
+    except ImportError:
+        return None
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def _warm(_):
     import impact_lfd.execution  # noqa: F401
     import impact_lfd.plant  # noqa: F401
@@ -335,13 +348,17 @@ def bench(solver: str = "piqp", quick: bool = False, progress=None) -> dict[str,
     res["reproduce_no_video_s"] = None
     if not quick:
         say("reproduce --no-video ...")
-        ts = []
+        ts, cpu = [], []
         for _ in range(3):
             with tempfile.TemporaryDirectory() as tmp:
+                c0 = _children_cpu_s()
                 t0 = time.perf_counter()
                 subprocess.run([sys.executable, "-m", "impact_lfd", "reproduce", "--no-video", "--no-cache",
                                 "--out", os.path.join(tmp, "r")], check=True, capture_output=True)
                 ts.append(time.perf_counter() - t0)
+                cpu.append(None if c0 is None else _children_cpu_s() - c0)
         res["reproduce_no_video_s"] = _median(ts)
         res["reproduce_no_video_runs_s"] = ts
+        if None not in cpu:
+            res["reproduce_no_video_cpu_s"] = cpu
     return res

@@ -1010,6 +1010,11 @@ def speed(d: dict[str, Any]) -> str:
     rep = b.get("reproduce_no_video_s")
     n_rep = len(b.get("reproduce_no_video_runs_s") or [])
     rep_s = "not timed" if not rep else f"{_f(rep, '.1f')} s (median of {n_rep})"
+    cpu = b.get("reproduce_no_video_cpu_s")
+    if rep and cpu:
+        c = statistics.median(cpu)
+        rep_s += (f", each run {c:.1f} s of CPU time (median; user + system, its worker processes included), "
+                  f"so at least {c / b['machine']['cores']:.1f} s on {b['machine']['cores']} cores")
     out += (f"\nOne RS execution (nominal, {_f(b['simulated_s'], '.2f')} s simulated): "
             f"{_f(r['mujoco'], '.3f')} s on MuJoCo ({_f(b['realtime_factor_mujoco'], '.1f')}× real time)"
             + ("" if "rollout_warm_s" not in b else
