@@ -159,17 +159,17 @@ def test_prose_claims_hold_in_the_committed_results():
 
 def test_bench_prose_matches_the_committed_bench():
     """The README says the lifting step is within 2x its floor and a first RS execution above 10x real time, in
-    the committed run and the two before it, and that the earlier records before those did not reach both."""
+    the committed run and the three before it, and that the earlier records before those reached neither."""
     import json
 
     readme = (ROOT / "README.md").read_text()
     bench = json.loads((ROOT / "docs" / "results" / "bench.json").read_text())
     assert "In the committed run a lifting step is\nwithin 2× its floor and a first RS execution above 10× real time" \
         in readme
-    runs = [bench, *bench["earlier"][-2:]]
+    runs = [bench, *bench["earlier"][-3:]]
     assert all(r["step_over_floor"]["lifting"] <= 2.0 and r["realtime_factor_mujoco"] >= 10.0 for r in runs)
     assert all(e["step_over_floor"]["lifting"] > 2.0 and e["realtime_factor_mujoco"] < 10.0
-               for e in bench["earlier"][:-2])
+               for e in bench["earlier"][:-3])
 
 
 def test_stiffer_dual_panda_contact_prose_matches_its_record():
