@@ -21,7 +21,9 @@ that ratios are side by side:
   execution of a model in a process (a sweep worker's) runs;
 * ``learn_s``: learning from the 5 demonstrations;
 * ``workers``: executions per second with 1 and 2 spawned worker processes, taking turns 3 times
-  (once with ``--quick``); ``speedup_2_over_1`` is the median of the repeats' own ratios;
+  (once with ``--quick``), each worker warmed up by one execution first (its imports and first calls,
+  as a sweep's worker after its first run); ``speedup_2_over_1`` is the median of the repeats' own
+  ratios;
 * ``reproduce_no_video_s``: ``impact-lfd reproduce --no-video --no-cache`` as a
   subprocess, every stage run afresh (skipped with ``--quick``); ``reproduce_no_video_cpu_s`` the
   CPU time (user + system) of each run, its worker processes included: over the cores, the least
@@ -197,17 +199,19 @@ def _throughput(model_path: str, solver: str, n_jobs: int, repeats: int = 1) -> 
     from impact_lfd._blas import worker_init
 
     rates: dict[int, list[float]] = {1: [], 2: []}
+    warmed = []
     for _ in range(repeats):
         for workers in (1, 2):
             with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
                                      initializer=worker_init) as pool:
-                list(pool.map(_warm, range(workers)))             # start the workers before timing
+                warmed.append(_warm_up(pool, workers, (model_path, solver)) == workers)
                 t0 = time.perf_counter()
                 list(pool.map(_run_one, [(model_path, solver)] * n_jobs))
                 rates[workers].append(n_jobs / (time.perf_counter() - t0))
     ratios = [b / a for a, b in zip(rates[1], rates[2], strict=True)]
     return {"runs_per_s_1": _median(rates[1]), "runs_per_s_2": _median(rates[2]),
-            "speedup_2_over_1": _median(ratios), "speedup_repeats": ratios, "jobs": n_jobs}
+            "speedup_2_over_1": _median(ratios), "speedup_repeats": ratios, "jobs": n_jobs,
+            "every_worker_warmed": all(warmed)}
 
 
 def _children_cpu_s() -> float | None:
@@ -221,10 +225,22 @@ def _children_cpu_s() -> float | None:
     return r.ru_utime + r.ru_stime
 
 
-def _warm(_):
-    import impact_lfd.execution  # noqa: F401
-    import impact_lfd.plant  # noqa: F401
+def _warm_up(pool, workers: int, job, tries: int = 3) -> int:
+    """Run one execution on every worker of ``pool`` before the timing: a worker's first execution also
+    pays its imports and first calls (about half a run more on this machine), once per worker, which the
+    1-worker run pays once and the 2-worker run twice in parallel; a sweep's workers pay it once in
+    hundreds of runs. Each warm-up job is one execution, so that the two are taken by the two workers.
+    Returns how many workers ran one."""
+    pids: set[int] = set()
+    for _ in range(tries):
+        pids |= set(pool.map(_warm, [job] * workers))
+        if len(pids) >= workers:
+            break
+    return len(pids)
 
+
+def _warm(job) -> int:
+    _run_one(job)
     return os.getpid()
 
 
