@@ -158,18 +158,29 @@ def test_prose_claims_hold_in_the_committed_results():
 
 
 def test_bench_prose_matches_the_committed_bench():
-    """The README says the lifting step is within 2x its floor and a first RS execution above 10x real time, in
-    the committed run and the three before it, and that the earlier records before those reached neither."""
+    """The README says the lifting step is within 2x its floor in the committed run and the four before it; that
+    a first RS execution ran above 10x real time in those four and just below it in the committed run (whose
+    warm run stayed above, and whose rounded figure reads 10.0); and that the records before reached neither.
+    """
     import json
 
     readme = (ROOT / "README.md").read_text()
     bench = json.loads((ROOT / "docs" / "results" / "bench.json").read_text())
-    assert "In the committed run a lifting step is\nwithin 2× its floor and a first RS execution above 10× real time" \
+    assert "In the committed run a lifting step is\nwithin 2× its floor, and so it was in the four runs before it" \
         in readme
-    runs = [bench, *bench["earlier"][-3:]]
-    assert all(r["step_over_floor"]["lifting"] <= 2.0 and r["realtime_factor_mujoco"] >= 10.0 for r in runs)
+    assert "and just below it in the committed run, which met a slower\none" in readme
+    four = bench["earlier"][-4:]
+    assert all(r["step_over_floor"]["lifting"] <= 2.0 for r in [bench, *four])
+    assert all(r["realtime_factor_mujoco"] >= 10.0 for r in four)
+    assert 9.95 <= bench["realtime_factor_mujoco"] < 10.0 and bench["realtime_factor_mujoco_warm"] >= 10.0
     assert all(e["step_over_floor"]["lifting"] > 2.0 and e["realtime_factor_mujoco"] < 10.0
-               for e in bench["earlier"][:-3])
+               for e in bench["earlier"][:-4])
+    # the least wall time of reproduce --no-video, its CPU time over the cores, on both sides of 15 s
+    import statistics
+
+    bounds = [statistics.median(bench["reproduce_no_video_cpu_s"]) / bench["machine"]["cores"]]
+    bounds += [e["reproduce_no_video_cpu_s"] / e["cores"] for e in bench["earlier"] if "reproduce_no_video_cpu_s" in e]
+    assert "`reproduce --no-video` is\nbound by its CPU time" in readme and min(bounds) < 15.0 < max(bounds)
 
 
 def test_stiffer_dual_panda_contact_prose_matches_its_record():

@@ -965,8 +965,10 @@ def bench_headline(b: dict[str, Any], commit: str | None = None) -> dict[str, An
     out = {"commit": commit, "step_over_floor": b.get("step_over_floor"),
            "realtime_factor_mujoco": b.get("realtime_factor_mujoco"),
            "realtime_factor_mujoco_warm": b.get("realtime_factor_mujoco_warm"),
-           "reproduce_no_video_s": b.get("reproduce_no_video_s"), "python_loop_ms": m.get("python_loop_ms"),
-           "piqp_build": m.get("piqp_build")}
+           "reproduce_no_video_s": b.get("reproduce_no_video_s"),
+           "reproduce_no_video_cpu_s": (statistics.median(b["reproduce_no_video_cpu_s"])
+                                        if b.get("reproduce_no_video_cpu_s") else None),
+           "cores": m.get("cores"), "python_loop_ms": m.get("python_loop_ms"), "piqp_build": m.get("piqp_build")}
     return {k: v for k, v in out.items() if v is not None}
 
 
@@ -981,7 +983,8 @@ def _bench_earlier(b: dict[str, Any]) -> str:
         bits = [f"lifting {r['lifting']:.2f}× its floor" if "lifting" in r else None,
                 f"RS {x['realtime_factor_mujoco']:.1f}× real time" if "realtime_factor_mujoco" in x else None,
                 f"{x['realtime_factor_mujoco_warm']:.1f}× warm" if "realtime_factor_mujoco_warm" in x else None,
-                f"`reproduce --no-video` {x['reproduce_no_video_s']:.1f} s" if "reproduce_no_video_s" in x else None]
+                f"`reproduce --no-video` {x['reproduce_no_video_s']:.1f} s" if "reproduce_no_video_s" in x else None,
+                (f"{x['reproduce_no_video_cpu_s']:.1f} s of CPU" if "reproduce_no_video_cpu_s" in x else None)]
         where = [x.get("commit") or "uncommitted"]
         if x.get("python_loop_ms"):
             where.append(f"Python loop {x['python_loop_ms'][0]:.1f} ms")
