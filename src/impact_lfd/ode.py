@@ -101,7 +101,7 @@ except ImportError:
 from impact_lfd import kinematics
 from impact_lfd.errors import SimulationDiverged
 from impact_lfd.params import Params
-from impact_lfd.state import NQ, NU, Contacts, Plant, State, check_box_force, check_input
+from impact_lfd.state import NQ, NU, Contacts, Plant, State, check_box_force, check_input, clock_times
 
 __all__ = ["EXP_CLIP", "OdePlant", "rhs", "jacobian", "ode_forces", "energy"]
 
@@ -776,12 +776,7 @@ class OdePlant(Plant):
 
     def sample_times(self, t: float, n: int) -> list[float]:
         """:meth:`Plant.sample_times`: :meth:`step` advances its clock by ``sim.dt``."""
-        dt = self.params.sim.dt
-        out = [t]
-        for _ in range(n - 1):
-            t = t + dt
-            out.append(t)
-        return out
+        return clock_times(t, n, self.params.sim.dt)
 
     @property
     def state(self) -> State:

@@ -23,7 +23,7 @@ from impact_lfd.errors import ParameterError, SimulationDiverged
 from impact_lfd.kinematics import R_AB_step, contact_geometry
 from impact_lfd.model import ACTUATOR_NAMES, build_model, dof_adr, qpos_adr
 from impact_lfd.params import Params
-from impact_lfd.state import BOX, NQ, THETA, Contacts, Plant, State, check_box_force, check_input
+from impact_lfd.state import BOX, NQ, THETA, Contacts, Plant, State, check_box_force, check_input, clock_times
 
 _SKIP_VEL = mujoco.mjtStage.mjSTAGE_VEL
 #: the thesis's plane (x, y) in MuJoCo's world 3-D: its x and z
@@ -168,13 +168,7 @@ class MujocoPlant(Plant):
     def sample_times(self, t: float, n: int) -> list[float]:
         """:meth:`Plant.sample_times`: each MuJoCo step adds ``opt.timestep`` to ``d.time`` (``mj_advance``),
         ``sim.mj_substeps`` of them per control period; the same additions on floats."""
-        h, k = float(self.model.opt.timestep), self._substeps
-        out = [t]
-        for _ in range(n - 1):
-            for _ in range(k):
-                t += h
-            out.append(t)
-        return out
+        return clock_times(t, n, float(self.model.opt.timestep), self._substeps)
 
     @property
     def state(self) -> State:

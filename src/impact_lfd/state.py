@@ -155,7 +155,18 @@ class Plant:
 
     def sample_times(self, t: float, n: int) -> list[float] | None:
         """The times of the n samples from t on (t first) as this plant's clock will read them, one
-        control period apart, or None where the plant cannot say. Time-indexed references evaluate
-        ahead at them in batches (:class:`impact_lfd.promp.ScalarEvaluator`): a wrong answer costs
-        time, never a value."""
+        control period apart (:func:`clock_times`), or None where the plant cannot say. Time-indexed
+        references evaluate ahead at them in batches (:class:`impact_lfd.promp.ScalarEvaluator`): a
+        wrong answer costs time, never a value."""
         return None
+
+
+def clock_times(t: float, n: int, h: float, k: int = 1) -> list[float]:
+    """n sample times from t on (t first) of a clock that adds ``h`` to itself ``k`` times per period, on
+    floats: the same bits as the clock's own additions (``Plant.sample_times``)."""
+    out = [t]
+    for _ in range(n - 1):
+        for _ in range(k):
+            t += h
+        out.append(t)
+    return out

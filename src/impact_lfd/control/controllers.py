@@ -149,6 +149,8 @@ class TimeIndexedReference:
 
     def __init__(self, classical, acceleration: str = "zero"):
         self.classical = classical
+        # (q_ref, qd_ref) in one call where the reference offers it (no copies)
+        self._pair = getattr(classical, "ref_pair", None)
         self._lo, self._hi = classical.domain
         self.promp_acceleration = _check_acceleration(acceleration)
 
@@ -171,8 +173,7 @@ class TimeIndexedReference:
 
     def _refs(self, t: float):
         c = self.classical
-        pair = getattr(c, "ref_pair", None)      # one call, no copies, where the reference offers it
-        return pair(t) if pair is not None else (c.q_ref(t), c.qd_ref(t))
+        return self._pair(t) if self._pair is not None else (c.q_ref(t), c.qd_ref(t))
 
     def ee(self, ctx):
         q, qd = self._refs(self._t(ctx.t))
