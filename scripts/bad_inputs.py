@@ -71,6 +71,9 @@ CASES: list[tuple[str, list[str]]] = [
     ("unknown departure", ["ablate", "--seeds", "0..1", "--departures", "gravity", "--out", "{tmp}/a"]),
     ("zero workers", ["ablate", "--seeds", "0..1", "--workers", "0", "--out", "{tmp}/a"]),
     ("detect-eval: empty seed range", ["detect-eval", "--seeds", "3..1", "--out", "{tmp}/e"]),
+    ("detect-eval: resume with other parameters", ["detect-eval", "--seeds", "0..0", "--out", "{tmp}/det"]),
+    ("detect-eval: unknown threshold objective", ["detect-eval", "--seeds", "0..0", "--out", "{tmp}/e",
+                                                 "--set", "detector.observer_learn=bogus"]),
     ("bench output not .json", ["bench", "--out", "{tmp}/b.txt"]),
     ("export-demos: missing file", ["export-demos", "{tmp}/none.npz", "--out", "{tmp}/x.csv"]),
     ("export-demos: output not .csv", ["export-demos", "{tmp}/none.npz", "--out", "{tmp}/x.txt"]),
@@ -116,6 +119,8 @@ def make_files(tmp: Path) -> None:
     (tmp / "cut.npz").write_bytes((tmp / "model_kind.npz").read_bytes()[:60])
     (tmp / "bad.toml").write_text("[controller\nkp = 1\n")
     (tmp / "typo.toml").write_text("[sim]\ndtt = 0.001\n")
+    (tmp / "det").mkdir()
+    (tmp / "det" / "detect_config.json").write_text('{"params": {}}')
     (tmp / "prev").mkdir()
     (tmp / "prev" / "summary.json").write_text("{}")
     head = ",".join(COLUMNS)

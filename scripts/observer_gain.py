@@ -12,8 +12,12 @@ thresholds from the seed's demonstrations with that gain and runs the observer o
 with ``detect-eval``'s noise (the same noise seeds), scored as ``detect-eval`` scores (a detection more than
 ``match_window`` off is missed and false).
 
-The gain is chosen on the held-out seeds only, by the rule ``detect-eval`` picks its best detector with:
-the fewest missed + false events, then the smallest mean timing error. The output has every gain's
+The gain is chosen on the held-out seeds only. First the closed loop: with each gain (at the default hold)
+the noisy observer, with the fixed thresholds, drives each held-out seed's demonstrations, as
+``reproduce --detector observer --sensor-noise`` does, and the gains that lose the fewest of them are
+eligible (a gain that filters so much that a bounce of the grasp reads as contact switches to lifting early,
+and the grasp is lost: the offline scores do not see that). Among them, the rule ``detect-eval`` picks its
+best detector with: the fewest missed + false events, then the smallest mean timing error. The output has every gain's
 scores on both seed sets (per event also how many detections were more than the window early or late),
 the rule, the choice, the package's default (a test checks that they agree), and RS driven online by the
 noisy observer on the first evaluation seed in every scenario at the first gain listed and the chosen one.
@@ -64,9 +68,12 @@ def _logs(seed: int, cache: Path):
     return d
 
 
-def seed_job(seed: int, gains: list[float], cache: str, holds: list[float] = ()) -> dict:
+def seed_job(seed: int, gains: list[float], cache: str, holds: list[float] = (), closed_loop: bool = False) -> dict:
     """Worker: per gain (learned thresholds) and per hold level (the fixed thresholds, the default gain), the
-    (truth, detected) event pairs of every log of one seed, with noise."""
+    (truth, detected) event pairs of every log of one seed, with noise. With ``closed_loop`` (the held-out
+    seeds), also per gain (at the default hold) and per hold level (at the default gain): how many of the
+    seed's demonstrations fail when the noisy observer with the fixed thresholds drives them, as
+    ``reproduce --detector observer --sensor-noise`` does (``demos_failed``)."""
     from impact_lfd.detect_eval import _events, noisy_params
     from impact_lfd.detectors import MomentumObserver, detect_offline, learn_observer_thresholds
     from impact_lfd.executors import pin_blas
@@ -100,12 +107,27 @@ def seed_job(seed: int, gains: list[float], cache: str, holds: list[float] = ())
             truth = _events(lg.events)
             pairs += [(e, truth[e], ev[e]) for e in EVENTS]
         hold[str(k)] = pairs
-    return {"seed": seed, "pairs": out, "hold": hold}
+    row = {"seed": seed, "pairs": out, "hold": hold}
+    if closed_loop:
+        from impact_lfd.demos import generate_demos
+
+        def failed(**change) -> int:
+            p = Params()
+            p = noisy_params(p.replace(detector=p.detector.replace(**change)), seed)
+            return sum(not lg.success for lg in generate_demos(len(demos), seed, p, "mujoco", progress=False,
+                                                               detector="observer"))
+
+        row["demos_failed"] = {str(K): failed(observer_gain_noisy=K) for K in gains}
+        row["hold_demos_failed"] = {str(k): failed(hold_sigmas=k) for k in holds}
+    return row
 
 
 def _scores(rows: list[dict], gains: list[float], window: float, tol: float, field: str = "pairs") -> dict:
     from impact_lfd.detect_eval import _score
     from impact_lfd.log import EVENTS
+    from impact_lfd.params import Params
+
+    closed = "demos_failed" if field == "pairs" else "hold_demos_failed"
 
     out = {}
     for K in gains:
@@ -119,15 +141,20 @@ def _scores(rows: list[dict], gains: list[float], window: float, tol: float, fie
             # which way the detections off by more than the window were off
             s["by_event"][e]["early_beyond_window"] = sum(1 for t, d in ep if None not in (t, d) and d - t < -window)
             s["by_event"][e]["late_beyond_window"] = sum(1 for t, d in ep if None not in (t, d) and d - t > window)
+        failed = [r[closed][str(K)] for r in rows if closed in r]
+        if failed:
+            s["demos_failed"], s["demos"] = sum(failed), len(failed) * Params().demo.n_demos
         out[f"{K:g}"] = s
     return out
 
 
 def choose(scores: dict) -> float:
-    """detect-eval's rule: the fewest missed + false events, then the smallest mean error."""
+    """The fewest demonstrations lost in the closed loop (where measured), then detect-eval's rule: the fewest
+    missed + false events, then the smallest mean error."""
     def key(k):
         s = scores[k]
-        return s["missed"] + s["false"], s["mean_abs_error_s"] if s["mean_abs_error_s"] is not None else math.inf
+        return (s.get("demos_failed", 0), s["missed"] + s["false"],
+                s["mean_abs_error_s"] if s["mean_abs_error_s"] is not None else math.inf)
 
     return float(min(scores, key=key))
 
@@ -158,7 +185,7 @@ def main(argv=None) -> int:
         cache = args.logs or Path(tmp)
         cache.mkdir(parents=True, exist_ok=True)
         with ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn"), initializer=worker_init) as pool:
-            futs = {s: pool.submit(seed_job, s, gains, str(cache), holds) for s in held + ev}
+            futs = {s: pool.submit(seed_job, s, gains, str(cache), holds, s in held) for s in held + ev}
             rows = {s: f.result() for s, f in futs.items()}
     held_scores = _scores([rows[s] for s in held], gains, dp.match_window, dp.tolerance)
     eval_scores = _scores([rows[s] for s in ev], gains, dp.match_window, dp.tolerance)
@@ -183,7 +210,8 @@ def main(argv=None) -> int:
     write_json(args.out, {
         "gains": gains, "noise": {"pos_std_m": dp.eval_noise_pos, "vel_std_mps": dp.eval_noise_vel},
         "match_window_s": dp.match_window, "tolerance_s": dp.tolerance,
-        "rule": "on the held-out seeds: fewest missed + false events, then the smallest mean abs error",
+        "rule": "on the held-out seeds: fewest demonstrations lost with the noisy observer (fixed thresholds) "
+                "driving them, then fewest missed + false events, then the smallest mean abs error",
         "held_out": {"seeds": held, "scores": held_scores}, "eval": {"seeds": ev, "scores": eval_scores},
         "chosen": chosen, "default": dp.observer_gain_noisy, "online_seed": ev[0], "online_noisy": online,
         "hold": hold})

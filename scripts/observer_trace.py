@@ -36,8 +36,12 @@ def main(argv=None) -> None:
     ap.add_argument("--event", required=True, choices=EVENTS)
     ap.add_argument("--disagreements", action="store_true",
                     help="print only the samples where the observer and the reference read the contacts differently")
+    ap.add_argument("--learn", choices=("events", "samples"), default=None,
+                    help="the thresholds' objective (DetectorParams.observer_learn; default: the package's)")
     args = ap.parse_args(argv)
     params = Params()
+    if args.learn:
+        params = params.replace(detector=params.detector.replace(observer_learn=args.learn))
     demos = generate_demos(params.demo.n_demos, args.seed, params, "mujoco", progress=False)
     if args.run.startswith("demo "):
         lg = list(demos)[int(args.run.split()[1])]

@@ -3,7 +3,7 @@
     python scripts/render_readme.py                      # re-render the tables
     python scripts/render_readme.py --check              # exit 1 if the README differs
     python scripts/render_readme.py --from-run DIR --sweeps A.json B.json --ablation ABL/ablation.json \
-        [--detect DET/detect.json]
+        [--detect DET/detect.json] [--detect-samples DET_SAMPLES/detect.json]
         # slim a reproduce run (DIR/summary.json, DIR/validation/validate.json), two seed
         # sweeps (scripts/seed_sweep.py) and an ablation into docs/results/, then re-render
     python scripts/render_readme.py --robustness DEFAULT_DIR TIMING_DIR --scaling BENCH.json
@@ -56,6 +56,8 @@ def main() -> int:
                     help="a finished 'impact-lfd reproduce --ref-acceleration promp' directory")
     ap.add_argument("--as-written", type=Path, help="validate.json of 'impact-lfd validate --variant as_written'")
     ap.add_argument("--detect", type=Path, help="DIR/detect.json of 'impact-lfd detect-eval --seeds 0..19'")
+    ap.add_argument("--detect-samples", type=Path,
+                    help="DIR/detect.json of the same with --set detector.observer_learn=samples")
     ap.add_argument("--robustness", type=Path, nargs=2, metavar=("DEFAULT_DIR", "TIMING_DIR"),
                     help="the output directories of 'impact-lfd sweep --space default' and '--space timing'")
     ap.add_argument("--scaling", type=Path, help="the output of scripts/bench_sweep.py")
@@ -116,6 +118,9 @@ def main() -> int:
         write_json(RESULTS / results.FILES["ablation"], results.slim_ablation(json.loads(args.ablation.read_text())))
     if args.detect:
         write_json(RESULTS / results.FILES["detect"], results.slim_detect(json.loads(args.detect.read_text())))
+    if args.detect_samples:
+        write_json(RESULTS / results.FILES["detect_samples"],
+                   results.slim_detect(json.loads(args.detect_samples.read_text())))
     if args.robustness:
         for key, d in zip(("sweep_default", "sweep_timing"), args.robustness, strict=True):
             write_json(RESULTS / results.FILES[key],

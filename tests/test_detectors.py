@@ -16,6 +16,7 @@ from impact_lfd.detectors import (
     detect_offline,
     learn_jerk_bounds,
     learn_observer_thresholds,
+    pair_rule_events,
 )
 from impact_lfd.errors import InputError
 from impact_lfd.log import DONE, EVENTS, RolloutLog
@@ -231,9 +232,8 @@ def test_observer_tilted_box_held_in_the_air_has_no_support():
 
 
 def test_learned_observer_thresholds_on_seed0(seed0_demos):
-    """Learned from seed 0's labelled demonstrations: above the open-contact floor, and with them every event of
-    those demonstrations is found within the tolerance (measured: at most 1 ms off)."""
-    te, tc = learn_observer_thresholds(seed0_demos, P)
+    """Learned from seed 0's labelled demonstrations, by either objective: above the open-contact floor, and
+    with them every event of those demonstrations is found within the tolerance."""
     floor = [0.0, 0.0]
     for lg in seed0_demos:
         det = MomentumObserver(P, thresholds=(math.inf, math.inf))
@@ -242,13 +242,60 @@ def test_learned_observer_thresholds_on_seed0(seed0_demos):
             det.observe(tk, lg.q[k], lg.qd[k], None, None if k == 0 else lg.u[k - 1])
             if 2 <= k and tk < lg.events["first_ee_contact"] - 2 * DT:
                 floor[0] = max(floor[0], float(np.abs(det.push).max()))
-    assert te >= P.detector.observer_floor_margin * floor[0] and tc > 0
-    for lg in seed0_demos:
-        r = detect_offline(MomentumObserver(P, thresholds=(te, tc)), lg)
-        for e in EVENTS:
-            assert abs(r["events"][e] - lg.events[e]) <= P.detector.tolerance, e
+    learned = {}
+    for objective in ("events", "samples"):
+        p = P.replace(detector=P.detector.replace(observer_learn=objective))
+        te, tc = learned[objective] = learn_observer_thresholds(seed0_demos, p)
+        assert te >= P.detector.observer_floor_margin * floor[0] and tc > 0
+        for lg in seed0_demos:
+            r = detect_offline(MomentumObserver(P, thresholds=(te, tc)), lg)
+            for e in EVENTS:
+                assert abs(r["events"][e] - lg.events[e]) <= P.detector.tolerance, (objective, e)
+    assert learned["events"] != learned["samples"]
     with pytest.raises(InputError, match="no complete impact phases"):
         learn_observer_thresholds([], P)
+
+
+def test_pair_rule_events_are_the_observers_state_machine(seed0_demos):
+    """The vectorised rules the threshold learning scores with give the events of MomentumObserver itself, to
+    the sample, on every seed-0 demonstration and over thresholds from far below to far above the learned ones."""
+    dim = P.controller.delta_im
+    checked = 0
+    for lg in seed0_demos:
+        det = MomentumObserver(P, thresholds=(math.inf, math.inf))
+        n = len(lg)
+        push, corner, over = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2), dtype=bool)
+        for k in range(n):
+            det.observe(float(lg.t[k]), lg.q[k], lg.qd[k], None, None if k == 0 else lg.u[k - 1])
+            push[k], corner[k] = det.push, det.corner_force
+            over[k] = det._corners(lg.q[k])[:, 0] >= P.model.x_shelf
+        t = np.asarray(lg.t, float)
+        for te, tc in ((0.01, 0.01), (0.1, 0.5), (2.0, 3.0), (30.0, 30.0)):
+            ev = detect_offline(MomentumObserver(P, thresholds=(te, tc)), lg)["events"]
+            first, grasp = pair_rule_events(t, push > te, 1, dim)
+            assert (first, grasp) == (ev["first_ee_contact"], ev["grasp_complete"]), (te, tc)
+            if grasp is None:
+                continue
+            start = int(np.searchsorted(t, grasp, side="right"))   # the corner rules start the sample after
+            assert pair_rule_events(t, (corner > tc) & over, start, dim) == \
+                (ev["first_shelf_contact"], ev["placed"]), (te, tc)
+            checked += 1
+    assert checked >= 3 * len(seed0_demos)
+
+
+def test_pair_rule_events_on_a_flicker():
+    """Both on from sample 10, one off for a sample at 30: the Delta_im wait restarts at 31."""
+    t = np.arange(200) * DT
+    on = np.zeros((200, 2), dtype=bool)
+    on[10:, 0] = True
+    on[12:, 1] = True
+    on[30, 1] = False
+    k = int(round(P.controller.delta_im / DT)) + 1          # the first sample more than Delta_im after the start
+    first, done = pair_rule_events(t, on, 0, P.controller.delta_im)
+    assert first == t[10]
+    assert done == t[31 + k] if 31 + k < 200 else done is None
+    assert pair_rule_events(t, on, 0, 10.0) == (t[10], None)
+    assert pair_rule_events(t, np.zeros((200, 2), dtype=bool), 0, 0.01) == (None, None)
 
 
 def test_truth_moves_flags_a_zero_force_flicker(seed0_demos):
@@ -346,9 +393,19 @@ def test_tiny_detect_eval_writes_every_key(tmp_path, monkeypatch):
     for d in js["detectors"].values():
         for b in d["beyond_tolerance"]:
             assert b["error_s"] is None or abs(b["error_s"]) > js["tolerance_s"]
+    assert js["observer_learn"] == "events"
+    orc = js["detectors"]["observer"]["threshold_oracle"]
+    assert orc["events"] == 4 * 3 and orc["beyond_tolerance"] == len(orc["beyond"])
+    runs = [r for row in (json.loads(x) for x in (tmp_path / "detect.jsonl").read_text().splitlines())
+            if row["key"].startswith("seed") for r in row["runs"]]
+    assert len(runs) == 3 and all(0 <= r["observer_oracle_s"][e] < 0.5 for r in runs for e in EVENTS)
     # resumable: a rerun does no job
     monkeypatch.setattr(de, "seed_job", lambda *a: pytest.fail("reran a finished seed"))
     de.detect_eval(tmp_path, [0], params=params, workers=1, scenarios=["nominal"], progress=False)
+    # ... and only with the same parameters
+    other = params.replace(detector=params.detector.replace(observer_learn="samples"))
+    with pytest.raises(InputError, match="other parameters"):
+        de.detect_eval(tmp_path, [0], params=other, workers=1, scenarios=["nominal"], progress=False)
 
 
 def test_stable_reference_scores_only_events_whose_reference_holds():
@@ -389,6 +446,8 @@ def test_bad_damping_impulse_choice_is_a_parameter_error():
 
     with pytest.raises(ParameterError, match="observer_damping_impulse = 'bogus'; use one of auto, position, velocity"):
         P.detector.replace(observer_damping_impulse="bogus")
+    with pytest.raises(ParameterError, match="observer_learn = 'bogus'; use one of events, samples"):
+        P.detector.replace(observer_learn="bogus")
 
 
 def test_the_noisy_observer_gain_is_the_one_chosen_on_held_out_seeds():
@@ -405,10 +464,15 @@ def test_the_noisy_observer_gain_is_the_one_chosen_on_held_out_seeds():
     assert rec["eval"]["seeds"] == list(range(0, 20))
     assert mod.choose(rec["held_out"]["scores"]) == rec["chosen"] == rec["default"]
     assert P.detector.observer_gain_noisy == rec["chosen"]
-    # the rule: fewest missed + false on the held-out seeds, ties by the mean error
-    best = min(rec["held_out"]["scores"].values(), key=lambda s: s["missed"] + s["false"])
+    # the rule: the fewest demonstrations lost in the closed loop on the held-out seeds, then the fewest missed +
+    # false, ties by the mean error
+    scores = rec["held_out"]["scores"].values()
+    assert all("demos_failed" in s and s["demos"] == P.demo.n_demos * len(rec["held_out"]["seeds"]) for s in scores)
+    least = min(s["demos_failed"] for s in scores)
+    eligible = [s for s in scores if s["demos_failed"] == least]
+    best = min(eligible, key=lambda s: s["missed"] + s["false"])
     chosen = rec["held_out"]["scores"][f"{rec['chosen']:g}"]
-    assert chosen["missed"] + chosen["false"] == best["missed"] + best["false"]
+    assert chosen["demos_failed"] == least and chosen["missed"] + chosen["false"] == best["missed"] + best["false"]
     # the hold level of the fixed thresholds, chosen by the same rule on the same held-out seeds
     hold = rec["hold"]
     assert mod.choose(hold["held_out"]) == hold["chosen"] == hold["default"] == P.detector.hold_sigmas
@@ -468,3 +532,21 @@ def test_the_hold_leaves_learned_and_noise_free_thresholds_alone():
         assert (det.hold_ee, det.hold_corner) == (det.thr_ee, det.thr_corner)
     det = MomentumObserver(noisy)
     assert det.hold_ee < det.thr_ee and det.hold_corner < det.thr_corner
+
+
+def test_threshold_oracle_is_each_events_best_threshold(seed0_demos):
+    """Per event, the oracle's least error is the least over its thresholds of what the observer itself
+    detects with that threshold (first_ee_contact and grasp_complete: the end-effector threshold alone
+    decides them), and no more than the error of the learned thresholds on a grid point."""
+    from impact_lfd.detect_eval import ORACLE_THRESHOLDS, threshold_oracle
+
+    lg = seed0_demos[0]
+    orc = threshold_oracle(lg, P)
+    errs = []
+    for thr in ORACLE_THRESHOLDS[::6]:
+        ev = detect_offline(MomentumObserver(P, thresholds=(float(thr), math.inf)), lg)["events"]
+        errs.append([abs(ev[e] - lg.events[e]) if ev[e] is not None else math.inf
+                     for e in ("first_ee_contact", "grasp_complete")])
+    least = np.min(np.array(errs), axis=0)
+    assert orc["first_ee_contact"] <= least[0] + 1e-12 and orc["grasp_complete"] <= least[1] + 1e-12
+    assert all(orc[e] is not None and orc[e] <= P.detector.tolerance for e in EVENTS)

@@ -144,17 +144,27 @@ def test_prose_claims_hold_in_the_committed_results():
     assert ft == sorted(ft) and ft[0] < 0.2 * ft[-1]
     assert all(abs(r["slip_mm"] - rec["default"]["slip_mm"]) < 0.1 for r in rec["other_contact"])
     assert "where impratio, mu, solimp and the\ntorsional friction of condim 4 left it where it was" in readme
-    # the observer_trace example the prose names is one of the events the table lists beyond tolerance
-    examples = re.findall(r"observer_trace\.py --seed (\d+) --run\s+\"([^\"]+)\" --event (\w+)", readme)
+    # the observer_trace examples the prose names are events the tables list beyond tolerance: with the package's
+    # thresholds in detect.json, with --learn samples in detect_samples.json (the objective before)
+    examples = re.findall(r'observer_trace\.py --seed (\d+) --run\s+(?:"([^"]+)"|(\S+)) --event (\w+)'
+                          r'( --learn samples)?', readme)
     assert len(examples) >= 2, "the README names its observer_trace.py examples"
-    off = json.loads((res / "detect.json").read_text())["detectors"]["observer"]["beyond_tolerance"]
-    listed = [(e["seed"], e["run"], e["event"]) for e in off]
-    for seed, run, event in examples:
-        assert (int(seed), run, event) in listed, (seed, run, event)
-    # the missed `placed` events the prose explains: hundreds of ms early, a reference that moves at 2 um
-    far = [e for e in off if abs(e["error_s"]) > 0.1]
-    assert far and all(e["event"] == "placed" and e["error_s"] < 0 and e["truth_moves_at_m"] == 2e-6 for e in far)
-    assert "(its shift at 2 µm in the table)" in readme
+    offs = {rec: json.loads((res / f"{rec}.json").read_text())["detectors"]["observer"]["beyond_tolerance"]
+            for rec in ("detect", "detect_samples")}
+    for seed, quoted, bare, event, samples in examples:
+        listed = [(e["seed"], e["run"], e["event"]) for e in offs["detect_samples" if samples else "detect"]]
+        assert (int(seed), quoted or bare, event) in listed, (seed, quoted or bare, event)
+    flat = " ".join(readme.split())
+    # the `placed` events the prose explains: with the objective before, two came hundreds of ms early, at a
+    # reference that moves at 2 um; with the package's objective none is that far off
+    far = [e for e in offs["detect_samples"] if abs(e["error_s"]) > 0.1]
+    assert len(far) == 2 and all(e["event"] == "placed" and e["error_s"] < 0 and e["truth_moves_at_m"] == 2e-6
+                                 for e in far)
+    assert "two `placed` events came hundreds of milliseconds early" in flat
+    assert not [e for e in offs["detect"] if e["error_s"] is None or abs(e["error_s"]) > 0.1]
+    # "one threshold per run and per event, chosen knowing the reference, leaves almost none of them"
+    orc = json.loads((res / "detect.json").read_text())["detectors"]["observer"]["threshold_oracle"]
+    assert "leaves almost none of them" in flat and orc["beyond_tolerance"] <= len(offs["detect"]) // 5
 
 
 def test_bench_prose_matches_the_committed_bench():

@@ -352,6 +352,7 @@ def build_parser(task: str = "planar") -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory (detect.json, detect.png; rerunning resumes)")
     p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
     p.add_argument("--no-online", action="store_true", help="skip the online RS runs driven by the best detector")
+    _add_params(p)
 
     p = sub.add_parser("export-demos", help="write a demonstrations file as long-format CSV")
     p.add_argument("demos", help="demonstrations .npz written by 'impact-lfd demos' or 'import-demos'")
@@ -624,7 +625,10 @@ def cmd_detect_eval(args) -> int:
     from impact_lfd.detect_eval import detect_eval
 
     seeds = parse_seeds(args.seeds)
-    res = detect_eval(args.out, seeds, workers=args.workers, online=not args.no_online)
+    from impact_lfd.params import Params
+
+    res = detect_eval(args.out, seeds, params=_overridden(Params(), args), workers=args.workers,
+                      online=not args.no_online)
     for name, d in res["detectors"].items():
         for noise, b in (("no noise", d), ("noise", d["noisy"])):
             print(f"{name:>10s} ({noise}): {b['events']} events, missed {b['missed']}, false {b['false']}, "

@@ -123,6 +123,35 @@ def truth_moves(log, params: Params) -> dict[str, float | None]:
     return out
 
 
+#: the thresholds [N] the per-run oracle of the observer tries (``threshold_oracle``)
+ORACLE_THRESHOLDS = np.geomspace(1e-4, 1e2, 121)
+
+
+def threshold_oracle(log, params: Params) -> dict[str, float | None]:
+    """The observer's structural limit on one log without noise: per event, the least |detected - reference|
+    [s] over every threshold of :data:`ORACLE_THRESHOLDS`, each event given the threshold that suits it best
+    (the corner rules started after the reference grasp_complete): up to the grid's spacing, what no
+    threshold per seed, learned or fixed, can beat. None where no threshold gives the event (or the log lacks
+    one)."""
+    from impact_lfd.detectors import MomentumObserver, observer_estimates, pair_rule_events
+
+    det = MomentumObserver(params, thresholds=(math.inf, math.inf))
+    runs, _ = observer_estimates(det, [log], params)
+    out: dict[str, float | None] = {e: None for e in EVENTS}
+    if not runs:
+        return out
+    t, push, corner, over, lg = runs[0]
+    dim = float(params.controller.delta_im)
+    start = int(np.searchsorted(t, lg.events["grasp_complete"] + 1e-9, side="right"))
+    for thr in ORACLE_THRESHOLDS:
+        got = pair_rule_events(t, push > thr, 1, dim) + pair_rule_events(t, (corner > thr) & over, start, dim)
+        for e, g in zip(EVENTS, got, strict=True):
+            if g is not None:
+                err = abs(g - lg.events[e])
+                out[e] = err if out[e] is None else min(out[e], err)
+    return out
+
+
 def _offline(logs, kinds, names, params, demos, seed) -> list[dict]:
     from impact_lfd.detectors import detect_offline
 
@@ -135,6 +164,8 @@ def _offline(logs, kinds, names, params, demos, seed) -> list[dict]:
     for j, (lg, (kind, label)) in enumerate(zip(logs, kinds, strict=True)):
         run = {"kind": kind, "name": label, "truth": _events(lg.events), "first_ee": lg.first_ee,
                "first_corner": lg.first_corner, "truth_moves_m": truth_moves(lg, params), "detected": {}}
+        if "observer" in names:
+            run["observer_oracle_s"] = threshold_oracle(lg, params)
         for name in names:
             run["detected"][name] = {}
             for noise in ("clean", "noisy"):
@@ -257,6 +288,20 @@ def _stable_block(allruns, name: str, shift: float, window: float, tol: float) -
     return out
 
 
+def _oracle_block(allruns, tol: float) -> dict[str, Any]:
+    """The per-run threshold oracle's scores (:func:`threshold_oracle`): over the reference events, how many
+    no threshold brings within ``tol`` (and which), and the largest least error."""
+    best = [(seed, r, e, r["observer_oracle_s"][e]) for seed, r in allruns for e in EVENTS
+            if r["truth"][e] is not None]
+    off = [{"seed": seed, "run": r["name"], "event": e, "least_error_s": v}
+           for seed, r, e, v in best if v is None or v > tol + 1e-9]
+    vals = [v for *_, v in best if v is not None]
+    return {"thresholds": {"n": len(ORACLE_THRESHOLDS), "min_N": float(ORACLE_THRESHOLDS[0]),
+                           "max_N": float(ORACLE_THRESHOLDS[-1])},
+            "events": len(best), "beyond_tolerance": len(off), "never": sum(v is None for *_, v in best),
+            "max_least_error_s": max(vals) if vals else None, "beyond": off}
+
+
 def best_detector(detectors: dict[str, Any]) -> str:
     """Fewest missed + false events without noise, then the smallest mean error."""
     def key(n):
@@ -273,7 +318,7 @@ def summarize(rows: list[dict], seeds: list[int], names: list[str], scenarios: l
     out: dict[str, Any] = {"seeds": seeds, "scenarios": scenarios,
                            "noise": {"pos_std_m": params.detector.eval_noise_pos,
                                      "vel_std_mps": params.detector.eval_noise_vel},
-                           "match_window_s": window,
+                           "match_window_s": window, "observer_learn": params.detector.observer_learn,
                            "runs": {"demos": sum(r["kind"] == "demo" for row in seed_rows for r in row["runs"]),
                                     "rs": sum(r["kind"] == "rs" for row in seed_rows for r in row["runs"])},
                            "errors": [f"seed {r['seed']}: {r['error']}" for r in seed_rows if "error" in r],
@@ -301,6 +346,8 @@ def summarize(rows: list[dict], seeds: list[int], names: list[str], scenarios: l
                  or abs(r["detected"][name]["clean"]["events"][e] - r["truth"][e]) > tol + 1e-9)]
         if allruns and all("truth_moves_m" in r for _, r in allruns):
             d["stable_reference"] = _stable_block(allruns, name, min(params.detector.truth_shifts), window, tol)
+        if name == "observer" and allruns and all("observer_oracle_s" in r for _, r in allruns):
+            d["threshold_oracle"] = _oracle_block(allruns, tol)
         out["detectors"][name] = d
     out["best"] = best_detector(out["detectors"]) if names else None
     for key in ("jerk_bounds", "observer_thresholds"):
@@ -376,6 +423,7 @@ def detect_eval(out_dir, seeds: list[int], params: Params | None = None, workers
     scenarios = list(scenarios or SCENARIOS)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    _check_config(out, params)
     rows_path = out / "detect.jsonl"
     rows = [json.loads(line) for line in rows_path.read_text().splitlines() if line.strip()] \
         if rows_path.exists() else []
@@ -404,5 +452,25 @@ def detect_eval(out_dir, seeds: list[int], params: Params | None = None, workers
     return res
 
 
+def _check_config(out: Path, params: Params) -> None:
+    """``DIR/detect_config.json`` holds the parameters of the rows in ``DIR``: a rerun (which resumes them)
+    must use the same ones."""
+    from impact_lfd.errors import InputError
+    from impact_lfd.io import write_json
+
+    p = out / "detect_config.json"
+    cfg = {"params": params.to_dict()}
+    if p.exists():
+        old = json.loads(p.read_text())
+        if old != json.loads(json.dumps(cfg)):
+            raise InputError(f"{out} holds a detect-eval run with other parameters (detect_config.json); choose "
+                             "another --out, or rerun with the same --params/--set to resume it")
+    elif (out / "detect.jsonl").exists():
+        raise InputError(f"{out} holds detect-eval rows without a detect_config.json (an older run); choose "
+                         "another --out")
+    else:
+        write_json(p, cfg)
+
+
 __all__ = ["best_detector", "contact_events", "detect_eval", "make_detector", "noisy_params", "plot", "summarize",
-           "truth_moves"]
+           "threshold_oracle", "truth_moves"]

@@ -49,7 +49,7 @@ from impact_lfd.errors import InputError  # noqa: E402
 from impact_lfd.log import DONE, EVENTS, FREE, IMPACT1, IMPACT2, LIFT  # noqa: E402
 
 __all__ += ["KinematicDetector", "MomentumObserver", "JerkBound", "learn_jerk_bounds", "learn_observer_thresholds",
-            "detect_offline", "kinematic_names"]
+            "pair_rule_events", "observer_estimates", "detect_offline", "kinematic_names"]
 
 #: relative tolerance on the sampling period a kinematic detector accepts
 _DT_RTOL = 1e-3
@@ -362,8 +362,9 @@ def learn_observer_thresholds(logs, params) -> tuple[float, float]:
     """The ``observer``'s contact thresholds (end effector, corner) [N] from labelled demonstrations.
 
     The demonstrations come with contact labels (their indentations, the
-    thesis's delta > 0 of 4-25..4-28); the observer runs over them seeing only
-    kinematics (with the params' sensor noise, as it will in use):
+    thesis's delta > 0 of 4-25..4-28, and the events those rules give); the
+    observer runs over them seeing only kinematics (with the params' sensor
+    noise, as it will in use):
 
     * floor: the largest |estimate| where the contact is known to be open -- an
       end effector in free motion (before 2 samples ahead of first_ee_contact),
@@ -371,63 +372,158 @@ def learn_observer_thresholds(logs, params) -> tuple[float, float]:
       samples ahead of first_shelf_contact) -- times
       ``DetectorParams.observer_floor_margin``: the residual's model error and
       noise, below which no estimate is evidence of contact;
-    * threshold: the value at or above the floor that misclassifies the fewest
-      samples of the impact phases (from first contact to the event, widened by
-      ``observer_learn_pad`` each side), contact meaning delta > 0 at the
-      sample (an end effector level with its side, a corner over the shelf):
-      a one-feature classifier of the labels the events are defined on. The
-      observer's estimate is the mean force over the sampling period, the label
-      the indentation at its end; where a contact opens or closes within the
-      period the two disagree, and the threshold settles that trade-off from
-      the data.
-    """
-    from impact_lfd.kinematics import ee_alongside
+    * threshold, at or above the floor, by ``DetectorParams.observer_learn``:
 
+      - ``"events"`` (default): the one with which the observer's rules give the
+        demonstrations' labelled events most closely -- the sum over the
+        demonstrations of |detected - labelled| for the two events the threshold
+        decides (first_ee_contact and grasp_complete; first_shelf_contact and
+        placed, the corner rules started after the labelled grasp_complete), each
+        clipped at ``match_window`` (a missed event costs the window), minimised
+        over ``observer_learn_candidates`` thresholds spaced geometrically from
+        the floor to the largest estimate in the demonstrations. Costs within
+        ``observer_learn_slack`` samples per demonstration of the least count as
+        equal (the events lie on the sampling grid), and the threshold is the
+        middle (geometrically) of the widest run of candidates at that cost: the
+        farthest, in ratio, from where the events change;
+      - ``"samples"`` (before): the value that misclassifies the fewest samples of
+        the impact phases (from first contact to the event, widened by
+        ``observer_learn_pad`` each side), contact meaning delta > 0 at the
+        sample: a one-feature classifier of the labels the events are defined on.
+
+      The observer's estimate is the mean force over the sampling period, the
+      label the indentation at its end. Where a contact opens or closes within
+      the period, or a corner's force dips to a fraction of a newton, the two
+      disagree, and the events the rules give are what the threshold is for: the
+      ``"events"`` objective scores them directly (``docs/results/detect.json``
+      and ``detect_samples.json`` score the two on seeds 0-19).
+    """
     det = MomentumObserver(params, thresholds=(math.inf, math.inf))
     dp = params.detector
+    runs, floor = observer_estimates(det, logs, params)
+    if not runs:
+        raise InputError("learn_observer_thresholds: the demonstrations hold no complete impact phases "
+                         "(every event of 4-25..4-28)")
+    floor = [f * float(dp.observer_floor_margin) for f in floor]
+    if dp.observer_learn == "samples":
+        return _thresholds_by_samples(runs, floor, params)
+    return _thresholds_by_events(runs, floor, params)
+
+
+def observer_estimates(det, logs, params):
+    """The observer's estimates over the labelled logs with complete events: [(t, push, corner, over, log)]
+    with (N,), (N, 2) arrays (the first sample's estimates are zeros), and the open-contact floor (ee, corner)."""
     dt = params.sim.dt
-    pad = float(dp.observer_learn_pad)
     floor = [0.0, 0.0]
-    xs: tuple[list, list] = ([], [])
-    ys: tuple[list, list] = ([], [])
+    runs = []
     for lg in logs:
-        det.reset()
         ev = lg.events
         if not all(math.isfinite(ev[e]) for e in EVENTS):
             continue
-        t1 = ev["first_ee_contact"] - 2 * dt
-        g0 = ev["grasp_complete"] + 0.01
-        s1 = ev["first_shelf_contact"] - 2 * dt
-        w1 = (ev["first_ee_contact"] - pad, ev["grasp_complete"] + pad)
-        w2 = (ev["first_shelf_contact"] - pad, ev["placed"] + pad)
-        for n in range(len(lg)):
-            t = float(lg.t[n])
-            det.observe(t, lg.q[n], lg.qd[n], None, None if n == 0 else lg.u[n - 1])
-            if n < 2:
-                continue
-            over = det._corners(lg.q[n])[:, 0] >= det.mp.x_shelf
-            if t < t1:
-                floor[0] = max(floor[0], float(np.abs(det.push).max()))
-            elif g0 < t < s1 and over.any():
-                floor[1] = max(floor[1], float(np.abs(det.corner_force[over]).max()))
-            if w1[0] <= t <= w1[1]:
-                al = ee_alongside(lg.q[n], det.mp)
-                for j in range(2):
-                    xs[0].append(det.push[j])
-                    ys[0].append(bool(lg.delta[n, j] > 0 and al[j]))
-            if w2[0] <= t <= w2[1]:
-                for j in range(2):
-                    if over[j]:
-                        xs[1].append(det.corner_force[j])
-                        ys[1].append(bool(lg.delta[n, 2 + j] > 0))
-            if t > w2[1]:
-                break
+        det.reset()
+        n = len(lg)
+        push, corner, over = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2), dtype=bool)
+        for k in range(n):
+            det.observe(float(lg.t[k]), lg.q[k], lg.qd[k], None, None if k == 0 else lg.u[k - 1])
+            push[k], corner[k] = det.push, det.corner_force
+            over[k] = det._corners(lg.q[k])[:, 0] >= det.mp.x_shelf
+        t = np.asarray(lg.t, dtype=float)
+        live = np.arange(n) >= 2
+        free = live & (t < ev["first_ee_contact"] - 2 * dt)
+        lift = live & (t > ev["grasp_complete"] + 0.01) & (t < ev["first_shelf_contact"] - 2 * dt)
+        if free.any():
+            floor[0] = max(floor[0], float(np.abs(push[free]).max()))
+        c = np.abs(corner[lift])[over[lift]]
+        if c.size:
+            floor[1] = max(floor[1], float(c.max()))
+        runs.append((t, push, corner, over, lg))
+    return runs, floor
+
+
+def pair_rule_events(t, on, start: int, delta_im: float) -> tuple[float | None, float | None]:
+    """The rules 4-25/4-26 (or 4-27/4-28) of :class:`MomentumObserver` on (N, 2) contact estimates ``on``,
+    from sample ``start``: (the first sample with either on, the first sample at which both have been on
+    continuously for more than Delta_im since the start of their run, the run starting at or after the
+    first), as times; None where the rule never fires. The same events as the observer's state machine
+    (a test holds them equal)."""
+    anyon = on[start:].any(axis=1)
+    if not anyon.any():
+        return None, None
+    i0 = start + int(np.argmax(anyon))
+    both = on[i0:].all(axis=1)
+    if not both.any():
+        return float(t[i0]), None
+    edge = np.diff(np.concatenate([[False], both, [False]]).astype(np.int8))
+    starts, ends = np.flatnonzero(edge == 1) + i0, np.flatnonzero(edge == -1) + i0
+    done = np.searchsorted(t, t[starts] + delta_im + _T_TOL, side="right")
+    ok = done < ends
+    return float(t[i0]), (float(t[done[np.argmax(ok)]]) if ok.any() else None)
+
+
+def _event_cost(runs, k: int, thr: float, params) -> float:
+    """Sum over the runs of the clipped |detected - labelled| of the two events threshold ``k`` (0: end
+    effectors, 1: corners) decides, with threshold ``thr``."""
+    w = float(params.detector.match_window)
+    dim = float(params.controller.delta_im)
+    names = ("first_ee_contact", "grasp_complete") if k == 0 else ("first_shelf_contact", "placed")
+    cost = 0.0
+    for t, push, corner, over, lg in runs:
+        if k == 0:
+            got = pair_rule_events(t, push > thr, 1, dim)
+        else:
+            start = int(np.searchsorted(t, lg.events["grasp_complete"] + _T_TOL, side="right"))
+            got = pair_rule_events(t, (corner > thr) & over, start, dim)
+        for e, g in zip(names, got, strict=True):
+            cost += w if g is None else min(w, abs(g - lg.events[e]))
+    return cost
+
+
+def _thresholds_by_events(runs, floor, params) -> tuple[float, float]:
+    out = []
+    n = int(params.detector.observer_learn_candidates)
+    for k in range(2):
+        x = np.concatenate([(r[1] if k == 0 else np.where(r[3], r[2], 0.0)).ravel() for r in runs])
+        lo = max(floor[k], 1e-6)
+        hi = max(float(x.max()), 2.0 * lo)
+        cand = np.geomspace(lo, hi, n)
+        cost = np.array([_event_cost(runs, k, float(c), params) for c in cand])
+        # events come on the sampling grid: costs within `slack` samples per demonstration of the least are ties
+        slack = float(params.detector.observer_learn_slack) * len(runs) * float(params.sim.dt)
+        best = cost <= cost.min() + slack + 1e-12
+        edge = np.diff(np.concatenate([[False], best, [False]]).astype(np.int8))
+        s, e = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
+        j = int(np.argmax(e - s))
+        out.append(float(cand[(s[j] + e[j] - 1) // 2]))
+    return out[0], out[1]
+
+
+def _thresholds_by_samples(runs, floor, params) -> tuple[float, float]:
+    from impact_lfd.kinematics import ee_alongside
+
+    mp = params.model
+    pad = float(params.detector.observer_learn_pad)
+    xs: tuple[list, list] = ([], [])
+    ys: tuple[list, list] = ([], [])
+    for t, push, corner, over, lg in runs:
+        ev = lg.events
+        w1 = (t >= ev["first_ee_contact"] - pad) & (t <= ev["grasp_complete"] + pad)
+        w2 = (t >= ev["first_shelf_contact"] - pad) & (t <= ev["placed"] + pad)
+        w1[:2] = w2[:2] = False
+        for n in np.flatnonzero(w1):
+            al = ee_alongside(lg.q[n], mp)
+            for j in range(2):
+                xs[0].append(push[n, j])
+                ys[0].append(bool(lg.delta[n, j] > 0 and al[j]))
+        for n in np.flatnonzero(w2):
+            for j in range(2):
+                if over[n, j]:
+                    xs[1].append(corner[n, j])
+                    ys[1].append(bool(lg.delta[n, 2 + j] > 0))
     if not xs[0] or not xs[1]:
-        raise InputError("learn_observer_thresholds: the demonstrations hold no complete impact phases "
-                         "(every event of 4-25..4-28)")
+        raise InputError("learn_observer_thresholds: the demonstrations hold no impact-phase samples to classify")
     out = []
     for k in range(2):
-        f = floor[k] * float(dp.observer_floor_margin)
+        f = floor[k]
         x, y = np.array(xs[k]), np.array(ys[k], dtype=bool)
         cand = np.unique(np.concatenate([[f], x[x > f]]))
         xp, xn = np.sort(x[y]), np.sort(x[~y])

@@ -28,6 +28,8 @@ from impact_lfd.errors import ParameterError
 LOOP_POINTS = ("grasp", "current")
 #: how the momentum observer takes the slide damping's impulse (DetectorParams.observer_damping_impulse)
 DAMPING_IMPULSES = ("auto", "position", "velocity")
+#: what a learned observer threshold optimises (DetectorParams.observer_learn)
+OBSERVER_OBJECTIVES = ("events", "samples")
 
 # --------------------------------------------------------------------------
 # validation helpers
@@ -517,9 +519,21 @@ class DetectorParams(_Validated):
         observer_floor_margin: a learned observer threshold is at least this
             times the largest estimate the demonstrations show where the contact is
             known to be open (free motion, lifting over the shelf).
+        observer_learn: what a learned observer threshold optimises
+            (:func:`impact_lfd.detectors.learn_observer_thresholds`): ``"events"`` --
+            the agreement of the observer's events with the demonstrations' labelled
+            events; ``"samples"`` -- the classification of the impact phases'
+            samples as in contact or not (the objective before; kept for comparison).
+        observer_learn_candidates: how many thresholds, spaced geometrically from
+            the floor to the largest estimate, the ``"events"`` objective tries.
+        observer_learn_slack: the ``"events"`` objective takes every threshold whose
+            summed timing error is within this many samples per demonstration of
+            the least as equally good, and chooses the middle of the widest run of
+            them (the demonstrations' events lie on the sampling grid: a sample of
+            difference is not evidence).
         observer_learn_pad: the impact-phase samples a learned observer threshold
-            classifies run from this before the phase's first contact to this after
-            its end event [s].
+            classifies (``observer_learn = "samples"``) run from this before the
+            phase's first contact to this after its end event [s].
         jerk_margin: the jerk bound is the largest jerk of the demonstrations'
             free motion (end effectors) and lifting over the shelf (box corners)
             times this margin.
@@ -549,6 +563,9 @@ class DetectorParams(_Validated):
     noise_sigmas: float = 4.0
     hold_sigmas: float = 2.0
     observer_floor_margin: float = 1.5
+    observer_learn: str = "events"
+    observer_learn_candidates: int = 96
+    observer_learn_slack: float = 1.0
     observer_learn_pad: float = 0.005
     jerk_margin: float = 1.5
     jerk_bound_ee: float = 2.0e3
@@ -563,15 +580,19 @@ class DetectorParams(_Validated):
     match_window: float = 0.05
 
     _positive = ("observer_gain", "observer_gain_noisy", "ee_force_threshold", "shelf_force_threshold", "jerk_margin",
-                 "jerk_bound_ee", "observer_floor_margin",
+                 "jerk_bound_ee", "observer_floor_margin", "observer_learn_candidates",
                  "jerk_bound_corner", "match_window", "tolerance")
     _nonneg = ("noise_sigmas", "hold_sigmas", "sensor_noise_pos", "sensor_noise_vel", "sensor_noise_seed",
-               "eval_noise_pos", "eval_noise_vel", "observer_learn_pad")
+               "eval_noise_pos", "eval_noise_vel", "observer_learn_pad",
+               "observer_learn_slack")
 
     def validate(self) -> None:
         if self.observer_damping_impulse not in DAMPING_IMPULSES:
             raise ParameterError(f"DetectorParams.observer_damping_impulse = {self.observer_damping_impulse!r}; "
                                  f"use one of {', '.join(DAMPING_IMPULSES)}")
+        if self.observer_learn not in OBSERVER_OBJECTIVES:
+            raise ParameterError(f"DetectorParams.observer_learn = {self.observer_learn!r}; "
+                                 f"use one of {', '.join(OBSERVER_OBJECTIVES)}")
 
 
 @dataclass(frozen=True)

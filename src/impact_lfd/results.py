@@ -38,6 +38,8 @@ FILES = {
     "bench": "bench.json",                   # impact-lfd bench --out docs/results/bench.json (full, quiet machine)
     "bench_ab": "bench_ab.json",             # python scripts/bench_ab.py --base COMMIT (interleaved A/B)
     "detect": "detect.json",                 # slim detect.json of impact-lfd detect-eval --seeds 0..19
+    # the same with --set detector.observer_learn=samples (the observer's thresholds by the objective before)
+    "detect_samples": "detect_samples.json",
     "main_job": "main_job.json",             # the wall times of a fresh `impact-lfd reproduce` (with videos)
     "promp_acceleration": "reproduce_seed0_promp.json",  # slim summary of reproduce --ref-acceleration promp
     "loop_point": "loop_point.json",         # python scripts/loop_point_contact.py --seeds 10
@@ -552,6 +554,31 @@ def detect(d: dict[str, Any]) -> str:
                  f"that do not (an extra figure, not the target, which is the overall max above): `{best}` "
                  f"without noise misses {st['missed']}, mean abs error {ms(st['mean_abs_error_s'])} ms, max "
                  f"{ms(st['max_abs_error_s'])} ms.\n")
+    orc = r["detectors"].get("observer", {}).get("threshold_oracle")
+    if orc:
+        th_ = orc["thresholds"]
+        text += (f"\nThe limit of a threshold on the observer's estimates: choosing it per run and per event with "
+                 f"the reference known (an oracle over {th_['n']} thresholds, {th_['min_N']:g}–{th_['max_N']:g} N), "
+                 f"{orc['beyond_tolerance']} of the {orc['events']} events "
+                 f"{'stays' if orc['beyond_tolerance'] == 1 else 'stay'} more than {tol * 1e3:g} ms off "
+                 f"(the largest least error {ms(orc['max_least_error_s'])} ms"
+                 + (f"; {orc['never']} never detected" if orc["never"] else "") + ").\n")
+    old = d.get("detect_samples")
+    if old and best in old.get("detectors", {}):
+        a, b = r["detectors"][best], old["detectors"][best]
+
+        def nb(x):
+            return len(x) if isinstance(x, list) else x
+
+        text += (f"\nThe thresholds by the objective before (`--set detector.observer_learn=samples`, "
+                 f"`detect_samples.json`) against now (`{r.get('observer_learn', 'events')}`), `{best}` without "
+                 f"noise: missed {b['missed']} → {a['missed']}, false {b['false']} → {a['false']}, mean abs error "
+                 f"{ms(b['mean_abs_error_s'])} → {ms(a['mean_abs_error_s'])} ms, max {ms(b['max_abs_error_s'])} → "
+                 f"{ms(a['max_abs_error_s'])} ms, events more than {tol * 1e3:g} ms off {nb(b['beyond_tolerance'])} "
+                 f"→ {nb(a['beyond_tolerance'])}; with noise: missed {b['noisy']['missed']} → {a['noisy']['missed']}, "
+                 f"false {b['noisy']['false']} → {a['noisy']['false']}, mean {ms(b['noisy']['mean_abs_error_s'])} → "
+                 f"{ms(a['noisy']['mean_abs_error_s'])} ms, max {ms(b['noisy']['max_abs_error_s'])} → "
+                 f"{ms(a['noisy']['max_abs_error_s'])} ms.\n")
     o = r.get("online")
     if o:
         fails = [f"`{sc}` ({v['noisy']['failure']})" for sc, v in o["runs"].items() if not v["noisy"]["success"]]
@@ -842,8 +869,7 @@ def observer_gain(d: dict[str, Any]) -> str:
     ho, ev = g["held_out"]["seeds"], g["eval"]["seeds"]
     n = g["noise"]
     events = g["eval"]["scores"][f"{g['chosen']:g}"]["events"]
-    return _table(["gain K [1/s]", "held out: missed", "false", "mean [ms]", "max [ms]", "evaluation: missed", "false",
-                   "mean [ms]", "max [ms]"], rows) + (
+    return _table(_held_eval_head("gain K [1/s]", g["held_out"]["scores"]), rows) + (
         f"\nHeld-out seeds {ho[0]}–{ho[-1]}, evaluation seeds {ev[0]}–{ev[-1]} (`detect-eval`'s), "
         f"{events} reference events each; noise std "
         f"{n['pos_std_m'] * 1e3:g} mm on positions, {n['vel_std_mps'] * 1e3:g} mm/s on velocities; chosen "
@@ -857,8 +883,7 @@ def observer_hold(d: dict[str, Any]) -> str:
     rows = [_held_eval_row(f"{x:g}" + (" (chosen)" if x == g["chosen"] else (" (no hold)" if x >= g["noise_sigmas"]
                                                                               else "")),
                            g["held_out"][f"{x:g}"], g["eval"][f"{x:g}"]) for x in g["levels"]]
-    return _table(["hold_sigmas", "held out: missed", "false", "mean [ms]", "max [ms]", "evaluation: missed", "false",
-                   "mean [ms]", "max [ms]"], rows) + (
+    return _table(_held_eval_head("hold_sigmas", g["held_out"]), rows) + (
         f"\nThe fixed thresholds at the default gain ({g['gain']:g} 1/s), raised by `noise_sigmas` = "
         f"{g['noise_sigmas']:g} standard deviations to start a contact; the same seeds, noise and rule as the gain: "
         f"`hold_sigmas` = {g['chosen']:g} (the default).\n")
@@ -933,10 +958,23 @@ def detector_pipeline(d: dict[str, Any]) -> str:
 
 
 def _held_eval_row(label: str, h: dict[str, Any], e: dict[str, Any]) -> list[str]:
-    """One row of a held-out / evaluation table: missed, false, mean and max [ms] on each seed set."""
-    return [label] + [x for s in (h, e) for x in (str(s["missed"]), str(s["false"]),
-                                                  _f(_s_to_ms(s["mean_abs_error_s"]), ".2f"),
-                                                  _f(_s_to_ms(s["max_abs_error_s"]), ".0f"))]
+    """One row of a held-out / evaluation table: (on the held-out seeds, the demonstrations lost in the closed
+    loop, where measured) missed, false, mean and max [ms] on each seed set."""
+    def cells(s, top=True):
+        return [str(s["missed"]), str(s["false"]), _f(_s_to_ms(s["mean_abs_error_s"]), ".2f")] + \
+            ([_f(_s_to_ms(s["max_abs_error_s"]), ".0f")] if top else [])
+
+    if "demos_failed" in h:       # nine columns at most: the held-out max makes room (it stays in the JSON)
+        return [label, f"{h['demos_failed']} of {h['demos']}"] + cells(h, False) + cells(e)
+    return [label] + cells(h) + cells(e)
+
+
+def _held_eval_head(first: str, scores: dict[str, Any]) -> list[str]:
+    if all("demos_failed" in s for s in scores.values()):
+        return [first, "held out: demos lost", "missed", "false", "mean [ms]", "evaluation: missed", "false",
+                "mean [ms]", "max [ms]"]
+    return [first, "held out: missed", "false", "mean [ms]", "max [ms]", "evaluation: missed", "false",
+            "mean [ms]", "max [ms]"]
 
 
 def _s_to_ms(x):
