@@ -16,6 +16,7 @@ from impact_lfd.detectors import (
     detect_offline,
     learn_jerk_bounds,
     learn_observer_thresholds,
+    observer_estimates,
     pair_rule_events,
 )
 from impact_lfd.errors import InputError
@@ -261,15 +262,9 @@ def test_pair_rule_events_are_the_observers_state_machine(seed0_demos):
     the sample, on every seed-0 demonstration and over thresholds from far below to far above the learned ones."""
     dim = P.controller.delta_im
     checked = 0
-    for lg in seed0_demos:
-        det = MomentumObserver(P, thresholds=(math.inf, math.inf))
-        n = len(lg)
-        push, corner, over = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2), dtype=bool)
-        for k in range(n):
-            det.observe(float(lg.t[k]), lg.q[k], lg.qd[k], None, None if k == 0 else lg.u[k - 1])
-            push[k], corner[k] = det.push, det.corner_force
-            over[k] = det._corners(lg.q[k])[:, 0] >= P.model.x_shelf
-        t = np.asarray(lg.t, float)
+    runs, _ = observer_estimates(MomentumObserver(P, thresholds=(math.inf, math.inf)), seed0_demos, P)
+    assert len(runs) == len(seed0_demos)
+    for t, push, corner, over, lg in runs:
         for te, tc in ((0.01, 0.01), (0.1, 0.5), (2.0, 3.0), (30.0, 30.0)):
             ev = detect_offline(MomentumObserver(P, thresholds=(te, tc)), lg)["events"]
             first, grasp = pair_rule_events(t, push > te, 1, dim)
