@@ -155,16 +155,38 @@ def test_prose_claims_hold_in_the_committed_results():
         listed = [(e["seed"], e["run"], e["event"]) for e in offs["detect_samples" if samples else "detect"]]
         assert (int(seed), quoted or bare, event) in listed, (seed, quoted or bare, event)
     flat = " ".join(readme.split())
-    # the `placed` events the prose explains: with the objective before, two came hundreds of ms early, at a
-    # reference that moves at 2 um; with the package's objective none is that far off
+    # the `placed` events the prose explains: with the objective before, three came hundreds of ms early, at a
+    # reference that moves under a few um; with the package's objective none is that far off
     far = [e for e in offs["detect_samples"] if abs(e["error_s"]) > 0.1]
-    assert len(far) == 2 and all(e["event"] == "placed" and e["error_s"] < 0 and e["truth_moves_at_m"] == 2e-6
+    assert len(far) == 3 and all(e["event"] == "placed" and e["error_s"] < 0 and e["truth_moves_at_m"] <= 5e-6
                                  for e in far)
-    assert "two `placed` events came hundreds of milliseconds early" in flat
+    assert "three `placed` events came hundreds of milliseconds early" in flat
+    assert "In one cycle the lift-off is a few micrometres" in flat
     assert not [e for e in offs["detect"] if e["error_s"] is None or abs(e["error_s"]) > 0.1]
     # "one threshold per run and per event, chosen knowing the reference, leaves almost none of them"
     orc = json.loads((res / "detect.json").read_text())["detectors"]["observer"]["threshold_oracle"]
     assert "leaves almost none of them" in flat and orc["beyond_tolerance"] <= len(offs["detect"]) // 5
+
+
+def test_observer_estimator_prose_matches_its_record():
+    """The README says the one-step residual's leak was the whole of the `grasp_complete` errors beyond the
+    tolerance, that the mean pose takes the rest of the error out of the box in the air, and that the last
+    formulation is the current observer (its scores are detect-eval's)."""
+    import json
+
+    flat = " ".join((ROOT / "README.md").read_text().split())
+    res = ROOT / "docs" / "results"
+    v = json.loads((res / "observer_estimator.json").read_text())["variants"]
+    assert list(v) == ["before", "one_step", "friction_split", "overlap_middle", "mean_pose"]
+    assert "It was the whole of the `grasp_complete` errors beyond the tolerance" in flat
+    assert v["before"]["by_event_beyond"]["grasp_complete"] > 0
+    assert all(x["by_event_beyond"]["grasp_complete"] == 0 for k, x in v.items() if k != "before")
+    assert "The period's mean pose takes the rest of the error out of the box in the air" in flat
+    air = [x["zero_force_N"]["corner_in_air"]["max"] for x in v.values()]
+    assert air[-1] < 0.5 * min(air[:-1])
+    det = json.loads((res / "detect.json").read_text())["detectors"]["observer"]
+    assert v["mean_pose"]["beyond_tolerance"] == len(det["beyond_tolerance"])
+    assert abs(v["mean_pose"]["max_abs_error_s"] - det["max_abs_error_s"]) < 1e-9
 
 
 def test_bench_prose_matches_the_committed_bench():

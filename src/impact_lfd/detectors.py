@@ -197,11 +197,22 @@ class MomentumObserver(KinematicDetector):
     The box: with the camera's box twist, the same residual on the box's
     momentum, m_b a_b - m_b g + r_1 + r_2 (the end effectors push on the box with
     -r_j, at their contact points p_j on the box's sides, :meth:`contact_points`)
-    and I_b thetadd_b + sum_j (p_j - c) x r_j, estimates the wrench of the support.
-    Split into vertical forces at the two bottom corners (two equations, force
-    and moment about the centre, friction moment taken at the corners' mean
-    height), a corner over the shelf is supported when its force exceeds the
-    corner threshold.
+    and I_b thetadd_b + sum_j (p_j - c) x r_j, estimates the wrench (f_x, f_y,
+    tau) of the support. The moment arms are taken at the period's mean pose,
+    (q[n-1] + q[n]) / 2, since the residual is the period's mean force (at the
+    end pose, the box's rotation within the period put a couple of up to ~0.005
+    N m into the balance of a box in free flight). It is split into vertical forces
+    n_3, n_4 at the two bottom corners' contact points (:meth:`support_points`)
+    with their horizontal (friction) forces taken in proportion, f_x,j = f_x n_j /
+    f_y (the ratio clipped at the friction coefficient mu_w), two linear equations:
+
+        n_3 + n_4 = f_y,    sum_j n_j (r_x,j - r_y,j f_x / f_y) = tau,
+
+    exact whenever one corner carries the support, which is when the split
+    decides an event (taking the friction at the corners' mean height instead
+    put ~0.1 % of a landed corner's force on the corner still in the air). A
+    corner over the shelf is supported when its force exceeds the corner
+    threshold.
 
     Events: the rules of the contact detector (4-25..4-28) on these estimates:
     first_ee_contact when either push crosses its threshold; grasp_complete
@@ -229,6 +240,7 @@ class MomentumObserver(KinematicDetector):
         self.alpha = K * dt / (1.0 + K * dt)
         mode = self.dp.observer_damping_impulse
         self.damping_impulse = ("velocity" if self.noise[0] > 0 else "position") if mode == "auto" else mode
+        self.depth = float(self.dp.observer_contact_depth)
         if thresholds is not None:
             self.thr_ee, self.thr_corner = (float(x) for x in thresholds)
             # learned thresholds: a contact is on above them, whether it was on before or not
@@ -254,6 +266,7 @@ class MomentumObserver(KinematicDetector):
     def _reset_state(self) -> None:
         self.r_ee = np.zeros(4)
         self.r_box = np.zeros(3)
+        self._q_mean = None
         self.push = np.zeros(2)
         self.corner_force = np.zeros(2)
         self._pair = _PairRule(self.delta_im)
@@ -264,6 +277,7 @@ class MomentumObserver(KinematicDetector):
         """Update and return (r_ee (4,), r_box (3,)) from one sample (first sample: zeros)."""
         if self._prev is None or u is None:
             self._prev = (q, qd)
+            self._q_mean = q
             return self.r_ee, self.r_box
         q0, qd0 = self._prev
         self._prev = (q, qd)
@@ -275,57 +289,93 @@ class MomentumObserver(KinematicDetector):
             impulse = 0.5 * dt * (v0 + v)                       # trapezoidal rule
         f_ee = self.m * (v - v0) / dt - u - self.mg + self.D * impulse / dt
         self.r_ee += a * (f_ee - self.r_ee)
-        # box: support wrench = m_b a_b - m_b g + sum_j f_ext,j (about the box centre)
+        # box: support wrench = m_b a_b - m_b g + sum_j f_ext,j (about the box centre), the moment arms at the
+        # period's mean pose
+        qm = self.moment_pose(q0, q)
+        self._q_mean = qm
         ab = (qd[0:3] - qd0[0:3]) / dt
-        c = q[0:2]
+        c = qm[0:2]
         f1, f2 = f_ee[0:2], f_ee[2:4]
         fx = mp.m_b * ab[0] + f1[0] + f2[0]
         fy = mp.m_b * ab[1] + mp.m_b * mp.g + f1[1] + f2[1]
         # the end effectors act on the box at their contact points on its sides
-        p1, p2 = self.contact_points(q)
+        p1, p2 = self.contact_points(qm)
         tau = mp.I_b * ab[2] + _cross(p1 - c, f1) + _cross(p2 - c, f2)
         self.r_box += a * (np.array([fx, fy, tau]) - self.r_box)
         return self.r_ee, self.r_box
 
+    def moment_pose(self, q0, q):
+        """The pose at which the period (n-1, n]'s moment arms are taken: its mean, (q[n-1] + q[n]) / 2."""
+        return 0.5 * (q0 + q)
+
     def contact_points(self, q) -> tuple[np.ndarray, np.ndarray]:
-        """Where each end effector's sphere touches its box side, (2,) each [m].
+        """Where each end effector's force acts on its box side, (2,) each [m].
 
         q_j is the sphere's tip facing the box along the world x axis (the
         joint point of 4-6, 4-7: the end effectors translate on their x/y
-        slides and do not rotate), its centre c_j = q_j -+ r e_x (r =
-        ``ee_radius``). A sphere touches a face at the foot of the face's
-        normal through its centre, p_j = c_j +- r n (n the box's x axis):
+        slides and do not rotate), its centre C_j = q_j -+ r e_x (r =
+        ``ee_radius``). A sphere touches a face along the face's normal through
+        its centre (n the box's x axis); it overlaps the face by
 
-            p_1 = q_1 + r (n - e_x),    p_2 = q_2 - r (n - e_x).
+            o_1 = r + w_b / 2 + (C_1 - c) . n,    o_2 = r + w_b / 2 - (C_2 - c) . n
 
-        With the box level, p_j = q_j; tilted by theta, p_j is r sin(theta)
+        (c the box centre; contact where o_j > 0), and the force acts at the
+        depth rho o_j of that overlap (rho = ``DetectorParams.observer_contact_depth``:
+        MuJoCo's contact point is the middle, rho = 1/2; the thesis's model (4-1)
+        takes the deepest point, rho = 1):
+
+            p_1 = C_1 + (r - (1 - rho) o_1^+) n,    p_2 = C_2 - (r - (1 - rho) o_2^+) n.
+
+        Level and touching, p_j = q_j; tilted by theta, p_j is r sin(theta)
         above/below q_j, so that taking the force at q_j would put a moment of
         about r theta (lambda_N1 + lambda_N2) into the box balance that is no
-        support (5 N/rad of corner force at the grasp's ~50 N).
+        support (5 N/rad of corner force at the grasp's ~50 N); and the grasp's
+        friction (~5 N each) at the deepest point instead of MuJoCo's is a couple
+        of ~1e-3 N m at a 0.4 mm overlap.
         """
+        mp, r = self.mp, self.mp.ee_radius
         th = q[2]
-        d = self.mp.ee_radius * np.array([math.cos(th) - 1.0, math.sin(th)])
-        return q[3:5] + d, q[5:7] - d
+        n = np.array([math.cos(th), math.sin(th)])
+        c = q[0:2]
+        C1, C2 = q[3:5] - (r, 0.0), q[5:7] + (r, 0.0)
+        o1 = r + mp.w_b / 2 + float((C1 - c) @ n)
+        o2 = r + mp.w_b / 2 - float((C2 - c) @ n)
+        k = 1.0 - self.depth
+        return C1 + (r - k * max(o1, 0.0)) * n, C2 - (r - k * max(o2, 0.0)) * n
+
+    def support_points(self, q) -> np.ndarray:
+        """Where the support's forces act on the two bottom corners, rows (2, 2) [m]: each corner p_3, p_4
+        (4-9, 4-10) raised by (1 - rho) of its overlap with the surface under it (the shelf where it is over it,
+        x >= x_shelf, the floor otherwise), rho = ``DetectorParams.observer_contact_depth``."""
+        mp = self.mp
+        p = self._corners(q).copy()
+        surface = np.where(p[:, 0] >= mp.x_shelf, mp.y_shelf, 0.0)
+        p[:, 1] += (1.0 - self.depth) * np.maximum(surface - p[:, 1], 0.0)
+        return p
 
     def estimates(self, q, qd, u) -> tuple[np.ndarray, np.ndarray]:
         """Update the residuals with one sample; return (push (2,), corner_force (2,)) [N]."""
         r, rb = self.residuals(q, qd, u)
-        th = q[2]
+        qm = q if self._q_mean is None else self._q_mean
+        th = qm[2]
         nx = np.array([math.cos(th), math.sin(th)])
         # the box pushes end effector 1 along -x_B, end effector 2 along +x_B
         self.push = np.array([-float(r[0:2] @ nx), float(r[2:4] @ nx)])
-        corners = self._corners(q)
-        xb, yb = q[0], q[1]
-        rx = corners[:, 0] - xb
-        ry = float(corners[:, 1].mean() - yb)
-        fy, fx, tau = rb[1], rb[0], rb[2]
-        # moment of the vertical corner forces: sum rx_j n_j = tau + ry * fx
-        m_v = tau + ry * fx
-        span = rx[1] - rx[0]
-        n4 = (m_v - rx[0] * fy) / span if abs(span) > 1e-9 else fy / 2
-        n3 = fy - n4
-        self.corner_force = np.array([n3, n4])
+        self.corner_force = self.split_support(qm, rb)
         return self.push, self.corner_force
+
+    def split_support(self, q, wrench) -> np.ndarray:
+        """The support wrench (f_x, f_y, tau) about the box centre split into the vertical forces (n_3, n_4) [N]
+        at the corners' :meth:`support_points`, each corner's friction in proportion to its normal force:
+        n_3 + n_4 = f_y, sum_j n_j (r_x,j - r_y,j f_x / f_y) = tau (f_x / f_y clipped at mu_w)."""
+        pts = self.support_points(q)
+        rx, ry = pts[:, 0] - q[0], pts[:, 1] - q[1]
+        fx, fy, tau = (float(x) for x in wrench)
+        mu = self.mp.mu_w
+        ratio = min(max(fx / fy, -mu), mu) if abs(fy) > 1e-12 else 0.0
+        a3, a4 = rx[0] - ry[0] * ratio, rx[1] - ry[1] * ratio
+        n4 = (tau - a3 * fy) / (a4 - a3) if abs(a4 - a3) > 1e-9 else fy / 2
+        return np.array([fy - n4, n4])
 
     def _corners(self, q):
         from impact_lfd.kinematics import corners_world
@@ -358,7 +408,7 @@ class MomentumObserver(KinematicDetector):
                 self._enter(DONE, "placed", t)
 
 
-def learn_observer_thresholds(logs, params) -> tuple[float, float]:
+def learn_observer_thresholds(logs, params, observer=None) -> tuple[float, float]:
     """The ``observer``'s contact thresholds (end effector, corner) [N] from labelled demonstrations.
 
     The demonstrations come with contact labels (their indentations, the
@@ -397,8 +447,11 @@ def learn_observer_thresholds(logs, params) -> tuple[float, float]:
       disagree, and the events the rules give are what the threshold is for: the
       ``"events"`` objective scores them directly (``docs/results/detect.json``
       and ``detect_samples.json`` score the two on seeds 0-19).
+
+    ``observer``: the :class:`MomentumObserver` class (or a subclass) to learn
+    them for (default: :class:`MomentumObserver`).
     """
-    det = MomentumObserver(params, thresholds=(math.inf, math.inf))
+    det = (observer or MomentumObserver)(params, thresholds=(math.inf, math.inf))
     dp = params.detector
     runs, floor = observer_estimates(det, logs, params)
     if not runs:

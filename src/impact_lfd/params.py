@@ -487,8 +487,12 @@ class DetectorParams(_Validated):
         observer_gain: gain K of the generalized-momentum observer [1/s]; its
             residual is a first-order filter (time constant 1/K) of the external
             force on each end effector and on the box. Without sensor noise the
-            default (1e6 1/s, a = 0.999) is the one-step residual: a filter lags
-            the end of a micro impact by ~1.5 ms per 1000 1/s (measured).
+            default (1e12 1/s, a = 1 - 1e-9) is the one-step residual, the period's
+            mean force: each estimate keeps 1 - a of the one before, 0.1 uN of a
+            100 N grasp, under the open-contact floor. (The earlier 1e6 1/s kept
+            1/1001: 78 mN of a 78 N push leaked into the next period, above the
+            thresholds learned from the demonstrations; a filter lags the end of a
+            micro impact by ~1.5 ms per 1000 1/s, measured.)
         observer_gain_noisy: the gain used when the sensors are noisy
             (``sensor_noise_vel`` > 0) [1/s]: chosen on held-out seeds (100..119)
             with ``detect-eval``'s noise by ``scripts/observer_gain.py``
@@ -500,6 +504,15 @@ class DetectorParams(_Validated):
             ``"auto"`` -- position unless the positions are noisy
             (``sensor_noise_pos`` > 0: the difference of two noisy positions costs
             D sqrt(2) sigma_p / dt of force noise).
+        observer_contact_depth: where along a contact's overlap the observer's
+            model puts its force, as a fraction of the overlap (0: the surface, 1:
+            the full depth): 0.5 is MuJoCo's contact point, the middle of the
+            overlap between the geoms (the detectors run on MuJoCo); 1 is the
+            thesis's model (4-1) and the ``ode`` plant, which apply an end
+            effector's force at its point q_j and a corner's at the corner. The
+            overlaps are the indentations (4-6, 4-7, 4-9, 4-10) of the measured
+            poses; the moment arms of the friction forces depend on them (a 0.4 mm
+            overlap under a 40 N friction force is a 0.008 N m couple).
         ee_force_threshold: estimated normal push on an end effector above which it
             is in contact [N], when the thresholds are not learned from demonstrations
             (:func:`impact_lfd.detectors.learn_observer_thresholds`, which
@@ -555,9 +568,10 @@ class DetectorParams(_Validated):
             matches it; otherwise it counts as missed and false [s].
     """
 
-    observer_gain: float = 1e6
-    observer_gain_noisy: float = 700.0
+    observer_gain: float = 1e12
+    observer_gain_noisy: float = 800.0
     observer_damping_impulse: str = "auto"
+    observer_contact_depth: float = 0.5
     ee_force_threshold: float = 1.0
     shelf_force_threshold: float = 1.0
     noise_sigmas: float = 4.0
@@ -590,6 +604,10 @@ class DetectorParams(_Validated):
         if self.observer_damping_impulse not in DAMPING_IMPULSES:
             raise ParameterError(f"DetectorParams.observer_damping_impulse = {self.observer_damping_impulse!r}; "
                                  f"use one of {', '.join(DAMPING_IMPULSES)}")
+        if not 0.0 <= self.observer_contact_depth <= 1.0:
+            raise ParameterError(f"DetectorParams.observer_contact_depth = {self.observer_contact_depth!r}; give "
+                                 "a fraction of the overlap in [0, 1] (0.5: MuJoCo's contact point, 1: the thesis's "
+                                 "(4-1))")
         if self.observer_learn not in OBSERVER_OBJECTIVES:
             raise ParameterError(f"DetectorParams.observer_learn = {self.observer_learn!r}; "
                                  f"use one of {', '.join(OBSERVER_OBJECTIVES)}")

@@ -63,6 +63,7 @@ FILES = {
     # impact-lfd sweep SEED0_MODEL --runs 500 --controllers rs,classical --workers 2 (slim_sweep_timed)
     "sweep_1000": "sweep_1000.json",
     "observer_gain": "observer_gain.json",   # scripts/observer_gain.py --out
+    "observer_estimator": "observer_estimator.json",  # python scripts/observer_estimator.py --out
     # impact-lfd reproduce --detector observer [--sensor-noise 1e-4,1e-3] --no-video (slim_detector_run, each)
     "detector_pipeline": "detector_pipeline.json",
     "generalization": "generalization.json",  # scripts/generalization_map.py --model SEED0_MODEL --n 11
@@ -542,14 +543,16 @@ def detect(d: dict[str, Any]) -> str:
     if isinstance(bt, list):
         rows = [[str(b["seed"]), f"`{b['run']}`", f"`{b['event']}`",
                  "missed" if b["error_s"] is None else f"{b['error_s'] * 1e3:+.0f}",
-                 "–" if b["truth_moves_at_m"] is None else f"±{b['truth_moves_at_m'] * 1e6:g} µm"] for b in bt]
+                 "–" if b["truth_moves_at_m"] is None else f"±{b['truth_moves_at_m'] * 1e6:g} µm"]
+                for b in sorted(bt, key=lambda b: b["seed"])]
         text += (f"\n`{best}` without noise: {len(bt)} events more than {tol * 1e3:g} ms off"
                  + (":\n\n" + _table(["seed", "run", "event", "error [ms]",
                                          f"reference moves > {tol * 1e3:g} ms under"], rows) if bt else ".\n"))
     st = r["detectors"].get(best, {}).get("stable_reference") if best else None
     if st:
         sh = f"±{st['shift_m'] * 1e6:g} µm"
-        text += (f"\nOf those {st['beyond_tolerance']}, {st['beyond_tolerance_unstable']} have a reference that "
+        verb = "has" if st["beyond_tolerance_unstable"] == 1 else "have"
+        text += (f"\nOf those {st['beyond_tolerance']}, {st['beyond_tolerance_unstable']} {verb} a reference that "
                  f"itself moves by more than {tol * 1e3:g} ms under {sh}. Over the {st['events']} reference events "
                  f"that do not (an extra figure, not the target, which is the overall max above): `{best}` "
                  f"without noise misses {st['missed']}, mean abs error {ms(st['mean_abs_error_s'])} ms, max "
@@ -874,6 +877,29 @@ def observer_gain(d: dict[str, Any]) -> str:
         f"{events} reference events each; noise std "
         f"{n['pos_std_m'] * 1e3:g} mm on positions, {n['vel_std_mps'] * 1e3:g} mm/s on velocities; chosen "
         f"{g['rule']}: K = {g['chosen']:g} 1/s (`observer_gain_noisy`, the default).{_gain_detail(g)}\n")
+
+
+def observer_estimator(d: dict[str, Any]) -> str:
+    """``scripts/observer_estimator.py``: the observer's estimates and events without noise, one correction
+    added per row."""
+    e = d["observer_estimator"]
+    rows = []
+    for name, v in e["variants"].items():
+        z = v["zero_force_N"]
+        rows.append([f"`{name}`", v["change"], _f(z["ee"]["max"], ".2g"),
+                     f"{_f(z['corner']['p99'], '.2g')} / {_f(z['corner']['max'], '.2g')}",
+                     _f(z["corner_in_air"]["max"], ".2g"), str(v["beyond_tolerance"]),
+                     _f(v["max_abs_error_s"] * 1e3, ".0f"), _f(v["mean_abs_error_s"] * 1e3, ".2f")])
+    last = list(e["variants"].values())[-1]
+    s = e["seeds"]
+    return _table(["formulation", "adds", "end effector at zero force, max [N]", "corner at zero force, p99 / max [N]",
+                   "corner, box in the air, max [N]", f"events > {e['tolerance_s'] * 1e3:g} ms off",
+                   "max abs error [ms]", "mean abs error [ms]"], rows) + (
+        f"\nSeeds {s[0]}–{s[-1]}, {last['events']} reference events, no noise; thresholds learned per seed as "
+        f"`detect-eval` learns them. Zero force: {last['zero_force_N']['ee']['samples']} end-effector and "
+        f"{last['zero_force_N']['corner']['samples']} corner samples of the impact phases whose period holds no "
+        f"contact force, {last['zero_force_N']['corner_in_air']['samples']} corner samples with the box in the air "
+        "over the shelf.\n")
 
 
 def observer_hold(d: dict[str, Any]) -> str:
@@ -1590,6 +1616,7 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "observer-gain": observer_gain,
     "detector-pipeline": detector_pipeline,
     "observer-hold": observer_hold,
+    "observer-estimator": observer_estimator,
     "generalization": generalization,
     "dual-panda-robustness": dual_panda_robustness,
     "dual-panda-ablation": dual_panda_ablation,
