@@ -202,6 +202,49 @@ def test_observer_contact_points_sit_at_the_depth_of_the_overlap():
         P.detector.replace(observer_contact_depth=1.5)
 
 
+def test_observer_contact_points_are_mujocos():
+    """The observer's default depth (the middle of the overlap) is where MuJoCo puts the contact: the box tilted
+    on the shelf with one corner 0.3 mm into it, end effector 1's sphere 0.4 mm into the left side; MuJoCo's
+    contact positions (mj_forward on the project's model) lie where the observer's model applies the forces, to
+    a micrometre (in the plane; MuJoCo's are the world x, z)."""
+    import mujoco
+
+    from impact_lfd.kinematics import corners_world
+    from impact_lfd.model import build_model, qpos_adr
+
+    mp = P.model
+    th, o_c, o_e = 0.01, 3e-4, 4e-4
+    c = np.array([mp.x_shelf + 0.1, 0.0])
+    q = np.concatenate([c, [th], np.zeros(4)])
+    low = corners_world(q, mp)[:, 1].min()
+    q[1] = mp.y_shelf - o_c - low                                        # the lower corner o_c into the shelf
+    n_ = np.array([math.cos(th), math.sin(th)])
+    side = q[0:2] - mp.w_b / 2 * n_                                      # the left side's centre
+    C1 = side - (mp.ee_radius - o_e) * n_                                # sphere 1 overlapping by o_e
+    q[3:5] = C1 + (mp.ee_radius, 0.0)
+    q[5:7] = q[0:2] + (0.3, 0.0)                                         # sphere 2 well clear of the box
+    m = build_model(P)
+    d = mujoco.MjData(m)
+    d.qpos[qpos_adr(m)] = q
+    mujoco.mj_forward(m, d)
+    geom = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n): n for n in ("box", "ee1", "shelf")}
+    pos = {}
+    for i in range(d.ncon):
+        con = d.contact[i]
+        pair = {geom.get(con.geom1), geom.get(con.geom2)}
+        key = "ee1" if "ee1" in pair else ("shelf" if "shelf" in pair else None)
+        if key is not None and "box" in pair:
+            pos.setdefault(key, []).append(con.pos[[0, 2]].copy())
+    det = MomentumObserver(P)
+    np.testing.assert_allclose(np.mean(pos["ee1"], axis=0), det.contact_points(q)[0], atol=1e-6)
+    corner = det.support_points(q)
+    j = int(np.argmin(corner[:, 1]))
+    np.testing.assert_allclose(np.mean(pos["shelf"], axis=0), corner[j], atol=1e-6)
+    # the thesis's point (depth 1) is half an overlap off
+    deep = MomentumObserver(P.replace(detector=P.detector.replace(observer_contact_depth=1.0)))
+    assert abs(np.mean(pos["ee1"], axis=0)[0] - deep.contact_points(q)[0][0]) > 0.4 * o_e
+
+
 def test_observer_split_puts_a_single_corners_support_on_that_corner():
     """A box tilted by 20 mrad, at rest on its right corner only, which pushes it up by 10 N and sideways by
     6 N (friction), held by the two end effectors (statics solved for their forces). The split takes each
