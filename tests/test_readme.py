@@ -190,23 +190,25 @@ def test_observer_estimator_prose_matches_its_record():
 
 
 def test_bench_prose_matches_the_committed_bench():
-    """The README says the lifting step is within 2x its floor in the committed run and the four before it; that
-    a first RS execution ran above 10x real time in those four and just below it in the committed run (whose
-    warm run stayed above, and whose rounded figure reads 10.0); and that the records before reached neither.
+    """The README says the lifting step is within 2x its floor in the committed run and the five before it; that
+    a first RS execution ran above 10x real time in the committed run and four of those five, and just below it
+    in the fifth, the record it replaced (whose warm run stayed above, and whose rounded figure reads 10.0); and
+    that the records before reached neither.
     """
     import json
 
     readme = (ROOT / "README.md").read_text()
     bench = json.loads((ROOT / "docs" / "results" / "bench.json").read_text())
-    assert "In the committed run a lifting step is\nwithin 2× its floor, and so it was in the four runs before it" \
-        in readme
-    assert "and just below it in the committed run, which met a slower\none" in readme
-    four = bench["earlier"][-4:]
-    assert all(r["step_over_floor"]["lifting"] <= 2.0 for r in [bench, *four])
-    assert all(r["realtime_factor_mujoco"] >= 10.0 for r in four)
-    assert 9.95 <= bench["realtime_factor_mujoco"] < 10.0 and bench["realtime_factor_mujoco_warm"] >= 10.0
+    flat = " ".join(readme.split())
+    assert "In the committed run a lifting step is within 2× its floor, and so it was in the five runs before it" \
+        in flat
+    assert "the fifth, the record the committed run replaced, met a slower one and came just below it" in flat
+    five = bench["earlier"][-5:]
+    assert all(r["step_over_floor"]["lifting"] <= 2.0 for r in [bench, *five])
+    assert all(r["realtime_factor_mujoco"] >= 10.0 for r in [bench, *five[:-1]])
+    assert 9.95 <= five[-1]["realtime_factor_mujoco"] < 10.0 and five[-1]["realtime_factor_mujoco_warm"] >= 10.0
     assert all(e["step_over_floor"]["lifting"] > 2.0 and e["realtime_factor_mujoco"] < 10.0
-               for e in bench["earlier"][:-4])
+               for e in bench["earlier"][:-5])
     # the least wall time of reproduce --no-video, its CPU time over the cores, on both sides of 15 s
     import statistics
 
