@@ -107,16 +107,13 @@ def zero_force(runs) -> dict[str, list[float]]:
 def score_runs(runs, thresholds, params) -> list[dict]:
     """Per run and event: (truth, detected) with the observer's rules on its estimates (corner rules from its
     own grasp_complete, as its state machine starts them)."""
-    from impact_lfd.detectors import pair_rule_events
+    from impact_lfd.detectors import observer_rule_events
     from impact_lfd.log import EVENTS
 
     dim = float(params.controller.delta_im)
     out = []
     for t, push, cf, over, lg in runs:
-        got = pair_rule_events(t, push > thresholds[0], 1, dim)
-        g = got[1] if got[1] is not None else math.inf
-        start = min(int(np.searchsorted(t, g + 1e-9, side="right")), len(t))
-        got = got + (pair_rule_events(t, (cf > thresholds[1]) & over, start, dim) if start < len(t) else (None, None))
+        got = observer_rule_events(t, push, cf, over, thresholds, dim)
         out += [{"event": e, "truth": float(lg.events[e]), "detected": d} for e, d in zip(EVENTS, got, strict=True)]
     return out
 
@@ -146,18 +143,17 @@ def summarize(rows: list[dict], params) -> dict:
     out: dict = {"seeds": [r["seed"] for r in rows], "errors": [f"seed {r['seed']}: {r['error']}" for r in rows
                                                                 if r["error"]],
                  "match_window_s": w, "tolerance_s": tol, "variants": {}}
+    from impact_lfd.detect_eval import _score
+
     for name in VARIANTS:
         pairs = [p for r in rows for p in r["variants"][name]["pairs"]]
-        err = [abs(p["detected"] - p["truth"]) for p in pairs if p["detected"] is not None
-               and abs(p["detected"] - p["truth"]) <= w]
-        missed = sum(p["detected"] is None or abs(p["detected"] - p["truth"]) > w for p in pairs)
+        sc = _score([(p["truth"], p["detected"]) for p in pairs], w)
+        within = sum(p["detected"] is not None and abs(p["detected"] - p["truth"]) <= tol + 1e-9 for p in pairs)
         z = {k: np.concatenate([np.asarray(r["variants"][name]["zero_force"][k]) for r in rows])
              for k in ("ee", "corner", "corner_in_air")}
         thr = np.array([r["variants"][name]["thresholds"] for r in rows])
         out["variants"][name] = {
-            "change": CHANGES[name], "events": len(pairs), "missed": missed,
-            "beyond_tolerance": sum(e > tol + 1e-9 for e in err) + missed,
-            "mean_abs_error_s": float(np.mean(err)), "max_abs_error_s": float(np.max(err)),
+            "change": CHANGES[name], **sc, "beyond_tolerance": sc["events"] - within,
             "by_event_beyond": {e: sum(p["event"] == e and (p["detected"] is None
                                                             or abs(p["detected"] - p["truth"]) > tol + 1e-9)
                                        for p in pairs) for e in dict.fromkeys(p["event"] for p in pairs)},

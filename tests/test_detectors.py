@@ -17,6 +17,7 @@ from impact_lfd.detectors import (
     learn_jerk_bounds,
     learn_observer_thresholds,
     observer_estimates,
+    observer_rule_events,
     pair_rule_events,
 )
 from impact_lfd.errors import InputError, ParameterError
@@ -403,6 +404,7 @@ def test_pair_rule_events_are_the_observers_state_machine(seed0_demos):
             start = int(np.searchsorted(t, grasp, side="right"))   # the corner rules start the sample after
             assert pair_rule_events(t, (corner > tc) & over, start, dim) == \
                 (ev["first_shelf_contact"], ev["placed"]), (te, tc)
+            assert observer_rule_events(t, push, corner, over, (te, tc), dim) == tuple(ev[e] for e in EVENTS)
             checked += 1
     assert checked >= 3 * len(seed0_demos)
 

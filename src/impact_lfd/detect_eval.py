@@ -133,7 +133,7 @@ def threshold_oracle(log, params: Params) -> dict[str, float | None]:
     (the corner rules started after the reference grasp_complete): up to the grid's spacing, what no
     threshold per seed, learned or fixed, can beat. None where no threshold gives the event (or the log lacks
     one)."""
-    from impact_lfd.detectors import MomentumObserver, observer_estimates, pair_rule_events
+    from impact_lfd.detectors import MomentumObserver, observer_estimates, observer_rule_events
 
     det = MomentumObserver(params, thresholds=(math.inf, math.inf))
     runs, _ = observer_estimates(det, [log], params)
@@ -142,9 +142,8 @@ def threshold_oracle(log, params: Params) -> dict[str, float | None]:
         return out
     t, push, corner, over, lg = runs[0]
     dim = float(params.controller.delta_im)
-    start = int(np.searchsorted(t, lg.events["grasp_complete"] + 1e-9, side="right"))
     for thr in ORACLE_THRESHOLDS:
-        got = pair_rule_events(t, push > thr, 1, dim) + pair_rule_events(t, (corner > thr) & over, start, dim)
+        got = observer_rule_events(t, push, corner, over, (thr, thr), dim, grasp=lg.events["grasp_complete"])
         for e, g in zip(EVENTS, got, strict=True):
             if g is not None:
                 err = abs(g - lg.events[e])

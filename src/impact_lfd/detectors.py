@@ -49,7 +49,8 @@ from impact_lfd.errors import InputError  # noqa: E402
 from impact_lfd.log import DONE, EVENTS, FREE, IMPACT1, IMPACT2, LIFT  # noqa: E402
 
 __all__ += ["KinematicDetector", "MomentumObserver", "JerkBound", "learn_jerk_bounds", "learn_observer_thresholds",
-            "pair_rule_events", "observer_estimates", "detect_offline", "kinematic_names"]
+            "pair_rule_events", "observer_rule_events", "observer_estimates", "detect_offline",
+            "kinematic_names"]
 
 #: relative tolerance on the sampling period a kinematic detector accepts
 _DT_RTOL = 1e-3
@@ -511,6 +512,21 @@ def pair_rule_events(t, on, start: int, delta_im: float) -> tuple[float | None, 
     done = np.searchsorted(t, t[starts] + delta_im + _T_TOL, side="right")
     ok = done < ends
     return float(t[i0]), (float(t[done[np.argmax(ok)]]) if ok.any() else None)
+
+
+def observer_rule_events(t, push, corner, over, thresholds, delta_im: float, grasp: float | None = None
+                         ) -> tuple[float | None, ...]:
+    """The four events (:data:`~impact_lfd.log.EVENTS`) of :class:`MomentumObserver`'s rules (4-25..4-28) on
+    offline estimates (a run of :func:`observer_estimates`) with ``thresholds`` = (end effector, corner) [N]:
+    the end-effector rules from the second sample, the corner rules from the sample after ``grasp`` [s]
+    (default: the rules' own grasp_complete, where the state machine starts them). None where a rule never
+    fires."""
+    first, done = pair_rule_events(t, push > thresholds[0], 1, delta_im)
+    g = done if grasp is None else grasp
+    if g is None:
+        return first, done, None, None
+    start = int(np.searchsorted(t, g + _T_TOL, side="right"))
+    return (first, done) + pair_rule_events(t, (corner > thresholds[1]) & over, start, delta_im)
 
 
 def _event_cost(runs, k: int, thr: float, params) -> float:
